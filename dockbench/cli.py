@@ -1,0 +1,111 @@
+"""The ``dockbench`` command line.
+
+Owns: argument parsing, composing the library (suites -> harness -> store -> stats ->
+reports/check), exit statuses (0 done, 1 a check failed, 2 bad input) and one-line error
+messages. Does not own: any of the work itself. Heavy modules are imported inside the
+subcommand that needs them, so ``dockbench --help`` and ``dockbench suites`` stay fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+
+from dockbench import __version__
+from dockbench.errors import DockbenchError
+
+__all__ = ["main", "build_parser"]
+
+EXIT_OK, EXIT_FAILED_CHECK, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def _cmd_suites(args: argparse.Namespace) -> int:
+    from dockbench.suites import load_suite, shipped_suites
+
+    for name in shipped_suites():
+        s = load_suite(name)
+        d = s.dynamics
+        print(f"{name}: {s.suite.description}")
+        print(f"  {s.episodes} episodes per condition, seed {s.seed}, dt {d.dt_s:g} s, "
+              f"time limit {s.success.time_limit_s:g} s, noise h/z/v "
+              f"{s.sensors.height_noise_m:g}/{s.sensors.altitude_noise_m:g}/{s.sensors.velocity_noise_mps:g}, "
+              f"lag {d.actuator_tau_s:g} s")
+        for c in s.conditions:
+            print(f"    {c.name:<10} Hs {c.hs_m:5.2f} m  Tp {c.tp_s:5.2f} s  gamma {c.gamma:g}  {c.description}")
+    return EXIT_OK
+
+
+def _cmd_controllers(args: argparse.Namespace) -> int:
+    from dockbench.registry import available_controllers
+
+    for e in available_controllers().values():
+        flag = " [privileged]" if e.privileged else ""
+        print(f"{e.id:<12} {e.kind:<8} {e.summary}{flag}")
+    return EXIT_OK
+
+
+def _cmd_waves(args: argparse.Namespace) -> int:
+    from dockbench.errors import ConfigError
+    from dockbench.seastate import describe_sea_state
+
+    if args.plot is not None and not args.plot.lower().endswith((".png", ".svg", ".pdf")):
+        raise ConfigError(f"--plot must name a .png, .svg or .pdf file, got {args.plot!r}")
+    rec = describe_sea_state(hs_m=args.hs_m, tp_s=args.tp_s, gamma=args.gamma, seed=args.seed,
+                             duration_s=args.duration_s)
+    if args.plot:
+        from dockbench.reports.plots import save_wave_figure
+
+        save_wave_figure(rec, args.plot)
+        print(f"wrote {args.plot}")
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="dockbench",
+        description="Benchmark landing controllers for a VTOL UAV on a heaving offshore deck.")
+    parser.add_argument("--version", action="version", version=f"dockbench {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    p = sub.add_parser("suites", help="list the shipped suites and their sea states")
+    p.set_defaults(func=_cmd_suites)
+
+    p = sub.add_parser("controllers", help="list registered controller ids")
+    p.set_defaults(func=_cmd_controllers)
+
+    p = sub.add_parser("waves", help="statistics of a JONSWAP sea state and of a synthesized record")
+    p.add_argument("--hs-m", type=float, required=True, help="significant wave height H_m0, m")
+    p.add_argument("--tp-s", type=float, required=True, help="peak period, s")
+    p.add_argument("--gamma", type=float, default=3.3, help="peak enhancement (default 3.3; 1 = PM)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the synthesized record (default 0)")
+    p.add_argument("--duration-s", type=float, default=1800.0, help="record length, s (default 1800)")
+    p.add_argument("--plot", metavar="FILE.png", help="write a plot of the record and its spectrum")
+    p.set_defaults(func=_cmd_waves)
+
+    for register in _EXTRA_COMMANDS:
+        register(sub)
+    return parser
+
+
+_EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    try:
+        return int(args.func(args))
+    except DockbenchError as exc:
+        print(f"dockbench: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("dockbench: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,101 @@
+"""The one contract between dockbench and every landing controller.
+
+Owns: the :class:`Controller` protocol, what a controller is told at the start of an episode
+(:class:`EpisodeSpec`: nominal model, limits, sensor noise levels, the nominal sea state a
+forecast would give) and what it sees each step (:class:`Observation`: noisy measurements).
+Does not own: any controller (``dockbench.baselines``, ``dockbench.agents``) or how episodes
+are run (``dockbench.harness``).
+
+Controllers never see the scenario's hidden draws (true mass and drag, wave phases, noise
+sequence). A controller that declares ``privileged = True`` (the oracle) is additionally
+handed the exact deck motion in ``EpisodeSpec.deck_oracle``; reports show it as a bound,
+not a competitor.
+
+Batched evaluation (optional): a controller may also provide ``reset_batch(specs)`` and
+``act_batch(obs: BatchObservation) -> np.ndarray``; the harness uses them when present and
+third-party controllers need nothing more than ``reset`` and ``act``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
+
+from dockbench.dynamics import PlantParams
+from dockbench.reference import ReferenceConfig
+
+if TYPE_CHECKING:  # pragma: no cover
+    from dockbench.waves import DeckMotion
+
+__all__ = ["Controller", "EpisodeSpec", "Observation"]
+
+
+@dataclass(frozen=True, slots=True)
+class Observation:
+    """What the sensors report at one control instant (all noisy, possibly delayed)."""
+
+    t_s: float
+    """Time since the start of the landing phase, s."""
+    height_m: float
+    """Relative height above the deck, z - z_w (laser altimeter), m."""
+    altitude_m: float
+    """Own altitude z above mean sea level (GNSS/baro), m."""
+    velocity_mps: float
+    """Own vertical velocity dz/dt, inertial, up positive (INS), m/s."""
+    step: int = 0
+    """Index of this decision in the episode (0 at reset)."""
+
+
+@dataclass(frozen=True)
+class EpisodeSpec:
+    """What a controller may know before an episode: nominal values only."""
+
+    dt_s: float
+    plant: PlantParams
+    """Nominal plant (true mass and drag of the scenario are hidden draws)."""
+    u_min_mps2: float
+    u_max_mps2: float
+    delta_u_mps2: float
+    """Step of the discrete action set {U0 + dU, U0, U0 - dU}."""
+    time_limit_s: float
+    impact_velocity_max_mps: float
+    height_noise_m: float
+    altitude_noise_m: float
+    velocity_noise_mps: float
+    latency_steps: int
+    hs_m: float
+    """Nominal sea state of the condition (as a wave forecast would give), m."""
+    tp_s: float
+    gamma: float
+    initial_height_m: float
+    """Nominal start height (the middle of the suite's range), m."""
+    reference: ReferenceConfig
+    """The suite's descent profile (a controller may track it or ignore it)."""
+    seed: int
+    """Seed for a controller's own randomness (a stream of the scenario, not the waves)."""
+    deck_oracle: DeckMotion | None = None
+    """The exact deck motion -- set only for controllers with ``privileged = True``."""
+
+    @property
+    def hover_thrust_mps2(self) -> float:
+        """Nominal hover U0 at z = 0 (the paper's drag-on-position model adds c_z z)."""
+        return self.plant.hover_thrust(0.0)
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """A landing controller: told the episode, then asked for thrust at every step.
+
+    ``act`` returns U, thrust per nominal mass in m/s^2 (hover is about g). The harness clips
+    it to [u_min, u_max] and counts saturation; a NaN/inf return or an exception fails the
+    episode (``nonfinite_action`` / ``controller_error``), never the run. ``act`` is what is
+    timed as inference time. ``reset`` must clear all per-episode state: the same scenario
+    twice must give the same episode.
+    """
+
+    name: str
+
+    def reset(self, spec: EpisodeSpec) -> None: ...
+
+    def act(self, obs: Observation) -> float: ...
+

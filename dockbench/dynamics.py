@@ -1,0 +1,219 @@
+"""Vertical landing dynamics: the exact zero-order-hold step, LSODA, and touchdown location.
+
+Owns: the linear plant  z'' = b U_a - g - c_v z' - c_z z  (inertial, up positive), with
+optional first-order actuator lag U_a' = (U - U_a)/tau, its exact discretization, an LSODA
+integrator that reproduces the seed paper's SciPy Adams/BDF integration, and locating the
+first instant inside a step where the UAV meets the deck. Does not own: the deck (waves),
+measurements (sensors), saturation policy or episode bookkeeping (simulation).
+
+The model (DESIGN.md): ``drag_model = "velocity"`` puts aerodynamic drag on velocity,
+c_v = k_d/m. ``"paper"`` is the seed's Eq. 32 read literally, drag on *position*,
+c_z = k_fdz/m -- kept for reproduction only. U is thrust per *nominal* mass (what a
+controller commands); b = m_nominal/m_true is the thrust gain a mass error causes.
+
+Because the plant is linear and U is held over a step, the exact step is
+x+ = Phi x + Gamma [U, 1], from the matrix exponential of the augmented matrix (gravity
+enters as a constant input). Touchdown: h(tau) = z(tau) - z_w(t0 + tau) is sampled at
+``TOUCHDOWN_SUBSAMPLES`` instants inside any step that ends near the deck, and the first
+sign change is refined with Brent's method to 1e-9 s (the contract is 1 ms).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+from dockbench.waves import DeckMotion
+
+__all__ = ["PlantParams", "ExactPlant", "LsodaPlant", "make_plant", "TOUCHDOWN_SUBSAMPLES"]
+
+TOUCHDOWN_SUBSAMPLES = 8
+# A step is searched for contact when its start or end is within this many metres of the
+# deck. Between samples dt/8 apart the relative trajectory can dip at most a dt^2/128 below
+# the chord (a <= 50 m/s^2 relative acceleration: 1 mm at dt = 0.05 s), so a crossing the
+# samples miss is physically irrelevant; this guard only bounds where we look.
+_GUARD_BASE_M = 0.05
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """True (or nominal) parameters of the vertical dynamics."""
+
+    mass_kg: float
+    drag_coeff: float
+    """k_d in N s/m (drag on velocity) or k_fdz in N/m (the paper's drag on position)."""
+    drag_model: str = "velocity"
+    """"velocity" (default, physical) or "paper" (Eq. 32 literally: drag on position)."""
+    thrust_gain: float = 1.0
+    """b = m_nominal / m_true: the acceleration produced per unit of commanded U."""
+    actuator_tau_s: float = 0.0
+    """First-order actuator lag time constant; 0 means no lag."""
+    g_mps2: float = 9.81
+
+    @property
+    def c_v(self) -> float:
+        return self.drag_coeff / self.mass_kg if self.drag_model == "velocity" else 0.0
+
+    @property
+    def c_z(self) -> float:
+        return self.drag_coeff / self.mass_kg if self.drag_model == "paper" else 0.0
+
+    @property
+    def n_states(self) -> int:
+        return 3 if self.actuator_tau_s > 0 else 2
+
+    def continuous(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A, B) of x' = A x + B [U, 1]; x = [z, z'] or [z, z', U_a] with lag."""
+        b, g = self.thrust_gain, self.g_mps2
+        if self.actuator_tau_s > 0:
+            tau = self.actuator_tau_s
+            a = np.array([[0.0, 1.0, 0.0], [-self.c_z, -self.c_v, b], [0.0, 0.0, -1.0 / tau]])
+            bm = np.array([[0.0, 0.0], [0.0, -g], [1.0 / tau, 0.0]])
+        else:
+            a = np.array([[0.0, 1.0], [-self.c_z, -self.c_v]])
+            bm = np.array([[0.0, 0.0], [b, -g]])
+        return a, bm
+
+    def hover_thrust(self, z_m: float = 0.0) -> float:
+        """U that holds the UAV still at height z: (g + c_z z) / b."""
+        return (self.g_mps2 + self.c_z * z_m) / self.thrust_gain
+
+    def initial_state(self, z_m: float, vz_mps: float, u_init: float) -> np.ndarray:
+        """State vector at rest-or-moving start; the actuator starts at ``u_init``."""
+        if self.actuator_tau_s > 0:
+            return np.array([z_m, vz_mps, u_init])
+        return np.array([z_m, vz_mps])
+
+
+def _zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    n, m = a.shape[0], b.shape[1]
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n], aug[:n, n:] = a, b
+    e = scipy.linalg.expm(aug * dt)
+    return e[:n, :n].copy(), e[:n, n:].copy()
+
+
+class ExactPlant:
+    """The exact ZOH step of :class:`PlantParams` at a fixed control period ``dt_s``."""
+
+    def __init__(self, params: PlantParams, dt_s: float):
+        self.params, self.dt_s = params, float(dt_s)
+        self._a, self._b = params.continuous()
+        self.phi, self.gamma = _zoh(self._a, self._b, self.dt_s)
+        taus = self.dt_s * np.arange(1, TOUCHDOWN_SUBSAMPLES + 1) / TOUCHDOWN_SUBSAMPLES
+        self.sub_taus = taus
+        subs = [_zoh(self._a, self._b, tau) for tau in taus]
+        # rows of Phi(tau_j), Gamma(tau_j) that give z(tau_j): shapes (K, n) and (K, 2)
+        self._sub_phi_z = np.array([p[0] for p, _ in subs])
+        self._sub_gam_z = np.array([g[0] for _, g in subs])
+        self._guard_m = _GUARD_BASE_M
+
+    def step(self, x: np.ndarray, u: float) -> np.ndarray:
+        """State after one control period with U held at ``u``."""
+        return self.phi @ x + self.gamma[:, 0] * u + self.gamma[:, 1]
+
+    def state_at(self, x: np.ndarray, u: float, tau: float) -> np.ndarray:
+        """State ``tau`` seconds (0 <= tau <= dt) into a step that started at ``x``."""
+        phi, gam = _zoh(self._a, self._b, tau)
+        return phi @ x + gam[:, 0] * u + gam[:, 1]
+
+    def advance(self, x: np.ndarray, u: float, t0: float, deck: DeckMotion,
+                zw0: float, zw1: float) -> tuple[np.ndarray, float | None]:
+        """Step once; return (state at step end, touchdown offset tau in the step or None).
+
+        ``zw0``/``zw1`` are the deck heave at the step's start and end (the caller has them).
+        """
+        x_next = self.step(x, u)
+        h0 = x[0] - zw0
+        if min(h0, x_next[0] - zw1) > self._guard_m + abs(x[1]) * self.dt_s:
+            return x_next, None
+        return x_next, self._locate(x, u, t0, deck, h0)
+
+    def _locate(self, x, u, t0, deck, h0) -> float | None:
+        z = self._sub_phi_z @ x + self._sub_gam_z[:, 0] * u + self._sub_gam_z[:, 1]
+        h = z - deck.position(t0 + self.sub_taus)
+        below = np.flatnonzero(h <= 0.0)
+        if below.size == 0:
+            return None
+        j = int(below[0])
+        lo = 0.0 if j == 0 else float(self.sub_taus[j - 1])
+        hi = float(self.sub_taus[j])
+        h_lo = h0 if j == 0 else float(h[j - 1])
+        if h_lo <= 0.0:
+            return lo
+        if h[j] == 0.0:
+            return hi
+
+        def rel_height(tau: float) -> float:
+            return float(self.state_at(x, u, tau)[0] - deck.position(t0 + tau))
+
+        return float(brentq(rel_height, lo, hi, xtol=1e-9, rtol=1e-12))
+
+
+class LsodaPlant:
+    """The seed paper's integration: ``solve_ivp(method="LSODA")`` over each control step.
+
+    A terminal event on h = z - z_w(t) = 0 locates touchdown. Present to reproduce the paper
+    and to check :class:`ExactPlant` against an independent integrator; ~50x slower.
+    """
+
+    def __init__(self, params: PlantParams, dt_s: float, *, rtol: float = 1e-8, atol: float = 1e-10):
+        self.params, self.dt_s = params, float(dt_s)
+        self._a, self._b = params.continuous()
+        self.rtol, self.atol = rtol, atol
+
+    def step(self, x: np.ndarray, u: float) -> np.ndarray:
+        a, b = self._a, self._b
+        sol = solve_ivp(lambda _t, y: a @ y + b[:, 0] * u + b[:, 1], (0.0, self.dt_s), x,
+                        method="LSODA", rtol=self.rtol, atol=self.atol)
+        return sol.y[:, -1]
+
+    def advance(self, x: np.ndarray, u: float, t0: float, deck: DeckMotion,
+                zw0: float, zw1: float) -> tuple[np.ndarray, float | None]:
+        a, b = self._a, self._b
+
+        def rhs(_t, y):
+            return a @ y + b[:, 0] * u + b[:, 1]
+
+        def contact(t, y):
+            return y[0] - deck.position(t0 + t)
+
+        contact.terminal, contact.direction = True, -1
+        if x[0] - zw0 <= 0.0:
+            return x.copy(), 0.0
+        sol = solve_ivp(rhs, (0.0, self.dt_s), x, method="LSODA", rtol=self.rtol,
+                        atol=self.atol, events=contact, dense_output=False)
+        x_end = sol.y[:, -1]
+        if sol.t_events[0].size:
+            return x_end, float(sol.t_events[0][0])
+        return x_end, None
+
+    def state_at(self, x: np.ndarray, u: float, tau: float) -> np.ndarray:
+        if tau <= 0.0:
+            return np.asarray(x, dtype=float).copy()
+        a, b = self._a, self._b
+        sol = solve_ivp(lambda _t, y: a @ y + b[:, 0] * u + b[:, 1], (0.0, tau), x,
+                        method="LSODA", rtol=self.rtol, atol=self.atol)
+        return sol.y[:, -1]
+
+
+def make_plant(params: PlantParams, dt_s: float, integrator: str = "exact"):
+    """The plant stepping object for ``integrator`` ("exact" or "lsoda")."""
+    if integrator == "exact":
+        return ExactPlant(params, dt_s)
+    if integrator == "lsoda":
+        return LsodaPlant(params, dt_s)
+    raise ValueError(f"integrator must be 'exact' or 'lsoda', got {integrator!r}")
+
+
+def free_fall_height(z0: float, v0: float, t: float, c_v: float, g: float = 9.81) -> float:
+    """Closed-form z(t) with U = 0 and velocity drag c_v (c_v = 0: z0 + v0 t - g t^2/2)."""
+    if c_v == 0.0:
+        return z0 + v0 * t - 0.5 * g * t * t
+    v_inf = -g / c_v
+    return z0 + v_inf * t + (v0 - v_inf) * (1.0 - math.exp(-c_v * t)) / c_v

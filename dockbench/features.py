@@ -1,0 +1,54 @@
+"""Observation encoders: measurements -> the vector a learned policy sees.
+
+Owns: the feature pipelines shared by the Gymnasium environment (training) and the learned
+controllers (evaluation), so a policy sees at evaluation exactly what it saw in training.
+Does not own: the measurements themselves (``dockbench.simulation``).
+
+- ``"paper"``: [h, dz/dt] -- the seed paper's state S = [z - z_w, z dot] (measured).
+- ``"extended"``: [h, dz/dt, dh/dt estimate] -- adds the relative velocity from a first-order
+  low-passed finite difference of h (time constant ``tf_s``). A policy on [h, dz/dt] alone
+  cannot see the deck's velocity, the one thing that decides a soft touchdown at Hs >= 2 m
+  (research/landing-prototype.md).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dockbench.controller import Observation
+from dockbench.errors import ConfigError
+
+__all__ = ["ObservationEncoder", "OBSERVATION_MODES"]
+
+OBSERVATION_MODES = {"paper": 2, "extended": 3}
+
+
+class ObservationEncoder:
+    """Stateful encoder; call :meth:`reset` at episode start, then :meth:`encode` every step."""
+
+    def __init__(self, mode: str = "paper", dt_s: float = 0.05, tf_s: float = 0.2):
+        if mode not in OBSERVATION_MODES:
+            raise ConfigError(f"observation must be one of {', '.join(OBSERVATION_MODES)}, got {mode!r}")
+        if not (tf_s > 0 and math.isfinite(tf_s)):
+            raise ConfigError(f"tf_s must be > 0 s, got {tf_s!r}")
+        self.mode, self.dt, self.tf = mode, float(dt_s), float(tf_s)
+        self.size = OBSERVATION_MODES[mode]
+        self._alpha = self.dt / (self.tf + self.dt)
+        self.reset()
+
+    def reset(self) -> None:
+        self._h_prev: float | None = None
+        self._hdot = 0.0
+
+    def encode(self, obs: Observation) -> np.ndarray:
+        if self.mode == "paper":
+            return np.array([obs.height_m, obs.velocity_mps], dtype=np.float32)
+        if self._h_prev is None:
+            self._hdot = obs.velocity_mps  # best guess before any difference exists
+        else:
+            raw = (obs.height_m - self._h_prev) / self.dt
+            self._hdot += self._alpha * (raw - self._hdot)
+        self._h_prev = obs.height_m
+        return np.array([obs.height_m, obs.velocity_mps, self._hdot], dtype=np.float32)

@@ -1,0 +1,189 @@
+"""Controller registry: stable ids -> factories, resolved by name.
+
+Owns: the table of built-in controller ids, discovery of third-party controllers through the
+entry-point group ``dockbench.controllers``, ``module:attr`` references given on the command
+line, ``ID=PATH`` for a trained policy file, and building a controller in a worker from a
+picklable :class:`ControllerSpec`. Does not own: any controller. The core imports no
+baseline or agent module: built-ins are named here as ``"module:attr"`` strings and
+imported only when a controller is built.
+"""
+
+from __future__ import annotations
+
+import importlib
+import inspect
+import re
+from dataclasses import dataclass, field
+from importlib.metadata import entry_points
+from pathlib import Path
+from typing import Any
+
+from dockbench.config import closest
+from dockbench.errors import ConfigError, ControllerNotFoundError
+
+__all__ = ["ControllerEntry", "ControllerSpec", "available_controllers", "resolve_controller",
+           "build_controller", "parse_controller_list", "ENTRY_POINT_GROUP"]
+
+ENTRY_POINT_GROUP = "dockbench.controllers"
+_ID_RE = re.compile(r"^[a-z0-9][a-z0-9-]{0,47}$")
+
+
+@dataclass(frozen=True)
+class ControllerEntry:
+    """A registered controller id."""
+
+    id: str
+    target: str
+    """``module:attr`` of a class (instantiated with keyword options) or a factory."""
+    kind: str = "user"
+    """"baseline", "agent", "oracle" or "user"."""
+    summary: str = ""
+    privileged: bool = False
+
+
+_BUILTIN = [
+    ControllerEntry("pid", "dockbench.baselines.pid:PIDController", "baseline",
+                    "PID on relative height tracking the descent reference"),
+    ControllerEntry("lqr", "dockbench.baselines.lqr:LQRController", "baseline",
+                    "discrete LQR (python-control dlqr) on height/velocity error, finite-difference deck rate"),
+    ControllerEntry("mpc", "dockbench.baselines.mpc:MPCController", "baseline",
+                    "linear MPC on OSQP, deck assumed still over the horizon"),
+    ControllerEntry("kf-lqr", "dockbench.baselines.kf_controllers:KFLQRController", "baseline",
+                    "LQR on a Kalman (filterpy) estimate of the deck, with deck-acceleration feed-forward"),
+    ControllerEntry("kf-mpc", "dockbench.baselines.kf_controllers:KFMPCController", "baseline",
+                    "OSQP MPC on the Kalman forecast of the deck over the horizon"),
+    ControllerEntry("oracle-mpc", "dockbench.baselines.oracle:OracleMPCController", "oracle",
+                    "CasADi MPC that knows the exact future deck (privileged bound)", privileged=True),
+    ControllerEntry("dqn", "dockbench.agents.policy:dqn", "agent",
+                    "DQN (Mnih 2015), shipped policy, numpy inference"),
+    ControllerEntry("double-dqn", "dockbench.agents.policy:double_dqn", "agent",
+                    "Double DQN (van Hasselt 2016), shipped policy, numpy inference"),
+    ControllerEntry("dueling-dqn", "dockbench.agents.policy:dueling_dqn", "agent",
+                    "Dueling DQN (Wang 2016), shipped policy, numpy inference"),
+    ControllerEntry("ppo", "dockbench.agents.policy:ppo", "agent",
+                    "PPO (Schulman 2017), continuous Gaussian policy, shipped, numpy inference"),
+]
+BUILTIN = {e.id: e for e in _BUILTIN}
+AGENT_IDS = tuple(e.id for e in _BUILTIN if e.kind == "agent")
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """What a worker needs to build a controller: picklable, no live objects."""
+
+    id: str
+    target: str
+    options: tuple[tuple[str, Any], ...] = field(default_factory=tuple)
+    privileged: bool = False
+
+    @property
+    def kwargs(self) -> dict[str, Any]:
+        return dict(self.options)
+
+
+def available_controllers() -> dict[str, ControllerEntry]:
+    """Built-in ids plus those registered by installed packages (entry points)."""
+    out = dict(BUILTIN)
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name in out:
+            continue  # built-in ids are stable; a plugin cannot shadow them
+        out[ep.name] = ControllerEntry(ep.name, ep.value, "user", f"from {ep.dist.name if ep.dist else 'plugin'}")
+    return out
+
+
+def _import_target(target: str) -> Any:
+    module_name, _, attr = target.partition(":")
+    if not module_name or not attr:
+        raise ControllerNotFoundError(f"controller reference must be 'module:attr', got {target!r}")
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        raise ControllerNotFoundError(f"cannot import module {module_name!r} for controller "
+                                      f"{target!r}: {exc}") from None
+    obj = module
+    for part in attr.split("."):
+        try:
+            obj = getattr(obj, part)
+        except AttributeError:
+            raise ControllerNotFoundError(f"module {module_name!r} has no attribute {attr!r}") from None
+    return obj
+
+
+def resolve_controller(text: str, *, trust_model: bool = False) -> ControllerSpec:
+    """Turn one ``--controllers`` item into a :class:`ControllerSpec` (validated).
+
+    Accepts a registered id (``lqr``), ``module:attr`` (a user's class or factory), or
+    ``ID=PATH`` (a trained policy for an agent id, or for any id whose factory takes
+    ``policy_path``).
+    """
+    text = text.strip()
+    registry = available_controllers()
+    if "=" in text:
+        cid, _, path = text.partition("=")
+        cid = cid.strip()
+        if cid not in registry:
+            raise _unknown(cid, registry)
+        p = Path(path.strip())
+        if not p.is_file():
+            raise ControllerNotFoundError(f"policy file for {cid!r} not found: {p}")
+        e = registry[cid]
+        opts: tuple[tuple[str, Any], ...] = (("policy_path", str(p.resolve())),)
+        if trust_model:
+            opts += (("trust_model", True),)
+        return ControllerSpec(f"{cid}@{p.stem}", e.target, opts, e.privileged)
+    if ":" in text:
+        obj = _import_target(text)
+        if not callable(obj):
+            raise ControllerNotFoundError(f"{text!r} is not a class or factory")
+        name = getattr(obj, "name", None)
+        cid = name if isinstance(name, str) and _ID_RE.match(name) else text.rsplit(":", 1)[1].lower()
+        return ControllerSpec(cid, text, (), bool(getattr(obj, "privileged", False)))
+    if text in registry:
+        e = registry[text]
+        return ControllerSpec(e.id, e.target, (), e.privileged)
+    raise _unknown(text, registry)
+
+
+def _unknown(name: str, registry: dict[str, ControllerEntry]) -> ControllerNotFoundError:
+    hint = closest(name, registry)
+    extra = f" (did you mean {hint!r}?)" if hint else ""
+    return ControllerNotFoundError(
+        f"unknown controller {name!r}; available: {', '.join(registry)}{extra}; "
+        "or give module:attr of your own controller")
+
+
+def parse_controller_list(text: str | None, *, trust_model: bool = False) -> list[ControllerSpec]:
+    """``--controllers`` -> specs (default: every registered controller). Ids must be unique."""
+    if text is None or text.strip() in ("", "all"):
+        items = list(available_controllers())
+    else:
+        items = [t for t in (s.strip() for s in text.split(",")) if t]
+        if not items:
+            raise ConfigError("--controllers is empty; give ids like lqr,mpc or 'all'")
+    specs = [resolve_controller(t, trust_model=trust_model) for t in items]
+    seen: set[str] = set()
+    for s in specs:
+        if s.id in seen:
+            raise ConfigError(f"--controllers names {s.id!r} twice")
+        seen.add(s.id)
+    return specs
+
+
+def build_controller(spec: ControllerSpec) -> Any:
+    """Instantiate the controller a spec names (in whatever process runs it)."""
+    obj = _import_target(spec.target)
+    kwargs = spec.kwargs
+    controller = obj(**kwargs) if kwargs else obj()
+    if inspect.isclass(controller):  # a factory returned a class
+        controller = controller()
+    for method in ("reset", "act"):
+        if not callable(getattr(controller, method, None)):
+            raise ControllerNotFoundError(
+                f"{spec.target!r} built an object without a callable {method}(); a controller "
+                "needs name, reset(spec) and act(obs) (see dockbench.controller.Controller)")
+    if not isinstance(getattr(controller, "name", None), str):
+        try:
+            controller.name = spec.id
+        except AttributeError:
+            pass
+    return controller

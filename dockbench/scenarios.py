@@ -1,0 +1,163 @@
+"""Scenarios: a pure function of (suite, condition, index, split).
+
+Owns: turning a suite entry into one concrete landing problem -- the deck record, the hidden
+dynamics draw, the start state, the sensor-noise sequence -- from named random streams, and
+what a controller is allowed to know about it (:meth:`Scenario.episode_spec`). Does not own:
+running it (``dockbench.simulation``, ``dockbench.harness``).
+
+Common random numbers: every controller faces the identical scenario for a key, whatever
+the order, process or backend, because each scenario draws from its own
+``SeedSequence(suite.seed, spawn_key=(split, crc32(condition), index, stream))``. Streams are
+named and numbered once (``STREAMS``): adding a noise source takes a new number and never
+shifts the waves. Evaluation and training scenarios differ in the split component, so their
+seeds never overlap.
+"""
+
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from dockbench.controller import EpisodeSpec
+from dockbench.dynamics import PlantParams
+from dockbench.errors import ConfigError
+from dockbench.suites import Condition, Suite
+from dockbench.waves import DeckMotion, HeaveRAO, jonswap_spectrum
+
+__all__ = ["ScenarioKey", "Scenario", "make_scenario", "scenario_keys", "STREAMS", "SPLITS"]
+
+SPLITS = {"eval": 0, "train": 1}
+STREAMS = {"waves": 0, "sensors": 1, "initial": 2, "dynamics": 3, "controller": 4}
+
+
+def _stream(suite: Suite, split: str, condition: str, index: int, stream: str) -> np.random.Generator:
+    key = (SPLITS[split], zlib.crc32(condition.encode("utf-8")), index, STREAMS[stream])
+    return np.random.default_rng(np.random.SeedSequence(suite.seed, spawn_key=key))
+
+
+@dataclass(frozen=True, order=True)
+class ScenarioKey:
+    """Identifies a scenario within a suite."""
+
+    condition: str
+    index: int
+    split: str = "eval"
+
+    def __str__(self) -> str:
+        base = f"{self.condition}/{self.index}"
+        return base if self.split == "eval" else f"{self.split}:{base}"
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One landing problem. Build with :func:`make_scenario`."""
+
+    suite: Suite
+    key: ScenarioKey
+    condition: Condition
+    plant: PlantParams
+    """True plant of this scenario (hidden from controllers)."""
+    nominal: PlantParams
+    """What controllers are told."""
+    z0_m: float
+    vz0_mps: float
+    deck: DeckMotion
+    noise: np.ndarray
+    """(max_steps + 1, 3) measurement errors for [height, altitude, velocity]."""
+    controller_seed: int
+
+    @property
+    def dt_s(self) -> float:
+        return self.suite.dynamics.dt_s
+
+    @cached_property
+    def h0_m(self) -> float:
+        """Relative height at t = 0."""
+        return self.z0_m - self.deck.position(0.0)
+
+    def episode_spec(self, *, privileged: bool = False) -> EpisodeSpec:
+        """What a controller is told at reset (the deck only if ``privileged``)."""
+        s = self.suite
+        lo, hi = s.initial.height_m
+        return EpisodeSpec(
+            dt_s=s.dynamics.dt_s, plant=self.nominal,
+            u_min_mps2=s.dynamics.u_min_mps2, u_max_mps2=s.dynamics.u_max_mps2,
+            delta_u_mps2=s.dynamics.delta_u_mps2,
+            time_limit_s=s.success.time_limit_s,
+            impact_velocity_max_mps=s.success.impact_velocity_max_mps,
+            height_noise_m=s.sensors.height_noise_m, altitude_noise_m=s.sensors.altitude_noise_m,
+            velocity_noise_mps=s.sensors.velocity_noise_mps, latency_steps=s.sensors.latency_steps,
+            hs_m=self.condition.hs_m, tp_s=self.condition.tp_s, gamma=self.condition.gamma,
+            initial_height_m=0.5 * (lo + hi),
+            reference=s.reference,
+            seed=self.controller_seed,
+            deck_oracle=self.deck if privileged else None,
+        )
+
+    def metadata(self) -> dict:
+        """Scenario facts for the store (hidden draws included, for analysis after the run)."""
+        t = np.arange(0.0, self.suite.success.time_limit_s, self.dt_s)
+        z = self.deck.position(t)
+        return {
+            "hs_m": self.condition.hs_m, "tp_s": self.condition.tp_s, "gamma": self.condition.gamma,
+            "mass_kg": self.plant.mass_kg, "drag_coeff": self.plant.drag_coeff,
+            "h0_m": self.h0_m, "deck_sigma_m": float(np.std(z)),
+            "deck_rate_sigma_mps": float(np.std(self.deck.velocity(t))),
+        }
+
+
+def make_scenario(suite: Suite, condition: str, index: int, split: str = "eval") -> Scenario:
+    """The scenario ``index`` of ``condition`` in ``suite`` (``split`` "eval" or "train")."""
+    if split not in SPLITS:
+        raise ConfigError(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or index < 0:
+        raise ConfigError(f"scenario index must be an integer >= 0, got {index!r}")
+    index = int(index)
+    cond = suite.condition(condition)
+    d, w = suite.dynamics, suite.waves
+
+    rng_dyn = _stream(suite, split, cond.name, index, "dynamics")
+    mass_factor = 1.0 + rng_dyn.uniform(-1.0, 1.0) * suite.randomization.mass_rel
+    drag_factor = 1.0 + rng_dyn.uniform(-1.0, 1.0) * suite.randomization.drag_rel
+    nominal = PlantParams(mass_kg=d.mass_kg, drag_coeff=d.drag_coeff, drag_model=d.drag_model,
+                          thrust_gain=1.0, actuator_tau_s=d.actuator_tau_s, g_mps2=d.g_mps2)
+    true_mass = d.mass_kg * mass_factor
+    plant = PlantParams(mass_kg=true_mass, drag_coeff=d.drag_coeff * drag_factor,
+                        drag_model=d.drag_model, thrust_gain=d.mass_kg / true_mass,
+                        actuator_tau_s=d.actuator_tau_s, g_mps2=d.g_mps2)
+
+    duration = suite.success.time_limit_s + (suite.sensors.latency_steps + 2) * d.dt_s
+    rao = HeaveRAO(w.rao_natural_period_s, w.rao_damping_ratio) if w.rao_natural_period_s > 0 else None
+    deck = DeckMotion.from_spectrum(
+        lambda f: jonswap_spectrum(f, cond.hs_m, cond.tp_s, cond.gamma),
+        fp_hz=1.0 / cond.tp_s, duration_s=duration,
+        rng=_stream(suite, split, cond.name, index, "waves"),
+        n_components=w.n_components, f_min_factor=w.f_min_factor, f_max_factor=w.f_max_factor,
+        jitter=w.jitter, amplitudes=w.amplitudes, rao=rao)
+
+    rng_init = _stream(suite, split, cond.name, index, "initial")
+    lo, hi = suite.initial.height_m
+    h0 = float(rng_init.uniform(lo, hi)) if hi > lo else float(lo)
+    z0 = h0 + (deck.position(0.0) if suite.initial.reference == "deck" else 0.0)
+
+    sigma = np.array([suite.sensors.height_noise_m, suite.sensors.altitude_noise_m,
+                      suite.sensors.velocity_noise_mps])
+    noise = _stream(suite, split, cond.name, index, "sensors").standard_normal((suite.max_steps + 1, 3))
+    noise *= sigma
+    noise.setflags(write=False)
+    ctrl_seed = int(_stream(suite, split, cond.name, index, "controller").integers(0, 2**31 - 1))
+    return Scenario(suite=suite, key=ScenarioKey(cond.name, index, split), condition=cond,
+                    plant=plant, nominal=nominal, z0_m=z0, vz0_mps=suite.initial.velocity_mps,
+                    deck=deck, noise=noise, controller_seed=ctrl_seed)
+
+
+def scenario_keys(suite: Suite, split: str = "eval", episodes: int | None = None) -> list[ScenarioKey]:
+    """Every scenario key of a suite, condition by condition."""
+    n = suite.episodes if episodes is None else episodes
+    if n < 1:
+        raise ConfigError(f"episodes must be >= 1, got {n}")
+    return [ScenarioKey(c.name, i, split) for c in suite.conditions for i in range(n)]
+

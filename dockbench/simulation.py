@@ -1,0 +1,153 @@
+"""One landing episode, stepped: the core the Gymnasium env and the harness share.
+
+Owns: the per-episode state (time, plant state, measurement history), saturation of the
+commanded thrust, the sensor model (noise from the scenario's pre-drawn sequence, latency in
+whole control periods), touchdown, timeout and out-of-bounds detection. Does not own:
+controllers, rewards (``dockbench.env``) or metrics and timing (``dockbench.harness``).
+
+A test pins env rollouts to this class's rollouts, so both callers see identical physics.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from dockbench.controller import Observation
+from dockbench.dynamics import make_plant
+from dockbench.scenarios import Scenario
+
+__all__ = ["LandingSim", "StepOutcome", "Touchdown"]
+
+_BLOCK = 64
+
+
+@dataclass(frozen=True)
+class Touchdown:
+    """The first contact between gear and deck, located inside its control step."""
+
+    t_s: float
+    relative_velocity_mps: float
+    """dz/dt - dz_w/dt at contact (negative = closing); its magnitude is the impact velocity."""
+    uav_velocity_mps: float
+    deck_velocity_mps: float
+    deck_position_m: float
+
+    @property
+    def impact_velocity_mps(self) -> float:
+        return abs(self.relative_velocity_mps)
+
+
+@dataclass(frozen=True)
+class StepOutcome:
+    """Result of one control step."""
+
+    obs: Observation
+    """Measurements at the new time (also returned when the episode ended)."""
+    u_applied: float
+    """The command after saturation."""
+    saturated: bool
+    done: bool
+    reason: str | None
+    """None while running; "landed", "timeout" or "out_of_bounds" when done."""
+    touchdown: Touchdown | None
+    height_m: float
+    """True relative height at the new time (for rewards and trajectories)."""
+    rel_velocity_mps: float
+
+
+class LandingSim:
+    """A scenario's episode, advanced one control period at a time."""
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = scenario
+        s = scenario.suite
+        self.dt = s.dynamics.dt_s
+        self.u_min, self.u_max = s.dynamics.u_min_mps2, s.dynamics.u_max_mps2
+        self.max_steps = s.max_steps
+        self.max_height = s.success.max_height_m
+        self.latency = s.sensors.latency_steps
+        self.plant = make_plant(scenario.plant, self.dt, s.dynamics.integrator)
+        self._noise = scenario.noise.tolist()
+        self._deck_blocks: dict[int, tuple[list, list]] = {}
+        self.reset()
+
+    def reset(self) -> Observation:
+        sc = self.scenario
+        self.k = 0
+        self.t = 0.0
+        self.x = sc.plant.initial_state(sc.z0_m, sc.vz0_mps, sc.plant.hover_thrust(sc.z0_m))
+        self.done = False
+        self.touchdown: Touchdown | None = None
+        zw, vw = self._deck_at_step(0)
+        self._zw = zw
+        # true (z, dz/dt, h) at each step, for delayed measurements
+        self._hist = [(float(self.x[0]), float(self.x[1]), float(self.x[0]) - zw)]
+        self.rel_velocity = float(self.x[1]) - vw
+        return self._observe()
+
+    @property
+    def height_m(self) -> float:
+        return self._hist[-1][2]
+
+    def _observe(self) -> Observation:
+        z, vz, h = self._hist[max(self.k - self.latency, 0)]
+        n = self._noise[min(self.k, self.max_steps)]
+        return Observation(t_s=self.t, height_m=h + n[0], altitude_m=z + n[1],
+                           velocity_mps=vz + n[2], step=self.k)
+
+    def step(self, u_cmd: float) -> StepOutcome:
+        """Apply ``u_cmd`` (clipped to the thrust limits) for one control period."""
+        if self.done:
+            raise RuntimeError("episode is over; call reset()")
+        u_cmd = float(u_cmd)
+        if not math.isfinite(u_cmd):
+            raise ValueError(f"thrust command must be finite, got {u_cmd!r}")
+        u = min(max(u_cmd, self.u_min), self.u_max)
+        saturated = u != u_cmd
+        deck = self.scenario.deck
+        t_next = (self.k + 1) * self.dt
+        zw, vw = self._deck_at_step(self.k + 1)
+        x_next, tau = self.plant.advance(self.x, u, self.t, deck, self._zw, zw)
+        reason = None
+        if tau is not None:
+            xs = self.plant.state_at(self.x, u, tau)
+            t_c = self.t + tau
+            zc, vc = deck.state(t_c)
+            self.touchdown = Touchdown(t_s=t_c, relative_velocity_mps=float(xs[1]) - vc,
+                                       uav_velocity_mps=float(xs[1]), deck_velocity_mps=vc,
+                                       deck_position_m=zc)
+            reason = "landed"
+        self.k += 1
+        self.t = t_next
+        self.x = x_next
+        self._zw = zw
+        h = float(x_next[0]) - zw
+        self.rel_velocity = float(x_next[1]) - vw
+        self._hist.append((float(x_next[0]), float(x_next[1]), h))
+        if reason is None:
+            if not (math.isfinite(h) and h <= self.max_height):
+                reason = "out_of_bounds"
+            elif self.k >= self.max_steps:
+                reason = "timeout"
+        self.done = reason is not None
+        return StepOutcome(obs=self._observe(), u_applied=u, saturated=saturated, done=self.done,
+                           reason=reason, touchdown=self.touchdown, height_m=h,
+                           rel_velocity_mps=self.rel_velocity)
+
+    def _deck_at_step(self, k: int) -> tuple[float, float]:
+        """Deck (position, velocity) at t = k dt, evaluated in vectorized blocks of steps."""
+        b, i = divmod(k, _BLOCK)
+        block = self._deck_blocks.get(b)
+        if block is None:
+            t = (b * _BLOCK + np.arange(_BLOCK)) * self.dt
+            deck = self.scenario.deck
+            block = (deck.position(t).tolist(), deck.velocity(t).tolist())
+            self._deck_blocks[b] = block
+        return block[0][i], block[1][i]
+
+    def true_state(self) -> np.ndarray:
+        """The plant state (hidden from controllers): [z, dz/dt(, U_a)]."""
+        return self.x.copy()

@@ -1,0 +1,294 @@
+"""Ocean wave spectra and the deck heave they drive.
+
+Owns: the JONSWAP spectrum (DNV-RP-C205 form and the Phillips alpha form), spectral moments
+and the sea-state statistics derived from them, an optional second-order heave RAO for a
+floating platform, and :class:`DeckMotion` -- a random-phase sum of sines whose position,
+velocity and acceleration are analytic at any time. Does not own: where the deck is used
+(dynamics, scenarios) or any randomness beyond the generator it is handed.
+
+Conventions: f in Hz, S(f) in m^2/Hz, moments m_n = integral f^n S(f) df, "Hs" means
+H_m0 = 4 sqrt(m0). The seed paper writes the Phillips prefactor as alpha g^2 / k_w^4 with
+"k_w = 0.016 (von Karman constant)": that is a garbled (2 pi)^4 -- read literally it makes S
+about 2.4e10 times too large (see ../shared/research/waves.md). We implement (2 pi)^-4.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from dockbench.errors import ConfigError
+
+__all__ = [
+    "G",
+    "check_sea_state",
+    "jonswap_spectrum",
+    "jonswap_alpha_spectrum",
+    "spectral_moment",
+    "SpectrumStats",
+    "spectrum_stats",
+    "HeaveRAO",
+    "DeckMotion",
+]
+
+G = 9.81
+"""Standard gravity used throughout dockbench, m/s^2."""
+
+_CHUNK_ELEMENTS = 1 << 20
+SIGMA_BELOW = 0.07
+SIGMA_ABOVE = 0.09
+
+
+def _require(name: str, value: float, ok: bool, rule: str, unit: str = "") -> None:
+    if not ok or not math.isfinite(value):
+        unit = f" {unit}" if unit else ""
+        raise ConfigError(f"{name} must be {rule}{unit}, got {value!r}")
+
+
+def _peak_enhancement(f: np.ndarray, fp: float, gamma: float) -> np.ndarray:
+    sigma = np.where(f <= fp, SIGMA_BELOW, SIGMA_ABOVE)
+    r = np.exp(-((f - fp) ** 2) / (2.0 * sigma**2 * fp**2))
+    return gamma**r
+
+
+def check_sea_state(hs_m: float, tp_s: float, gamma: float) -> None:
+    """Raise :class:`ConfigError` naming the first invalid sea-state parameter."""
+    _require("hs_m", hs_m, hs_m > 0, "> 0", "m")
+    _require("tp_s", tp_s, tp_s > 0, "> 0", "s")
+    _require("gamma", gamma, 1.0 <= gamma <= 10.0, "in [1, 10]")
+
+
+def jonswap_spectrum(f_hz, hs_m: float, tp_s: float, gamma: float = 3.3) -> np.ndarray:
+    """JONSWAP variance density S(f), m^2/Hz, in the DNV-RP-C205 (Hs, Tp, gamma) form.
+
+    S(f) = A_g (5/16) Hs^2 fp^4 f^-5 exp(-5/4 (f/fp)^-4) gamma^r,
+    r = exp(-(f - fp)^2 / (2 sigma^2 fp^2)), sigma = 0.07 (f <= fp) / 0.09 (f > fp),
+    A_g = 1 - 0.287 ln(gamma). gamma = 1 is Pierson-Moskowitz. A_g makes 4 sqrt(m0) = Hs to
+    within 0.12 % for 1 <= gamma <= 5 (0.9 % at gamma = 7). S(0) = 0.
+
+    Args:
+        f_hz: frequencies, Hz, any shape, >= 0.
+        hs_m: significant wave height H_m0, m, > 0.
+        tp_s: peak period, s, > 0.
+        gamma: peak enhancement factor, 1 <= gamma <= 10.
+    """
+    check_sea_state(hs_m, tp_s, gamma)
+    f = np.asarray(f_hz, dtype=float)
+    fp = 1.0 / tp_s
+    out = np.zeros_like(f)
+    pos = f > 0
+    fpos = f[pos]
+    pm = (5.0 / 16.0) * hs_m**2 * fp**4 * fpos**-5 * np.exp(-1.25 * (fpos / fp) ** -4)
+    out[pos] = (1.0 - 0.287 * math.log(gamma)) * pm * _peak_enhancement(fpos, fp, gamma)
+    return out
+
+
+def jonswap_alpha_spectrum(f_hz, alpha: float, fp_hz: float, gamma: float = 3.3) -> np.ndarray:
+    """JONSWAP in the Hasselmann/Phillips form, m^2/Hz.
+
+    S(f) = alpha g^2 (2 pi)^-4 f^-5 exp(-5/4 (fp/f)^4) gamma^r. With a fixed alpha (0.0081)
+    Hs is tied to Tp (Pierson-Moskowitz: Hs = 0.04 Tp^2); prefer :func:`jonswap_spectrum`.
+    The seed paper's ``k_w^4`` with ``k_w = 0.016`` is a typo for ``(2 pi)^4``.
+    """
+    _require("alpha", alpha, alpha > 0, "> 0")
+    _require("fp_hz", fp_hz, fp_hz > 0, "> 0", "Hz")
+    _require("gamma", gamma, 1.0 <= gamma <= 10.0, "in [1, 10]")
+    f = np.asarray(f_hz, dtype=float)
+    out = np.zeros_like(f)
+    pos = f > 0
+    fpos = f[pos]
+    out[pos] = (alpha * G**2 * (2 * math.pi) ** -4 * fpos**-5 * np.exp(-1.25 * (fp_hz / fpos) ** 4)
+                * _peak_enhancement(fpos, fp_hz, gamma))
+    return out
+
+
+def spectral_moment(f_hz: np.ndarray, s: np.ndarray, n: int) -> float:
+    """m_n = integral f^n S(f) df (trapezoidal rule on the given grid), in m^2 Hz^n."""
+    f = np.asarray(f_hz, dtype=float)
+    return float(np.trapezoid(f**n * np.asarray(s, dtype=float), f))
+
+
+@dataclass(frozen=True)
+class SpectrumStats:
+    """Sea-state statistics of a spectrum (or of a record, from its sample moments)."""
+
+    hs_m: float
+    """Significant wave height 4 sqrt(m0), m."""
+    tp_s: float
+    """Peak period 1/f_peak, s."""
+    tz_s: float
+    """Mean zero-up-crossing period sqrt(m0/m2), s."""
+    heave_rate_sigma_mps: float
+    """Standard deviation of the heave rate, 2 pi sqrt(m2), m/s."""
+    heave_accel_sigma_mps2: float
+    """Standard deviation of the heave acceleration, (2 pi)^2 sqrt(m4), m/s^2 (depends on the cutoff)."""
+
+
+def spectrum_stats(f_hz: np.ndarray, s: np.ndarray) -> SpectrumStats:
+    """Hs, Tp, Tz and heave-rate/acceleration sigmas of a one-sided spectrum S(f)."""
+    m0, m2, m4 = (spectral_moment(f_hz, s, n) for n in (0, 2, 4))
+    fpk = float(np.asarray(f_hz)[int(np.argmax(s))])
+    return SpectrumStats(
+        hs_m=4.0 * math.sqrt(m0),
+        tp_s=1.0 / fpk if fpk > 0 else math.inf,
+        tz_s=math.sqrt(m0 / m2) if m2 > 0 else math.inf,
+        heave_rate_sigma_mps=2 * math.pi * math.sqrt(m2),
+        heave_accel_sigma_mps2=(2 * math.pi) ** 2 * math.sqrt(m4),
+    )
+
+
+@dataclass(frozen=True)
+class HeaveRAO:
+    """Second-order heave response of a floating platform to wave elevation.
+
+    H(s) = wn^2 / (s^2 + 2 zeta wn s + wn^2): unity gain on long waves (the platform corks),
+    a resonance near the natural period, and roll-off as w^-2 on short waves. A small pad that
+    follows the surface has no RAO (deck = wave elevation). Use zeta of 0.2-0.5 for hulls:
+    lightly damped heave near Tp is unphysical (research/waves.md section 5).
+    """
+
+    natural_period_s: float
+    damping_ratio: float
+
+    def __post_init__(self) -> None:
+        _require("rao.natural_period_s", self.natural_period_s, self.natural_period_s > 0, "> 0", "s")
+        _require("rao.damping_ratio", self.damping_ratio, 0 < self.damping_ratio <= 2, "in (0, 2]")
+
+    def response(self, f_hz: np.ndarray) -> np.ndarray:
+        """Complex transfer function H(i 2 pi f) from wave elevation to deck heave."""
+        wn = 2 * math.pi / self.natural_period_s
+        s = 2j * math.pi * np.asarray(f_hz, dtype=float)
+        return wn**2 / (s**2 + 2 * self.damping_ratio * wn * s + wn**2)
+
+
+class DeckMotion:
+    """Deck heave z_w(t) = sum_k a_k cos(2 pi f_k t + phi_k), analytic at any t.
+
+    The record is a random-phase sum of sines (the seed paper's method: phases uniform on
+    [0, 2 pi), amplitudes sqrt(2 S(f_k) df)); random Rayleigh amplitudes are an option
+    (Tucker et al. 1984: the Gaussian process, at the price of +-7-10 % energy per record).
+    Frequencies sit in equal bins on [f_min, f_max]; with ``jitter`` each is drawn uniformly
+    inside its bin, so the record has no period at all; without it the record repeats only
+    after 1/df, which :meth:`from_spectrum` keeps longer than the requested duration.
+    Velocity and acceleration are the exact derivatives of position.
+    """
+
+    __slots__ = ("freqs_hz", "amplitudes_m", "phases_rad", "repeat_period_s", "_w", "_aw", "_aw2")
+
+    def __init__(self, freqs_hz, amplitudes_m, phases_rad, *, repeat_period_s: float = math.inf):
+        self.freqs_hz = np.ascontiguousarray(freqs_hz, dtype=float)
+        self.amplitudes_m = np.ascontiguousarray(amplitudes_m, dtype=float)
+        self.phases_rad = np.ascontiguousarray(phases_rad, dtype=float)
+        if not (self.freqs_hz.shape == self.amplitudes_m.shape == self.phases_rad.shape) \
+                or self.freqs_hz.ndim != 1:
+            raise ConfigError(
+                "DeckMotion: freqs_hz, amplitudes_m and phases_rad must be 1-D of one length, got "
+                f"{self.freqs_hz.shape}, {self.amplitudes_m.shape}, {self.phases_rad.shape}")
+        self.repeat_period_s = float(repeat_period_s)
+        self._w = 2 * math.pi * self.freqs_hz
+        self._aw = self.amplitudes_m * self._w
+        self._aw2 = self._aw * self._w
+
+    @classmethod
+    def from_spectrum(
+        cls,
+        spectrum,
+        *,
+        fp_hz: float,
+        duration_s: float,
+        rng: np.random.Generator,
+        n_components: int = 200,
+        f_min_factor: float = 0.5,
+        f_max_factor: float = 4.0,
+        jitter: bool = True,
+        amplitudes: str = "deterministic",
+        rao: HeaveRAO | None = None,
+    ) -> DeckMotion:
+        """Synthesize a record from a spectrum function ``spectrum(f_hz) -> S``.
+
+        Args:
+            spectrum: callable mapping frequencies (Hz) to S(f) (m^2/Hz).
+            fp_hz: peak frequency; the band is [f_min_factor fp, f_max_factor fp]. The upper
+                cutoff matters for deck acceleration (omega^4 S ~ omega^-1): record it.
+            duration_s: the record must not repeat within this time.
+            rng: the generator of the wave stream (phases, jitter, Rayleigh draws).
+            n_components: number of sines; raised automatically so that df <= 1/duration_s.
+            amplitudes: "deterministic" (sqrt(2 S df)) or "rayleigh".
+            rao: optional platform heave response applied to each component.
+        """
+        _require("duration_s", duration_s, duration_s > 0, "> 0", "s")
+        _require("f_min_factor", f_min_factor, 0 <= f_min_factor < f_max_factor, f"in [0, {f_max_factor})")
+        if amplitudes not in ("deterministic", "rayleigh"):
+            raise ConfigError(f"amplitudes must be 'deterministic' or 'rayleigh', got {amplitudes!r}")
+        f_lo, f_hi = f_min_factor * fp_hz, f_max_factor * fp_hz
+        n = max(int(n_components), math.ceil((f_hi - f_lo) * duration_s) + 1)
+        df = (f_hi - f_lo) / n
+        if jitter:
+            freqs = f_lo + (np.arange(n) + rng.uniform(0.0, 1.0, n)) * df
+        else:
+            # integer multiples of df (as an inverse FFT): the record repeats exactly after 1/df
+            m0 = max(1, round(f_lo / df))
+            freqs = (m0 + np.arange(n)) * df
+        phases = rng.uniform(0.0, 2 * math.pi, n)
+        s = np.asarray(spectrum(freqs), dtype=float)
+        amp = np.sqrt(2.0 * s * df)
+        if amplitudes == "rayleigh":
+            # |X| with X complex Gaussian, E[a^2] = 2 S df (Tucker, Challenor & Carter 1984)
+            amp = amp * np.sqrt(rng.exponential(1.0, n))
+        if rao is not None:
+            h = rao.response(freqs)
+            amp = amp * np.abs(h)
+            phases = np.mod(phases + np.angle(h), 2 * math.pi)
+        return cls(freqs, amp, phases, repeat_period_s=math.inf if jitter else 1.0 / df)
+
+    @classmethod
+    def from_jonswap(
+        cls,
+        hs_m: float,
+        tp_s: float,
+        gamma: float = 3.3,
+        *,
+        duration_s: float,
+        seed: int | np.random.SeedSequence | np.random.Generator,
+        **kwargs,
+    ) -> DeckMotion:
+        """A deck record from a JONSWAP sea state (DNV form); ``kwargs`` as :meth:`from_spectrum`."""
+        check_sea_state(hs_m, tp_s, gamma)
+        rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        return cls.from_spectrum(
+            lambda f: jonswap_spectrum(f, hs_m, tp_s, gamma),
+            fp_hz=1.0 / tp_s, duration_s=duration_s, rng=rng, **kwargs)
+
+    def _sum(self, t, fn, weights: np.ndarray, sign: float):
+        if np.ndim(t) == 0:
+            return float(sign * np.dot(weights, fn(self._w * t + self.phases_rad)))
+        t = np.asarray(t, dtype=float)
+        flat = t.reshape(-1)
+        out = np.empty(flat.shape)
+        step = max(1, _CHUNK_ELEMENTS // max(1, self._w.size))  # bound the temporary array
+        for i in range(0, flat.size, step):
+            out[i:i + step] = fn(np.multiply.outer(flat[i:i + step], self._w) + self.phases_rad) @ weights
+        return sign * out.reshape(t.shape)
+
+    def position(self, t):
+        """Deck heave z_w(t), m; ``t`` scalar or array (s)."""
+        return self._sum(t, np.cos, self.amplitudes_m, 1.0)
+
+    def velocity(self, t):
+        """Deck heave rate dz_w/dt, m/s."""
+        return self._sum(t, np.sin, self._aw, -1.0)
+
+    def acceleration(self, t):
+        """Deck heave acceleration d2z_w/dt2, m/s^2."""
+        return self._sum(t, np.cos, self._aw2, -1.0)
+
+    def state(self, t: float) -> tuple[float, float]:
+        """(position, velocity) at a scalar t, computed with one pass of the phases."""
+        arg = self._w * t + self.phases_rad
+        return float(np.dot(self.amplitudes_m, np.cos(arg))), float(-np.dot(self._aw, np.sin(arg)))
+
+    def variance_m2(self) -> float:
+        """Ensemble variance of the heave, sum a_k^2 / 2, m^2."""
+        return float(0.5 * np.sum(self.amplitudes_m**2))

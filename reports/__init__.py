@@ -1,0 +1,1 @@
+"""dockbench.reports: HTML and PDF reports built from a run directory (store + summary)."""

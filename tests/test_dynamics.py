@@ -1,0 +1,111 @@
+"""The exact step against closed forms and against LSODA; touchdown located inside the step."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from dockbench.dynamics import ExactPlant, LsodaPlant, PlantParams, free_fall_height
+from dockbench.scenarios import make_scenario
+from dockbench.simulation import LandingSim
+from dockbench.waves import DeckMotion
+
+
+def test_free_fall_matches_closed_form():
+    p = PlantParams(mass_kg=1.5, drag_coeff=0.15)
+    plant = ExactPlant(p, 0.05)
+    x = np.array([10.0, 0.3])
+    for k in range(1, 41):
+        x = plant.step(x, 0.0)
+        t = k * 0.05
+        assert x[0] == pytest.approx(free_fall_height(10.0, 0.3, t, 0.1), abs=1e-12)
+
+
+def test_hover_thrust_holds_still_in_both_drag_models():
+    for model in ("velocity", "paper"):
+        p = PlantParams(mass_kg=1.0, drag_coeff=6.354e-4, drag_model=model, thrust_gain=0.95)
+        plant = ExactPlant(p, 0.1)
+        x = np.array([10.0, 0.0])
+        for _ in range(100):
+            x = plant.step(x, p.hover_thrust(10.0))
+        assert x == pytest.approx([10.0, 0.0], abs=1e-9)
+
+
+def test_actuator_lag_is_first_order():
+    p = PlantParams(mass_kg=1.0, drag_coeff=0.0, actuator_tau_s=0.05)
+    plant = ExactPlant(p, 0.01)
+    x = p.initial_state(0.0, 0.0, 9.81)
+    x = plant.step(x, 10.81)
+    assert x[2] == pytest.approx(9.81 + (1 - math.exp(-0.01 / 0.05)), rel=1e-12)
+
+
+def test_lsoda_step_agrees_with_exact():
+    p = PlantParams(mass_kg=1.4, drag_coeff=0.2, thrust_gain=1.05, actuator_tau_s=0.05)
+    ex, ls = ExactPlant(p, 0.05), LsodaPlant(p, 0.05)
+    x = p.initial_state(3.0, -0.4, 9.0)
+    np.testing.assert_allclose(ls.step(x, 12.0), ex.step(x, 12.0), rtol=1e-6, atol=1e-8)
+
+
+def _rollout(scenario, policy):
+    sim = LandingSim(scenario)
+    obs = sim.reset()
+    while True:
+        out = sim.step(policy(obs))
+        obs = out.obs
+        if out.done:
+            return out
+
+
+def _pd(obs):
+    return 9.81 - 3.0 * (obs.height_m - 0.3) - 4.0 * (obs.velocity_mps + 0.3)
+
+
+@pytest.mark.parametrize("condition,index", [("ss3", 0), ("ss5", 1), ("ss5", 2)])
+def test_lsoda_and_exact_give_the_same_episode(smoke_suite, condition, index):
+    exact = make_scenario(smoke_suite, condition, index)
+    lsoda_suite = dataclasses.replace(
+        smoke_suite, dynamics=dataclasses.replace(smoke_suite.dynamics, integrator="lsoda"))
+    lsoda = make_scenario(lsoda_suite, condition, index)
+    a, b = _rollout(exact, _pd), _rollout(lsoda, _pd)
+    assert a.reason == b.reason == "landed"
+    assert a.touchdown.t_s == pytest.approx(b.touchdown.t_s, abs=1e-5)
+    assert a.touchdown.relative_velocity_mps == pytest.approx(b.touchdown.relative_velocity_mps, abs=1e-5)
+
+
+def test_touchdown_is_located_inside_the_step_to_a_millisecond(smoke_suite):
+    sc = make_scenario(smoke_suite, "ss5", 3)
+    out = _rollout(sc, _pd)
+    td = out.touchdown
+    # brute force: re-simulate the last step on a 0.1 ms grid with the exact sub-step solution
+    sim = LandingSim(sc)
+    obs = sim.reset()
+    while True:
+        x0, t0 = sim.true_state(), sim.t
+        u = min(max(_pd(obs), sim.u_min), sim.u_max)
+        o = sim.step(_pd(obs))
+        if o.done:
+            break
+        obs = o.obs
+    taus = np.arange(0, sim.dt + 1e-12, 1e-4)
+    h = [sim.plant.state_at(x0, u, tau)[0] - sc.deck.position(t0 + tau) for tau in taus]
+    first = taus[int(np.argmax(np.array(h) <= 0))]
+    assert abs((t0 + first) - td.t_s) <= 1e-3
+    assert td.t_s > t0 and td.t_s <= t0 + sim.dt
+    x_td = sim.plant.state_at(x0, u, td.t_s - t0)
+    assert x_td[0] - sc.deck.position(td.t_s) == pytest.approx(0.0, abs=1e-7)
+    assert td.relative_velocity_mps == pytest.approx(x_td[1] - sc.deck.velocity(td.t_s), abs=1e-9)
+    assert td.impact_velocity_mps == abs(td.relative_velocity_mps)
+
+
+def test_contact_inside_a_step_is_not_missed():
+    # A deck that rises through a slowly descending UAV between samples is still caught.
+    deck = DeckMotion(np.array([0.5]), np.array([1.0]), np.array([math.pi]))
+    p = PlantParams(mass_kg=1.0, drag_coeff=0.0)
+    plant = ExactPlant(p, 0.1)
+    x = np.array([-0.99, 0.0])  # hovering 1 cm above the trough z_w(0) = -1 m
+    zw0, zw1 = deck.position(0.0), deck.position(0.1)
+    _, tau = plant.advance(x, p.hover_thrust(), 0.0, deck, zw0, zw1)
+    assert tau is not None and 0 < tau < 0.1

@@ -1,0 +1,78 @@
+"""Scenarios are pure functions of their key; streams are independent; splits disjoint."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from dockbench.errors import ConfigError
+from dockbench.scenarios import make_scenario, scenario_keys
+
+
+def _fingerprint(sc):
+    return (sc.z0_m, sc.plant.mass_kg, sc.plant.drag_coeff, sc.controller_seed,
+            sc.deck.phases_rad.tobytes(), sc.noise.tobytes())
+
+
+def test_same_key_same_scenario(offshore_suite):
+    a = make_scenario(offshore_suite, "ss4", 7)
+    b = make_scenario(offshore_suite, "ss4", 7)
+    assert _fingerprint(a) == _fingerprint(b)
+
+
+def test_order_does_not_matter(offshore_suite):
+    first = [_fingerprint(make_scenario(offshore_suite, k.condition, k.index))
+             for k in scenario_keys(offshore_suite, episodes=3)]
+    backwards = [_fingerprint(make_scenario(offshore_suite, k.condition, k.index))
+                 for k in reversed(scenario_keys(offshore_suite, episodes=3))]
+    assert first == backwards[::-1]
+
+
+def test_named_streams_are_independent(offshore_suite):
+    # Turning sensor noise off (or changing it) must not move the waves or the dynamics draw.
+    quiet = dataclasses.replace(offshore_suite, sensors=dataclasses.replace(
+        offshore_suite.sensors, height_noise_m=0.0, velocity_noise_mps=0.1))
+    a, b = make_scenario(offshore_suite, "ss3", 2), make_scenario(quiet, "ss3", 2)
+    np.testing.assert_array_equal(a.deck.phases_rad, b.deck.phases_rad)
+    assert (a.plant.mass_kg, a.z0_m) == (b.plant.mass_kg, b.z0_m)
+    assert np.all(b.noise[:, 0] == 0.0)
+    np.testing.assert_allclose(b.noise[:, 1], a.noise[:, 1])
+    np.testing.assert_allclose(b.noise[:, 2], 2 * a.noise[:, 2])
+
+
+def test_conditions_and_indices_differ(offshore_suite):
+    a = make_scenario(offshore_suite, "ss4", 0)
+    b = make_scenario(offshore_suite, "ss4", 1)
+    c = make_scenario(offshore_suite, "ss5", 0)
+    assert len({a.deck.phases_rad[0], b.deck.phases_rad[0], c.deck.phases_rad[0]}) == 3
+
+
+def test_train_and_eval_never_share_a_scenario(offshore_suite):
+    evals = {_fingerprint(make_scenario(offshore_suite, "ss4", i, "eval"))[4] for i in range(50)}
+    trains = {_fingerprint(make_scenario(offshore_suite, "ss4", i, "train"))[4] for i in range(50)}
+    assert not evals & trains
+
+
+def test_hidden_draws_are_hidden(offshore_suite):
+    sc = make_scenario(offshore_suite, "ss4", 5)
+    spec = sc.episode_spec()
+    assert spec.plant.mass_kg == offshore_suite.dynamics.mass_kg != sc.plant.mass_kg
+    assert spec.deck_oracle is None
+    assert sc.episode_spec(privileged=True).deck_oracle is sc.deck
+    lo = offshore_suite.randomization.mass_rel
+    assert abs(sc.plant.mass_kg / offshore_suite.dynamics.mass_kg - 1) <= lo
+    assert 2.5 <= sc.h0_m <= 3.5
+
+
+def test_seed_changes_everything(offshore_suite):
+    other = offshore_suite.with_overrides(seed=1)
+    assert _fingerprint(make_scenario(other, "ss4", 0)) != _fingerprint(make_scenario(offshore_suite, "ss4", 0))
+
+
+def test_bad_keys(offshore_suite):
+    with pytest.raises(ConfigError, match="split must be one of eval, train, got 'test'"):
+        make_scenario(offshore_suite, "ss4", 0, "test")
+    with pytest.raises(ConfigError, match="scenario index must be an integer >= 0, got -1"):
+        make_scenario(offshore_suite, "ss4", -1)
