@@ -1,0 +1,223 @@
+"""Run one controller on one scenario and measure it: the episode record.
+
+Owns: the loop controller.reset / act / sim.step, fault isolation inside an episode (a
+controller that raises, returns NaN/inf, or overruns the wall-time limit fails *its episode*
+with the reason recorded), per-decision timing (``time.perf_counter_ns`` around ``act``
+only), and the metrics of DESIGN.md. Does not own: scheduling, workers or storage
+(``dockbench.harness``, ``dockbench.store``).
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import threading
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from dockbench.controller import Controller
+from dockbench.errors import EpisodeTimeoutError
+from dockbench.scenarios import Scenario
+from dockbench.simulation import LandingSim
+
+__all__ = ["EpisodeResult", "run_episode", "FAILURE_REASONS", "TIMING_FIELDS"]
+
+FAILURE_REASONS = ("timeout", "hard_impact", "out_of_bounds", "controller_error",
+                   "nonfinite_action", "wall_timeout", "worker_crash")
+TIMING_FIELDS = ("inference_us_p50", "inference_us_p99", "inference_us_max", "inference_us_mean",
+                 "wall_time_s")
+
+
+@dataclass
+class EpisodeResult:
+    """One row of the ``episodes`` table (controller x scenario)."""
+
+    controller: str
+    condition: str
+    scenario: int
+    split: str = "eval"
+    landed: bool = False
+    success: bool = False
+    failure_reason: str | None = None
+    time_to_land_s: float | None = None
+    impact_velocity_mps: float | None = None
+    """|dz/dt - dz_w/dt| at touchdown."""
+    relative_velocity_mps: float | None = None
+    """Signed dz/dt - dz_w/dt at touchdown (negative = closing)."""
+    uav_velocity_mps: float | None = None
+    deck_velocity_mps: float | None = None
+    deck_position_m: float | None = None
+    control_effort_mps2: float | None = None
+    """RMS of (applied U - nominal hover) over the episode."""
+    saturation_share: float | None = None
+    steps: int = 0
+    solver_fallbacks: int = 0
+    error: str | None = None
+    inference_us_p50: float | None = None
+    inference_us_p99: float | None = None
+    inference_us_max: float | None = None
+    inference_us_mean: float | None = None
+    wall_time_s: float | None = None
+    trajectory: dict[str, list[float]] | None = field(default=None, repr=False)
+
+    def row(self) -> dict[str, Any]:
+        d = asdict(self)
+        d.pop("trajectory")
+        return d
+
+    def comparable(self) -> dict[str, Any]:
+        """The row without timing columns (what determinism tests compare)."""
+        d = self.row()
+        for k in TIMING_FIELDS:
+            d.pop(k)
+        return d
+
+
+class _WallClock:
+    """Raise :class:`EpisodeTimeoutError` in the main thread after ``limit_s`` (SIGALRM).
+
+    Only armed in the main thread of a process with SIGALRM; elsewhere the harness's
+    process-level deadline is the guard.
+    """
+
+    def __init__(self, limit_s: float | None):
+        self.limit = limit_s
+        self.armed = False
+
+    def __enter__(self):
+        if (self.limit and hasattr(signal, "setitimer")
+                and threading.current_thread() is threading.main_thread()):
+            def _fire(signum, frame):
+                raise EpisodeTimeoutError(f"episode exceeded its wall-time limit of {self.limit:g} s")
+
+            self._old = signal.signal(signal.SIGALRM, _fire)
+            signal.setitimer(signal.ITIMER_REAL, self.limit)
+            self.armed = True
+        return self
+
+    def __exit__(self, *exc):
+        if self.armed:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, self._old)
+        return False
+
+
+def _describe(exc: BaseException) -> str:
+    text = f"{type(exc).__name__}: {exc}"
+    return text if len(text) <= 300 else text[:297] + "..."
+
+
+def run_episode(scenario: Scenario, controller: Controller, *, controller_id: str | None = None,
+                privileged: bool = False, record_trajectory: bool = False,
+                wall_time_limit_s: float | None = None) -> EpisodeResult:
+    """Run ``controller`` on ``scenario`` once and return its :class:`EpisodeResult`.
+
+    Never raises for controller faults: they become ``controller_error``,
+    ``nonfinite_action`` or ``wall_timeout`` failures of this episode.
+    """
+    key = scenario.key
+    res = EpisodeResult(controller=controller_id or getattr(controller, "name", "controller"),
+                        condition=key.condition, scenario=key.index, split=key.split)
+    sim = LandingSim(scenario)
+    spec = scenario.episode_spec(privileged=privileged)
+    u0 = spec.plant.hover_thrust(0.0)
+    limit = wall_time_limit_s if wall_time_limit_s is not None else scenario.suite.success.wall_time_limit_s
+    times_ns: list[int] = []
+    effort_sq, saturated = 0.0, 0
+    traj: dict[str, list[float]] | None = (
+        {"t": [], "z": [], "deck": [], "h": [], "u": []} if record_trajectory else None)
+    clock = time.perf_counter_ns
+    start = time.perf_counter()
+    out = None
+    try:
+        with _WallClock(limit):
+            controller.reset(spec)
+            obs = sim.reset()
+            while True:
+                t0 = clock()
+                u = controller.act(obs)
+                times_ns.append(clock() - t0)
+                try:
+                    u = float(u)
+                except (TypeError, ValueError):
+                    u = math.nan
+                if not math.isfinite(u):
+                    res.failure_reason = "nonfinite_action"
+                    res.error = f"act() returned {u!r} at t = {obs.t_s:.2f} s"
+                    break
+                if traj is not None:
+                    _record(traj, sim, u)
+                out = sim.step(u)
+                effort_sq += (out.u_applied - u0) ** 2
+                saturated += out.saturated
+                obs = out.obs
+                if out.done:
+                    break
+    except EpisodeTimeoutError as exc:
+        res.failure_reason, res.error = "wall_timeout", str(exc)
+    except Exception as exc:  # noqa: BLE001 - any controller fault fails only its episode
+        res.failure_reason, res.error = "controller_error", _describe(exc)
+    res.wall_time_s = time.perf_counter() - start
+    res.steps = sim.k
+    _finish(res, sim, out, times_ns, effort_sq, saturated, scenario)
+    res.solver_fallbacks = int(_episode_info(controller).get("solver_fallbacks", 0))
+    if traj is not None:
+        traj["t"].append(sim.t)
+        traj["z"].append(float(sim.x[0]))
+        traj["deck"].append(float(sim.x[0]) - sim.height_m)
+        traj["h"].append(sim.height_m)
+        traj["u"].append(math.nan)
+        res.trajectory = traj
+    return res
+
+
+def _record(traj: dict[str, list[float]], sim: LandingSim, u: float) -> None:
+    traj["t"].append(sim.t)
+    traj["z"].append(float(sim.x[0]))
+    traj["deck"].append(float(sim.x[0]) - sim.height_m)
+    traj["h"].append(sim.height_m)
+    traj["u"].append(min(max(u, sim.u_min), sim.u_max))
+
+
+def _episode_info(controller: Any) -> dict[str, Any]:
+    info = getattr(controller, "episode_info", None)
+    if not callable(info):
+        return {}
+    try:
+        d = info()
+        return d if isinstance(d, dict) else {}
+    except Exception:  # noqa: BLE001
+        return {}
+
+
+def _finish(res: EpisodeResult, sim: LandingSim, out, times_ns: list[int], effort_sq: float,
+            saturated: int, scenario: Scenario) -> None:
+    if times_ns:
+        us = np.asarray(times_ns, dtype=float) / 1e3
+        res.inference_us_p50 = float(np.percentile(us, 50))
+        res.inference_us_p99 = float(np.percentile(us, 99))
+        res.inference_us_max = float(us.max())
+        res.inference_us_mean = float(us.mean())
+    if sim.k:
+        res.control_effort_mps2 = math.sqrt(effort_sq / sim.k)
+        res.saturation_share = saturated / sim.k
+    td = sim.touchdown
+    if td is not None:
+        res.landed = True
+        res.time_to_land_s = td.t_s
+        res.impact_velocity_mps = td.impact_velocity_mps
+        res.relative_velocity_mps = td.relative_velocity_mps
+        res.uav_velocity_mps = td.uav_velocity_mps
+        res.deck_velocity_mps = td.deck_velocity_mps
+        res.deck_position_m = td.deck_position_m
+    if res.failure_reason is not None:
+        return
+    if td is not None:
+        res.success = td.impact_velocity_mps <= scenario.suite.success.impact_velocity_max_mps
+        if not res.success:
+            res.failure_reason = "hard_impact"
+    elif out is not None and out.reason in ("timeout", "out_of_bounds"):
+        res.failure_reason = out.reason
