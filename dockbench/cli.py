@@ -88,7 +88,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-_EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
+def _optional_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
+    """Subcommands registered by the layers (each module's ``register(subparsers)``)."""
+    import importlib
+
+    out = []
+    for module in ("dockbench.agents.cli",):
+        try:
+            out.append(importlib.import_module(module).register)
+        except ModuleNotFoundError as exc:
+            if exc.name != module:
+                raise
+    return out
+
+
+_EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = _optional_commands()
 
 
 def main(argv: Sequence[str] | None = None) -> int:
