@@ -61,6 +61,64 @@ def _cmd_waves(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    from dockbench.benchmark import RunOptions, run_benchmark
+    from dockbench.progress import print_leaderboard
+
+    opts = RunOptions(suite=args.suite, controllers=args.controllers, episodes=args.episodes,
+                      workers=args.workers, out=args.out, resume=args.resume, force=args.force,
+                      seed=args.seed, trust_model=args.trust_model, backend=args.backend,
+                      ray_address=args.ray_address, progress=not args.no_progress,
+                      trajectories=args.trajectories, argv=sys.argv[1:] if argv_is_cli() else None)
+    out, summary = run_benchmark(opts)
+    print_leaderboard(summary)
+    print(f"run directory: {out}")
+    return EXIT_OK
+
+
+def argv_is_cli() -> bool:
+    return bool(sys.argv) and sys.argv[0].endswith(("dockbench", "cli.py"))
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from dockbench.export import export_episodes
+
+    path = export_episodes(args.run_dir, fmt=args.format, out=args.output)
+    print(f"wrote {path}")
+    return EXIT_OK
+
+
+def _add_run_parser(sub) -> None:
+    p = sub.add_parser("run", help="run controllers on every scenario of a suite",
+                       description="Run every controller on every scenario of a suite; writes a run "
+                                   "directory (manifest.json, results.sqlite, summary.json, reports).")
+    p.add_argument("--suite", help="shipped suite name (see `dockbench suites`) or a .toml path; "
+                                   "optional with --resume")
+    p.add_argument("--controllers", metavar="ID,ID,...",
+                   help="registry ids, module:attr of your own controller, or ID=PATH of a trained "
+                        "policy (default: every registered controller)")
+    p.add_argument("--episodes", type=int, help="episodes per condition (default: the suite's)")
+    p.add_argument("--workers", type=int, help="worker processes (default: number of cores; 0 = in this process)")
+    p.add_argument("--out", help="run directory (default runs/<suite>-<timestamp>)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out: no episode lost or repeated")
+    p.add_argument("--force", action="store_true", help="replace an existing run in --out")
+    p.add_argument("--seed", type=int, help="override the suite's seed")
+    p.add_argument("--trust-model", action="store_true",
+                   help="allow loading pickled policy files (they can execute code)")
+    p.add_argument("--backend", default="local", choices=["local", "ray"], help="where episodes run")
+    p.add_argument("--ray-address", help="join this Ray cluster (with --backend ray)")
+    p.add_argument("--trajectories", type=int, default=3,
+                   help="scenarios per condition whose trajectories are stored (default 3)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("export", help="export a run's episode table")
+    p.add_argument("run_dir", help="run directory")
+    p.add_argument("--format", default="csv", choices=["csv", "parquet"])
+    p.add_argument("--output", help="output file (default DIR/episodes.csv|.parquet)")
+    p.set_defaults(func=_cmd_export)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="dockbench",
@@ -83,6 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="FILE.png", help="write a plot of the record and its spectrum")
     p.set_defaults(func=_cmd_waves)
 
+    _add_run_parser(sub)
     for register in _EXTRA_COMMANDS:
         register(sub)
     return parser

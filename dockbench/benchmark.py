@@ -1,0 +1,202 @@
+"""``dockbench run``: validate, plan, run, store, summarize -- one direction, no back-edges.
+
+Owns: the order of a run (every input validated before anything is written; then manifest,
+store, episodes, summary.json, reports) and resuming one. Does not own any of the steps
+themselves (suites, registry, harness, store, summary, reports).
+"""
+
+from __future__ import annotations
+
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from dockbench.errors import ConfigError, RunDirectoryError
+from dockbench.registry import ControllerSpec, available_controllers, build_controller, parse_controller_list
+from dockbench.rundir import (
+    RUN_FILES,
+    check_out_dir,
+    default_out_dir,
+    make_manifest,
+    read_manifest,
+    suite_fingerprint,
+    write_json,
+)
+from dockbench.scenarios import make_scenario, scenario_keys
+from dockbench.store import ResultStore
+from dockbench.suites import Suite, load_suite, parse_suite, suite_to_dict
+
+__all__ = ["RunOptions", "run_benchmark", "write_summary"]
+
+
+@dataclass
+class RunOptions:
+    """What ``dockbench run`` was asked to do (CLI flags, validated by :func:`run_benchmark`)."""
+
+    suite: str | None
+    controllers: str | None = None
+    episodes: int | None = None
+    workers: int | None = None
+    out: str | None = None
+    resume: bool = False
+    force: bool = False
+    seed: int | None = None
+    trust_model: bool = False
+    backend: str = "local"
+    ray_address: str | None = None
+    progress: bool = True
+    trajectories: int = 3
+    argv: list[str] | None = None
+
+
+def _spec_dict(spec: ControllerSpec) -> dict[str, Any]:
+    entry = available_controllers().get(spec.id.split("@")[0])
+    return {"id": spec.id, "target": spec.target, "options": dict(spec.options),
+            "privileged": spec.privileged, "kind": entry.kind if entry else "user",
+            "summary": entry.summary if entry else ""}
+
+
+def _specs_from_manifest(manifest: dict[str, Any]) -> list[ControllerSpec]:
+    return [ControllerSpec(c["id"], c["target"], tuple(sorted(c.get("options", {}).items())),
+                           bool(c.get("privileged"))) for c in manifest["controllers"]]
+
+
+def _resolve_suite(opts: RunOptions, manifest: dict[str, Any] | None) -> Suite:
+    if opts.suite is None:
+        if manifest is None:
+            raise ConfigError("--suite is required (a shipped name or a .toml path)")
+        data = {k: v for k, v in manifest["suite"].items() if k != "source"}
+        suite = parse_suite(data, manifest["suite"].get("source", "manifest"))
+    else:
+        suite = load_suite(opts.suite)
+    suite = suite.with_overrides(seed=opts.seed, episodes=opts.episodes)
+    if manifest is not None and suite_fingerprint(suite_to_dict(suite)) != suite_fingerprint(manifest["suite"]):
+        raise RunDirectoryError(
+            f"--resume: {opts.out} was made by suite {manifest['suite']['suite']['name']!r} with other "
+            "settings (seed, episodes or values differ); resume it with the same suite, or start a new --out")
+    return suite
+
+
+def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict[str, Any] | None, int]:
+    if opts.workers is not None and not 0 <= opts.workers <= 256:
+        raise ConfigError(f"--workers must be in [0, 256] (0 = in this process), got {opts.workers}")
+    if not 0 <= opts.trajectories <= 1000:
+        raise ConfigError(f"--trajectories must be in [0, 1000], got {opts.trajectories}")
+    if opts.backend not in ("local", "ray"):
+        raise ConfigError(f"--backend must be 'local' or 'ray', got {opts.backend!r}")
+    if opts.resume and opts.out is None:
+        raise ConfigError("--resume needs --out DIR (the run directory to continue)")
+    out = Path(opts.out) if opts.out else None
+    manifest = None
+    if opts.resume:
+        check_out_dir(out, resume=True, force=False)
+        manifest = read_manifest(out)
+    suite = _resolve_suite(opts, manifest)
+    if out is None:
+        out = default_out_dir(suite.name)
+    if not opts.resume:
+        check_out_dir(out, resume=False, force=opts.force)
+    if manifest is not None and opts.controllers is None:
+        specs = _specs_from_manifest(manifest)
+    else:
+        specs = parse_controller_list(opts.controllers, trust_model=opts.trust_model)
+        if manifest is not None and [s.id for s in specs] != [c["id"] for c in manifest["controllers"]]:
+            raise RunDirectoryError(
+                f"--resume: {out} was run with controllers {', '.join(c['id'] for c in manifest['controllers'])}; "
+                "leave out --controllers to resume it, or start a new --out")
+    for spec in specs:  # fail now, not in a worker, if a controller cannot be built
+        try:
+            build_controller(spec)
+        except ConfigError:
+            raise
+        except Exception as exc:  # noqa: BLE001
+            raise ConfigError(f"controller {spec.id!r} ({spec.target}) cannot be built: "
+                              f"{type(exc).__name__}: {exc}") from None
+    from dockbench.harness import default_workers
+
+    workers = default_workers() if opts.workers is None else opts.workers
+    return suite, specs, out, manifest, workers
+
+
+def _prepare_dir(out: Path, force: bool) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    if force:
+        for name in (*RUN_FILES, "results.sqlite-wal", "results.sqlite-shm", "check.json"):
+            p = out / name
+            if p.is_dir():
+                shutil.rmtree(p)
+            elif p.exists():
+                p.unlink()
+        leftovers = sorted(p.name for p in out.iterdir())
+        if leftovers:
+            raise RunDirectoryError(f"--force replaces a dockbench run, but {out} also holds "
+                                    f"{', '.join(leftovers[:5])}; choose another --out")
+
+
+def write_summary(out: Path, store: ResultStore, manifest: dict[str, Any]) -> dict[str, Any]:
+    from dockbench.summary import build_summary
+
+    summary = build_summary(store, manifest)
+    write_json(out / "summary.json", summary)
+    return summary
+
+
+def run_benchmark(opts: RunOptions) -> tuple[Path, dict[str, Any]]:
+    """Run (or resume) a benchmark; return (run directory, summary)."""
+    suite, specs, out, manifest, workers = _validate(opts)
+    # -- from here on, files are written -------------------------------------------------
+    _prepare_dir(out, opts.force and not opts.resume)
+    if manifest is None:
+        manifest = make_manifest(suite_dict=suite_to_dict(suite), controllers=[_spec_dict(s) for s in specs],
+                                 workers=workers, backend=opts.backend, argv=opts.argv)
+    else:
+        manifest.setdefault("resumed", []).append(
+            {"at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "workers": workers, "backend": opts.backend})
+    write_json(out / "manifest.json", manifest)
+    with ResultStore(out / "results.sqlite", create=True) as store:
+        stored_fp = store.get_meta("suite")
+        fp = suite_fingerprint(manifest["suite"])
+        if stored_fp is None:
+            store.set_meta("suite", fp)
+        elif stored_fp != fp:
+            raise RunDirectoryError(f"{out}/results.sqlite belongs to another suite than its manifest")
+        _store_scenarios(store, suite)
+        _run(store, suite, specs, workers, opts)
+        summary = write_summary(out, store, manifest)
+    return out, summary
+
+
+def _store_scenarios(store: ResultStore, suite: Suite) -> None:
+    have = {(r["condition"], r["scenario"]) for r in store.scenarios()}
+    rows = []
+    for key in scenario_keys(suite):
+        if (key.condition, key.index) in have:
+            continue
+        sc = make_scenario(suite, key.condition, key.index)
+        rows.append({"condition": key.condition, "scenario": key.index, "split": key.split, **sc.metadata()})
+    if rows:
+        store.add_scenarios(rows)
+
+
+def _run(store: ResultStore, suite: Suite, specs: list[ControllerSpec], workers: int, opts: RunOptions) -> None:
+    from dockbench.harness import plan_work, run_items
+    from dockbench.progress import RunProgress
+
+    done = store.done_keys()
+    items = plan_work(suite, specs, done, trajectories_per_condition=opts.trajectories)
+    total = len(items) + sum(1 for d in done if d[0] in {s.id for s in specs})
+    progress = RunProgress(total, total - len(items), enabled=opts.progress)
+
+    def sink(res) -> None:
+        store.add_episode(res.row(), res.trajectory)
+        progress.update(res)
+
+    with progress:
+        if opts.backend == "ray":
+            from dockbench.raybackend import run_items_ray
+
+            run_items_ray(suite, specs, items, sink, workers=workers, address=opts.ray_address)
+        else:
+            run_items(suite, specs, items, sink, workers=workers)

@@ -1,0 +1,276 @@
+"""The benchmark harness: every (controller, scenario) pair, once, in parallel, resumably.
+
+Owns: planning the work left to do (everything not already in the store), running it in
+worker processes (or in this process with ``workers=0``), fault isolation between episodes
+and processes, and handing each finished episode to the driver, which alone writes the
+store. Does not own: the episode itself (``dockbench.episode``), the store's schema
+(``dockbench.store``) or statistics.
+
+Workers receive (controller spec, batch of scenario keys) and return records; a scenario is
+rebuilt from the suite in the worker, so results never depend on the worker count, the
+order, or the backend. Each worker talks to the driver over its own pipe: a worker killed
+mid-message (SIGKILL, OOM) corrupts only its own channel. A worker that dies is replaced; the
+episode it was running is retried once, then recorded as ``worker_crash``. A controller that
+hangs inside C code (where the in-episode alarm cannot reach) is killed at the hard deadline
+(wall-time limit x 1.5 + 5 s) and recorded as ``wall_timeout``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import time
+from collections import deque
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from multiprocessing.connection import wait
+from typing import Any
+
+from dockbench.episode import EpisodeResult, run_episode
+from dockbench.registry import ControllerSpec, build_controller
+from dockbench.scenarios import ScenarioKey, make_scenario, scenario_keys
+from dockbench.suites import Suite
+
+__all__ = ["WorkItem", "plan_work", "run_items", "default_workers"]
+
+
+@dataclass(frozen=True)
+class WorkItem:
+    """One episode to run: controller (index into the spec list) x scenario."""
+
+    controller: int
+    key: ScenarioKey
+    record_trajectory: bool = False
+
+
+def default_workers() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - non-Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def plan_work(suite: Suite, specs: list[ControllerSpec], done: set[tuple[str, str, int, str]],
+              *, episodes: int | None = None, trajectories_per_condition: int = 3,
+              split: str = "eval") -> list[WorkItem]:
+    """Every (controller, scenario) pair not yet in ``done``, scenario-major for early coverage."""
+    items = []
+    for key in scenario_keys(suite, split, episodes):
+        for ci, spec in enumerate(specs):
+            if (spec.id, key.condition, key.index, key.split) in done:
+                continue
+            items.append(WorkItem(ci, key, key.index < trajectories_per_condition))
+    return items
+
+
+ResultSink = Callable[[EpisodeResult], None]
+
+
+def _failure(spec: ControllerSpec, key: ScenarioKey, reason: str, error: str) -> EpisodeResult:
+    return EpisodeResult(controller=spec.id, condition=key.condition, scenario=key.index,
+                         split=key.split, failure_reason=reason, error=error)
+
+
+class _Runner:
+    """Builds controllers lazily (one instance per process) and runs work items."""
+
+    def __init__(self, suite: Suite, specs: list[ControllerSpec]):
+        self.suite, self.specs = suite, specs
+        self._controllers: dict[int, Any] = {}
+
+    def run(self, item: WorkItem) -> EpisodeResult:
+        spec = self.specs[item.controller]
+        try:
+            controller = self._controllers.get(item.controller)
+            if controller is None:
+                controller = self._controllers[item.controller] = build_controller(spec)
+        except Exception as exc:  # noqa: BLE001 - a broken controller fails its episodes
+            return _failure(spec, item.key, "controller_error", f"building the controller failed: "
+                                                                f"{type(exc).__name__}: {exc}")
+        scenario = make_scenario(self.suite, item.key.condition, item.key.index, item.key.split)
+        return run_episode(scenario, controller, controller_id=spec.id, privileged=spec.privileged,
+                           record_trajectory=item.record_trajectory)
+
+
+def _worker_main(conn, suite: Suite, specs: list[ControllerSpec]) -> None:
+    """Worker process: receive batches, send ("start", i) / ("result", i, record) / ("idle",)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C
+    try:
+        import torch  # noqa: F401  (only if a controller already needs it)
+    except ImportError:
+        pass
+    else:
+        torch.set_num_threads(1)
+    runner = _Runner(suite, specs)
+    while True:
+        try:
+            batch = conn.recv()
+        except EOFError:
+            return
+        if batch is None:
+            return
+        for i, item in batch:
+            conn.send(("start", i))
+            conn.send(("result", i, runner.run(item)))
+        conn.send(("idle",))
+
+
+def _context():
+    methods = mp.get_all_start_methods()
+    if "forkserver" in methods:
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["dockbench.harness"])
+        return ctx
+    return mp.get_context("spawn")
+
+
+@dataclass
+class _Worker:
+    proc: Any
+    conn: Any
+    batch: deque | None = None
+    current: int | None = None
+    started: float = 0.0
+
+
+class _Pool:
+    """A fixed number of worker processes, each with its own pipe; replaced when they die."""
+
+    def __init__(self, n: int, suite: Suite, specs: list[ControllerSpec]):
+        self.ctx = _context()
+        self.suite, self.specs = suite, specs
+        self.workers = [self._spawn() for _ in range(n)]
+
+    def _spawn(self) -> _Worker:
+        parent, child = self.ctx.Pipe(duplex=True)
+        proc = self.ctx.Process(target=_worker_main, args=(child, self.suite, self.specs), daemon=True)
+        proc.start()
+        child.close()
+        return _Worker(proc, parent)
+
+    def replace(self, w: _Worker) -> _Worker:
+        if w.proc.is_alive():
+            w.proc.kill()
+        w.proc.join(timeout=5)
+        w.conn.close()
+        new = self._spawn()
+        self.workers[self.workers.index(w)] = new
+        return new
+
+    def close(self) -> None:
+        for w in self.workers:
+            try:
+                w.conn.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+        deadline = time.monotonic() + 5
+        for w in self.workers:
+            w.proc.join(timeout=max(0.0, deadline - time.monotonic()))
+            if w.proc.is_alive():
+                w.proc.kill()
+                w.proc.join()
+            w.conn.close()
+
+
+def run_items(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem], sink: ResultSink,
+              *, workers: int = 1, batch_size: int | None = None) -> None:
+    """Run ``items`` and pass every :class:`EpisodeResult` to ``sink`` (in the calling process).
+
+    ``workers = 0`` runs in this process (no crash isolation; the in-episode alarm still
+    guards hangs). Otherwise ``workers`` processes share the items in batches.
+    """
+    if workers <= 0:
+        runner = _Runner(suite, specs)
+        for item in items:
+            sink(runner.run(item))
+        return
+    if not items:
+        return
+    if batch_size is None:
+        batch_size = max(1, min(16, len(items) // (workers * 8) or 1))
+    queue: deque[deque[tuple[int, WorkItem]]] = deque()
+    indexed = list(enumerate(items))
+    for start in range(0, len(indexed), batch_size):
+        queue.append(deque(indexed[start:start + batch_size]))
+    retries: dict[int, int] = {}
+    hard_limit = suite.success.wall_time_limit_s * 1.5 + 5.0
+    pool = _Pool(min(workers, len(queue)), suite, specs)
+    remaining = len(items)
+    try:
+        while remaining:
+            for w in pool.workers:
+                if w.batch is None and queue:
+                    w.batch = queue.popleft()
+                    w.conn.send(list(w.batch))
+            ready = wait([w.conn for w in pool.workers], timeout=0.25)
+            for w in list(pool.workers):
+                if w.conn in ready:
+                    remaining -= _drain(w, items, sink)
+            now = time.monotonic()
+            for w in list(pool.workers):
+                if w.batch is None:
+                    continue
+                crashed = not w.proc.is_alive()
+                overdue = w.current is not None and now - w.started > hard_limit
+                if crashed or overdue:
+                    remaining -= _recover(pool, w, items, queue, retries, sink, overdue, hard_limit)
+    finally:
+        pool.close()
+
+
+def _drain(w: _Worker, items: list[WorkItem], sink: ResultSink) -> int:
+    """Read every message a worker has sent; return how many episodes finished."""
+    finished = 0
+    while True:
+        try:
+            if not w.conn.poll():
+                return finished
+            msg = w.conn.recv()
+        except (EOFError, OSError, ValueError, TypeError):
+            return finished  # a dead or corrupt channel: liveness check recovers it
+        kind = msg[0]
+        if kind == "start":
+            w.current, w.started = msg[1], time.monotonic()
+        elif kind == "result":
+            _, i, res = msg
+            if w.batch and w.batch[0][0] == i:
+                w.batch.popleft()
+            w.current = None
+            sink(res)
+            finished += 1
+        elif kind == "idle":
+            w.batch, w.current = None, None
+
+
+def _recover(pool: _Pool, w: _Worker, items: list[WorkItem], queue: deque, retries: dict[int, int],
+             sink: ResultSink, overdue: bool, hard_limit: float) -> int:
+    """Replace a dead or hung worker; retry or fail its in-flight episode; requeue the rest."""
+    finished = _drain(w, items, sink)  # results it sent before dying still count
+    batch = w.batch or deque()
+    if batch and w.current is not None and batch[0][0] == w.current:
+        i, item = batch.popleft()
+        spec = pool.specs[item.controller]
+        if overdue:
+            sink(_failure(spec, item.key, "wall_timeout",
+                          f"worker killed after {hard_limit:g} s without finishing the episode"))
+            finished = 1
+        elif retries.get(i, 0) < 1:
+            retries[i] = retries.get(i, 0) + 1
+            batch.appendleft((i, item))
+        else:
+            sink(_failure(spec, item.key, "worker_crash",
+                          f"worker process died twice running this episode (exit code {w.proc.exitcode})"))
+            finished = 1
+    if batch:
+        queue.appendleft(batch)
+    pool.replace(w)
+    return finished
+
+
+def run_keys_in_process(suite: Suite, spec: ControllerSpec, keys: Iterable[ScenarioKey]) -> list[EpisodeResult]:
+    """Convenience for tests and notebooks: one controller over keys, in this process."""
+    out: list[EpisodeResult] = []
+    run_items(suite, [spec], [WorkItem(0, k) for k in keys], out.append, workers=0)
+    return out

@@ -1,0 +1,139 @@
+"""Run directories: layout, the manifest, atomic writes, and what may be resumed.
+
+Owns: ``DIR/manifest.json`` (resolved suite, controllers, versions, platform, git revision,
+command line), atomic file replacement (write a temporary file beside the target, fsync,
+rename), validating ``--out`` before anything is written, and checking that a ``--resume``
+directory was made by the same suite. Does not own: the results (``dockbench.store``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from dockbench import __version__
+from dockbench.errors import RunDirectoryError
+
+__all__ = ["atomic_write_text", "atomic_write_bytes", "write_json", "read_manifest", "make_manifest",
+           "check_out_dir", "default_out_dir", "RUN_FILES", "suite_fingerprint"]
+
+RUN_FILES = ("manifest.json", "results.sqlite", "summary.json", "report.html", "report.pdf")
+_DEPENDENCIES = ("numpy", "scipy", "gymnasium", "control", "casadi", "osqp", "filterpy", "matplotlib",
+                 "jinja2", "torch", "stable-baselines3", "ray")
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> None:
+    """Replace ``path`` with ``data`` atomically: readers see the old file or the new one."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.fchmod(fd, 0o666 & ~umask)  # mkstemp makes 0600; give the file normal permissions
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def atomic_write_text(path: str | Path, text: str) -> None:
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def write_json(path: str | Path, data: Any) -> None:
+    atomic_write_text(path, json.dumps(data, indent=2, sort_keys=False, allow_nan=False) + "\n")
+
+
+def read_manifest(run_dir: str | Path) -> dict[str, Any]:
+    p = Path(run_dir) / "manifest.json"
+    if not Path(run_dir).is_dir():
+        raise RunDirectoryError(f"run directory not found: {run_dir}")
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise RunDirectoryError(f"{run_dir} is not a dockbench run directory (no manifest.json)") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise RunDirectoryError(f"{p} is not valid JSON ({exc}); the run directory is damaged") from None
+    if not isinstance(data, dict) or "suite" not in data or "controllers" not in data:
+        raise RunDirectoryError(f"{p} is not a dockbench manifest (missing 'suite' or 'controllers')")
+    return data
+
+
+def suite_fingerprint(suite_dict: dict[str, Any]) -> str:
+    """A stable text of the resolved suite, without where it was loaded from."""
+    d = {k: v for k, v in suite_dict.items() if k != "source"}
+    return json.dumps(d, sort_keys=True)
+
+
+def _git_revision() -> str | None:
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True,
+                             text=True, timeout=5)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return out.stdout.strip() or None if out.returncode == 0 else None
+
+
+def _versions() -> dict[str, str | None]:
+    out: dict[str, str | None] = {"dockbench": __version__, "python": platform.python_version()}
+    for name in _DEPENDENCIES:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def make_manifest(*, suite_dict: dict[str, Any], controllers: list[dict[str, Any]], workers: int,
+                  backend: str, argv: list[str] | None = None) -> dict[str, Any]:
+    return {
+        "dockbench_version": __version__,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "command": " ".join(["dockbench", *(sys.argv[1:] if argv is None else argv)]),
+        "suite": suite_dict,
+        "controllers": controllers,
+        "workers": workers,
+        "backend": backend,
+        "versions": _versions(),
+        "platform": {"system": platform.system(), "release": platform.release(),
+                     "machine": platform.machine(), "processor": platform.processor() or None,
+                     "cpu_count": os.cpu_count(), "python": sys.version.split()[0]},
+        "git_revision": _git_revision(),
+    }
+
+
+def default_out_dir(suite_name: str) -> Path:
+    return Path("runs") / f"{suite_name}-{time.strftime('%Y%m%d-%H%M%S')}"
+
+
+def check_out_dir(out: Path, *, resume: bool, force: bool) -> None:
+    """Refuse an --out that would mix runs or cannot be written (before writing anything)."""
+    if out.exists() and not out.is_dir():
+        raise RunDirectoryError(f"--out {out} exists and is not a directory")
+    non_empty = out.is_dir() and any(out.iterdir())
+    if resume:
+        if not non_empty:
+            raise RunDirectoryError(f"--resume: {out} holds no run to resume")
+        return
+    if non_empty and not force:
+        raise RunDirectoryError(f"--out {out} exists and is not empty; use --resume to continue "
+                                "that run or --force to replace it")
+    parent = out if out.is_dir() else next((p for p in out.parents if p.exists()), Path("."))
+    if not os.access(parent, os.W_OK):
+        raise RunDirectoryError(f"--out {out}: {parent} is not writable")

@@ -1,0 +1,193 @@
+"""Statistics for landing benchmarks: small pure functions, tested on hand-made cases.
+
+Owns: success-rate intervals (Wilson), location/tail statistics with seeded bootstrap CIs
+(``scipy.stats.bootstrap``, its ``rng`` actually used), the interquartile mean, paired
+comparisons on common scenarios (Wilcoxon signed-rank, Holm correction), the probability of
+improvement (rliable, Agarwal et al. 2021), and performance profiles. Does not own: reading
+the store or writing summaries (``dockbench.summary``).
+
+Conventions: lower impact velocity and lower time to land are better. An episode that did
+not land has no impact velocity; paired tests and profiles treat it as worse than any
+landing (+inf), never as missing, so a controller cannot look better by failing.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Sequence
+
+import numpy as np
+from scipy import stats as sps
+
+__all__ = ["wilson_interval", "iqm", "describe", "STATISTICS", "paired_wilcoxon", "holm",
+           "probability_of_improvement", "performance_profile", "pareto_front"]
+
+Z95 = 1.959963984540054
+
+
+def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval for a binomial proportion (Wilson 1927). (0, 1) when n = 0."""
+    if n <= 0:
+        return (0.0, 1.0)
+    if not 0 <= successes <= n:
+        raise ValueError(f"successes must be in [0, n={n}], got {successes}")
+    z = sps.norm.ppf(0.5 + confidence / 2)
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def iqm(x, axis: int = -1) -> np.ndarray | float:
+    """Interquartile mean: the mean of the middle 50 % (scipy's trim_mean with 25 % cut)."""
+    return sps.trim_mean(x, 0.25, axis=axis)
+
+
+def _p95(a, axis=-1):
+    return np.percentile(a, 95, axis=axis)
+
+
+STATISTICS = {
+    "median": lambda a, axis=-1: np.median(a, axis=axis),
+    "mean": lambda a, axis=-1: np.mean(a, axis=axis),
+    "iqm": iqm,
+    "p95": _p95,
+}
+
+
+def describe(x: Sequence[float], *, seed: int = 0, n_resamples: int = 2000,
+             confidence: float = 0.95) -> dict[str, object]:
+    """median, mean, IQM and p95 of ``x``, each with a seeded bootstrap CI.
+
+    Returns ``{"n", "median", "median_ci95": [lo, hi], "mean", ..., "ci95"}`` where ``ci95``
+    repeats the median's interval (the headline statistic). With fewer than two distinct
+    values the interval collapses to the point (nothing to resample); with no data all are
+    None.
+    """
+    a = np.asarray([v for v in x if v is not None and math.isfinite(v)], dtype=float)
+    out: dict[str, object] = {"n": int(a.size)}
+    names = list(STATISTICS)
+    if a.size == 0:
+        for k in names:
+            out[k], out[f"{k}_ci95"] = None, None
+        out["ci95"] = None
+        return out
+    points = [float(STATISTICS[k](a)) for k in names]
+    if a.size < 2 or np.ptp(a) == 0:
+        lows, highs = points, points
+    else:
+        def stat(sample, axis=-1):
+            return np.stack([STATISTICS[k](sample, axis=axis) for k in names])
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # BCa on tiny/heavily tied samples warns; we fall back
+            res = sps.bootstrap((a,), stat, n_resamples=n_resamples, confidence_level=confidence,
+                                method="BCa", vectorized=True, rng=np.random.default_rng(seed))
+        lows = [float(v) for v in res.confidence_interval.low]
+        highs = [float(v) for v in res.confidence_interval.high]
+        if not all(math.isfinite(v) for v in lows + highs):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                res = sps.bootstrap((a,), stat, n_resamples=n_resamples, confidence_level=confidence,
+                                    method="percentile", vectorized=True,
+                                    rng=np.random.default_rng(seed))
+            lows = [float(v) for v in res.confidence_interval.low]
+            highs = [float(v) for v in res.confidence_interval.high]
+    for k, p, lo, hi in zip(names, points, lows, highs):
+        out[k] = p
+        out[f"{k}_ci95"] = [min(lo, p), max(hi, p)]
+    out["ci95"] = out["median_ci95"]
+    return out
+
+
+def _penalized(x: np.ndarray) -> np.ndarray:
+    """Non-finite values (no landing) become larger than any observation, for ranking."""
+    x = np.asarray(x, dtype=float)
+    finite = x[np.isfinite(x)]
+    worst = (finite.max() if finite.size else 0.0) * 10 + 1e6
+    return np.where(np.isfinite(x), x, worst)
+
+
+def paired_wilcoxon(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, int]:
+    """Wilcoxon signed-rank test of paired samples (same scenarios); two-sided.
+
+    Non-finite entries (no landing) rank worst. Pairs where both failed carry no information
+    and are dropped (zero differences, Wilcoxon's zero_method). Returns (statistic, p, n_used);
+    p = 1 when no pair differs.
+    """
+    x, y = _penalized(np.asarray(a, float)), _penalized(np.asarray(b, float))
+    if x.shape != y.shape:
+        raise ValueError(f"paired samples need one length, got {x.shape} and {y.shape}")
+    d = x - y
+    n = int(np.count_nonzero(d))
+    if n == 0:
+        return (0.0, 1.0, 0)
+    res = sps.wilcoxon(x, y, zero_method="wilcox", alternative="two-sided")
+    return (float(res.statistic), float(res.pvalue), n)
+
+
+def holm(pvalues: Sequence[float]) -> list[float]:
+    """Holm-Bonferroni adjusted p-values (step-down, monotone, capped at 1)."""
+    p = np.asarray(pvalues, dtype=float)
+    m = p.size
+    order = np.argsort(p)
+    adjusted = np.empty(m)
+    running = 0.0
+    for rank, idx in enumerate(order):
+        running = max(running, (m - rank) * p[idx])
+        adjusted[idx] = min(1.0, running)
+    return adjusted.tolist()
+
+
+def _poi(x: np.ndarray, y: np.ndarray) -> float:
+    """P(X < Y) + P(X = Y)/2 for lower-is-better samples (Mann-Whitney U / (n m))."""
+    x, y = x[:, None], y[None, :]
+    return float(np.mean((x < y) + 0.5 * (x == y)))
+
+
+def probability_of_improvement(a_by_task: Sequence[Sequence[float]], b_by_task: Sequence[Sequence[float]],
+                               *, seed: int = 0, n_resamples: int = 1000,
+                               confidence: float = 0.95) -> dict[str, object]:
+    """rliable's probability of improvement of A over B (lower is better), averaged over tasks.
+
+    P(A > B) = (1/K) sum_k P(X_k < Y_k), X_k and Y_k the per-episode values of A and B on task
+    (sea state) k; failures rank worst. CI: stratified bootstrap, resampling episodes within
+    each task, seeded.
+    """
+    xs = [_penalized(np.asarray(a, float)) for a in a_by_task]
+    ys = [_penalized(np.asarray(b, float)) for b in b_by_task]
+    if not xs or len(xs) != len(ys) or any(x.size == 0 or y.size == 0 for x, y in zip(xs, ys)):
+        raise ValueError("probability_of_improvement needs non-empty samples for every task")
+    point = float(np.mean([_poi(x, y) for x, y in zip(xs, ys)]))
+    rng = np.random.default_rng(seed)
+    boots = np.empty(n_resamples)
+    for i in range(n_resamples):
+        boots[i] = np.mean([_poi(x[rng.integers(0, x.size, x.size)], y[rng.integers(0, y.size, y.size)])
+                            for x, y in zip(xs, ys)])
+    alpha = (1 - confidence) / 2
+    lo, hi = np.quantile(boots, [alpha, 1 - alpha])
+    return {"poi": point, "ci95": [float(min(lo, point)), float(max(hi, point))]}
+
+
+def performance_profile(x: Sequence[float], taus: Sequence[float]) -> list[float]:
+    """Share of episodes with value <= tau, for each tau (failures never count)."""
+    a = np.asarray([v if v is not None else math.inf for v in x], dtype=float)
+    if a.size == 0:
+        return [0.0 for _ in taus]
+    return [float(np.mean(a <= t)) for t in taus]
+
+
+def pareto_front(points: dict[str, tuple[float, float]]) -> list[str]:
+    """Names whose (impact, time) is not dominated (both lower-is-better)."""
+    front = []
+    for name, (v, t) in points.items():
+        if not (math.isfinite(v) and math.isfinite(t)):
+            continue
+        dominated = any(v2 <= v and t2 <= t and (v2 < v or t2 < t)
+                        for other, (v2, t2) in points.items() if other != name
+                        and math.isfinite(v2) and math.isfinite(t2))
+        if not dominated:
+            front.append(name)
+    return front

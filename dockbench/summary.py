@@ -1,0 +1,168 @@
+"""summary.json: the statistics of a run, derived from its store alone.
+
+Owns: grouping episodes per controller and per condition, the statistics of each group
+(``dockbench.stats``), paired comparisons against a reference controller, and the JSON
+contract that reports and ``dockbench check`` rely on::
+
+    {"suite": str, "seed": int, "reference": ID,
+     "controllers": {ID: GROUP}, "conditions": {CONDITION: {ID: GROUP}},
+     "paired": {CONDITION|"all": {ID: {"wilcoxon_p", "holm_p", "poi", "poi_ci95", "n"}}}}
+    GROUP = {"privileged": bool, "episodes": int, "success_rate": float,
+             "success_ci95": [lo, hi], "landed_rate": float, "failures": {reason: n},
+             "impact_velocity": STATS, "time_to_land": STATS, "uav_velocity": STATS,
+             "control_effort": STATS, "inference_us": {"p50", "p99", "max", "p50_ci95"},
+             "solver_fallbacks": int}
+    STATS = {"n", "median", "mean", "iqm", "p95", "ci95" (of the median), "<stat>_ci95"}
+
+Impact velocity, time to land and touchdown velocities are over *landed* episodes (they do
+not exist otherwise); the success rate and the paired tests count every episode. Bootstrap
+seeds derive from the suite seed, so rebuilding a summary gives identical intervals. Does
+not own: reading files other than the store and manifest, or presentation.
+"""
+
+from __future__ import annotations
+
+import math
+import zlib
+from collections import Counter, defaultdict
+from typing import Any
+
+import numpy as np
+
+from dockbench import stats
+from dockbench.store import ResultStore
+
+__all__ = ["build_summary", "group_stats", "METRIC_PATHS"]
+
+_METRICS = {
+    "impact_velocity": "impact_velocity_mps",
+    "time_to_land": "time_to_land_s",
+    "uav_velocity": "uav_velocity_mps",
+    "control_effort": "control_effort_mps2",
+}
+
+METRIC_PATHS = (
+    ["success_rate", "landed_rate", "episodes", "solver_fallbacks"]
+    + [f"{m}.{s}" for m in _METRICS for s in ("median", "mean", "iqm", "p95")]
+    + ["inference_us.p50", "inference_us.p99", "inference_us.max"]
+)
+"""Scalar metric paths a threshold file may name (dotted keys of a GROUP)."""
+
+
+def _seed(base: int, *parts: str) -> int:
+    return (base + zlib.crc32("/".join(parts).encode())) % (2**32)
+
+
+def group_stats(rows: list[dict[str, Any]], *, privileged: bool, seed: int) -> dict[str, Any]:
+    """Statistics of one group of episode rows (one controller, one or all conditions)."""
+    n = len(rows)
+    succ = sum(1 for r in rows if r["success"])
+    out: dict[str, Any] = {
+        "privileged": privileged,
+        "episodes": n,
+        "success_rate": succ / n if n else 0.0,
+        "success_ci95": list(stats.wilson_interval(succ, n)),
+        "landed_rate": sum(1 for r in rows if r["landed"]) / n if n else 0.0,
+        "failures": dict(sorted(Counter(r["failure_reason"] for r in rows if r["failure_reason"]).items())),
+        "solver_fallbacks": int(sum(r["solver_fallbacks"] or 0 for r in rows)),
+    }
+    for i, (name, col) in enumerate(_METRICS.items()):
+        values = [abs(r[col]) if name == "uav_velocity" else r[col]
+                  for r in rows if r["landed"] or name == "control_effort"]
+        out[name] = stats.describe([v for v in values if v is not None], seed=seed + i)
+    p50s = np.array([r["inference_us_p50"] for r in rows if r["inference_us_p50"] is not None])
+    if p50s.size:
+        inf_desc = stats.describe(p50s, seed=seed + 17)
+        out["inference_us"] = {
+            "p50": float(np.median(p50s)),
+            "p50_ci95": inf_desc["median_ci95"],
+            "p99": float(np.percentile([r["inference_us_p99"] for r in rows
+                                        if r["inference_us_p99"] is not None], 50)),
+            "max": float(max(r["inference_us_max"] for r in rows if r["inference_us_max"] is not None)),
+        }
+    else:
+        out["inference_us"] = {"p50": None, "p50_ci95": None, "p99": None, "max": None}
+    return out
+
+
+def _paired(by_ctrl: dict[str, list[dict]], reference: str, seed: int) -> dict[str, Any]:
+    """Each controller vs the reference on the scenarios both ran (impact velocity, lower is better)."""
+    def values(rows):
+        return {(r["condition"], r["scenario"]):
+                (r["impact_velocity_mps"] if r["landed"] and r["impact_velocity_mps"] is not None
+                 else math.inf) for r in rows}
+
+    ref = values(by_ctrl[reference])
+    out: dict[str, Any] = {}
+    names = [c for c in by_ctrl if c != reference]
+    raw_p = []
+    for cid in names:
+        mine = values(by_ctrl[cid])
+        common = sorted(set(ref) & set(mine))
+        a = [mine[k] for k in common]
+        b = [ref[k] for k in common]
+        stat, p, used = stats.paired_wilcoxon(a, b) if common else (0.0, 1.0, 0)
+        conds = sorted({k[0] for k in common})
+        by_task_a = [[mine[k] for k in common if k[0] == c] for c in conds]
+        by_task_b = [[ref[k] for k in common if k[0] == c] for c in conds]
+        poi = (stats.probability_of_improvement(by_task_a, by_task_b, seed=seed, n_resamples=500)
+               if conds else {"poi": None, "ci95": None})
+        out[cid] = {"n": len(common), "n_differing": used, "wilcoxon_p": p,
+                    "poi": poi["poi"], "poi_ci95": poi["ci95"],
+                    "median_difference_mps": _median_diff(a, b)}
+        raw_p.append(p)
+    for cid, adj in zip(names, stats.holm(raw_p) if raw_p else []):
+        out[cid]["holm_p"] = adj
+    return out
+
+
+def _median_diff(a: list[float], b: list[float]) -> float | None:
+    d = [x - y for x, y in zip(a, b) if math.isfinite(x) and math.isfinite(y)]
+    return float(np.median(d)) if d else None
+
+
+def build_summary(store: ResultStore, manifest: dict[str, Any], *, reference: str | None = None) -> dict[str, Any]:
+    """The summary dict of a run (see the module docstring for the schema)."""
+    suite = manifest["suite"]
+    seed = int(suite["suite"]["seed"])
+    privileged = {c["id"]: bool(c.get("privileged")) for c in manifest["controllers"]}
+    order = [c["id"] for c in manifest["controllers"]]
+    rows = store.episodes()
+    by_ctrl: dict[str, list[dict]] = defaultdict(list)
+    by_cond: dict[str, dict[str, list[dict]]] = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        by_ctrl[r["controller"]].append(r)
+        by_cond[r["condition"]][r["controller"]].append(r)
+    present = [c for c in order if c in by_ctrl] + sorted(set(by_ctrl) - set(order))
+    summary: dict[str, Any] = {
+        "suite": suite["suite"]["name"], "seed": seed,
+        "conditions_meta": {c["name"]: {k: c[k] for k in ("hs_m", "tp_s", "gamma", "description")}
+                            for c in suite["conditions"]},
+        "controllers": {cid: group_stats(by_ctrl[cid], privileged=privileged.get(cid, False),
+                                         seed=_seed(seed, cid)) for cid in present},
+        "conditions": {},
+    }
+    cond_order = [c["name"] for c in suite["conditions"]]
+    for cond in [c for c in cond_order if c in by_cond]:
+        summary["conditions"][cond] = {
+            cid: group_stats(by_cond[cond][cid], privileged=privileged.get(cid, False),
+                             seed=_seed(seed, cid, cond))
+            for cid in present if cid in by_cond[cond]}
+    reference = reference or _default_reference(present, privileged)
+    summary["reference"] = reference
+    if reference in by_ctrl and len(present) > 1:
+        summary["paired"] = {"all": _paired(by_ctrl, reference, _seed(seed, "paired"))}
+    else:
+        summary["paired"] = {}
+    return summary
+
+
+def _default_reference(present: list[str], privileged: dict[str, bool]) -> str | None:
+    """The first non-privileged controller in the preference list, else the first present."""
+    for cid in ("kf-mpc", "mpc", "lqr", "pid"):
+        if cid in present:
+            return cid
+    for cid in present:
+        if not privileged.get(cid):
+            return cid
+    return present[0] if present else None

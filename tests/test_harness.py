@@ -1,0 +1,193 @@
+"""`dockbench run` end to end on the smoke suite: files, schema, exit codes, faults, resume,
+determinism across worker counts."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from dockbench.cli import main
+from dockbench.store import ResultStore
+
+ROOT = Path(__file__).resolve().parents[1]
+UC = "tests.fixtures.user_controllers"
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+def cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "dockbench.cli", *args], capture_output=True,
+                          text=True, cwd=cwd, env=ENV, timeout=300)
+
+
+def comparable_rows(run_dir):
+    with ResultStore(Path(run_dir) / "results.sqlite", readonly=True) as s:
+        rows = s.episodes()
+    timing = ("inference_us_p50", "inference_us_p99", "inference_us_max", "inference_us_mean", "wall_time_s")
+    return [{k: v for k, v in r.items() if k not in timing} for r in rows]
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "smoke"
+    r = cli("run", "--suite", "smoke", "--controllers",
+            f"{UC}:SimplePD,{UC}:Raising,{UC}:ReturnsNaN", "--out", str(out), "--workers", "2")
+    assert r.returncode == 0, r.stderr
+    return out, r
+
+
+def test_run_writes_the_run_directory(smoke_run):
+    out, r = smoke_run
+    assert {"manifest.json", "results.sqlite", "summary.json"} <= {p.name for p in out.iterdir()}
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["suite"]["suite"]["name"] == "smoke"
+    assert [c["hs_m"] for c in manifest["suite"]["conditions"]] == [0.88, 3.25]
+    assert [c["id"] for c in manifest["controllers"]] == ["simple-pd", "raising", "returns-nan"]
+    assert manifest["versions"]["numpy"] and manifest["platform"]["cpu_count"]
+    assert manifest["command"].startswith("dockbench run --suite smoke")
+    db = sqlite3.connect(out / "results.sqlite")
+    cols = {r[1] for r in db.execute("PRAGMA table_info(episodes)")}
+    assert {"controller", "condition", "scenario", "success", "failure_reason", "time_to_land_s",
+            "impact_velocity_mps", "steps", "inference_us_p50", "inference_us_p99"} <= cols
+    assert db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    assert db.execute("SELECT COUNT(*) FROM episodes").fetchone()[0] == 3 * 2 * 4
+    n_traj = db.execute("SELECT COUNT(*) FROM trajectories WHERE controller='simple-pd'").fetchone()[0]
+    assert n_traj == 2 * 3  # first 3 scenarios of each condition
+    assert "simple-pd" in r.stdout and "run directory:" in r.stdout
+
+
+def test_faulty_controllers_fail_their_episodes_not_the_run(smoke_run):
+    out, _ = smoke_run
+    rows = comparable_rows(out)
+    raising = [r for r in rows if r["controller"] == "raising"]
+    assert {r["failure_reason"] for r in raising} == {"controller_error"}
+    assert all("deliberate failure at step 3" in r["error"] for r in raising)
+    nan = [r for r in rows if r["controller"] == "returns-nan"]
+    assert {r["failure_reason"] for r in nan} == {"nonfinite_action"}
+    good = [r for r in rows if r["controller"] == "simple-pd"]
+    assert all(r["landed"] for r in good) and any(r["success"] for r in good)
+
+
+def test_summary_contract(smoke_run):
+    out, _ = smoke_run
+    s = json.loads((out / "summary.json").read_text())
+    g = s["controllers"]["simple-pd"]
+    for key in ("privileged", "episodes", "success_rate", "impact_velocity", "time_to_land", "inference_us"):
+        assert key in g
+    iv = g["impact_velocity"]
+    assert iv["ci95"][0] <= iv["median"] <= iv["ci95"][1]
+    assert {"median", "mean", "p95", "ci95"} <= set(iv)
+    assert {"p50", "p99"} <= set(g["inference_us"])
+    assert set(s["conditions"]) == {"ss3", "ss5"}
+    assert s["conditions"]["ss3"]["simple-pd"]["episodes"] == 4
+    assert s["controllers"]["raising"]["success_rate"] == 0.0
+
+
+def test_same_rows_whatever_the_worker_count(tmp_path, smoke_run):
+    out2, _ = smoke_run
+    ids = f"{UC}:SimplePD,{UC}:Raising,{UC}:ReturnsNaN"
+    assert main(["run", "--suite", "smoke", "--controllers", ids, "--out", str(tmp_path / "w0"),
+                 "--workers", "0", "--no-progress"]) == 0
+    r1 = cli("run", "--suite", "smoke", "--controllers", ids, "--out", str(tmp_path / "w1"), "--workers", "1")
+    assert r1.returncode == 0, r1.stderr
+    assert comparable_rows(tmp_path / "w0") == comparable_rows(tmp_path / "w1") == comparable_rows(out2)
+
+
+def test_resume_after_a_killed_run_equals_an_uninterrupted_run(tmp_path):
+    args = ["run", "--suite", "smoke", "--controllers", f"{UC}:Slow", "--episodes", "5", "--workers", "2"]
+    full = cli(*args, "--out", str(tmp_path / "full"))
+    assert full.returncode == 0, full.stderr
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "dockbench.cli", *args, "--out", str(out)],
+                            env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    db = out / "results.sqlite"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        time.sleep(0.05)
+        if db.exists():
+            try:
+                with sqlite3.connect(db, timeout=1) as c:
+                    if c.execute("SELECT COUNT(*) FROM episodes").fetchone()[0] >= 3:
+                        break
+            except sqlite3.OperationalError:
+                pass
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    with sqlite3.connect(db) as c:
+        stored = c.execute("SELECT COUNT(*) FROM episodes").fetchone()[0]
+    assert 3 <= stored < 10, "the run should have been killed mid-way"
+    assert not (out / "summary.json").exists()
+    resumed = cli("run", "--out", str(out), "--resume", "--workers", "1")
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"{10 - stored} episodes to run ({stored} already stored)" in resumed.stderr
+    assert comparable_rows(out) == comparable_rows(tmp_path / "full")
+
+
+def test_a_hanging_controller_times_out_and_a_dying_worker_is_replaced(tmp_path, write_suite):
+    suite = write_suite("""
+[suite]
+name = "faults"
+seed = 3
+episodes = 6
+[success]
+wall_time_limit_s = 0.5
+[[conditions]]
+name = "ss4"
+hs_m = 1.88
+tp_s = 8.0
+""")
+    r = cli("run", "--suite", str(suite), "--controllers", f"{UC}:Hangs,{UC}:CrashesWorker,{UC}:SimplePD",
+            "--out", str(tmp_path / "f"), "--workers", "2")
+    assert r.returncode == 0, r.stderr
+    rows = comparable_rows(tmp_path / "f")
+    assert {r["failure_reason"] for r in rows if r["controller"] == "hangs"} == {"wall_timeout"}
+    crash = [r for r in rows if r["controller"] == "crashes-worker"]
+    assert len(crash) == 6
+    assert any(r["failure_reason"] == "worker_crash" for r in crash)
+    assert all(r["failure_reason"] != "worker_crash" or "died twice" in r["error"] for r in crash)
+    assert len([r for r in rows if r["controller"] == "simple-pd"]) == 6
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--suite", "nope"], "unknown suite 'nope'"),
+    (["--suite", "smoke", "--controllers", "lqe"], "unknown controller 'lqe'; available: pid, lqr"),
+    (["--suite", "smoke", "--controllers", "nosuchmodule:X"], "cannot import module 'nosuchmodule'"),
+    (["--suite", "smoke", "--episodes", "0"], "--episodes must be an integer in [1, 1000000], got 0"),
+    (["--suite", "smoke", "--workers", "-1"], "--workers must be in [0, 256]"),
+    (["--resume"], "--resume needs --out DIR"),
+])
+def test_bad_input_exits_2_and_writes_nothing(tmp_path, args, message):
+    out = tmp_path / "out"
+    r = cli("run", *args, *(["--out", str(out)] if "--resume" not in args else []), cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert message in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    assert not out.exists() and not (tmp_path / "runs").exists()
+
+
+def test_existing_run_directory_is_refused_without_resume_or_force(smoke_run, tmp_path):
+    out, _ = smoke_run
+    before = (out / "summary.json").read_bytes()
+    r = cli("run", "--suite", "smoke", "--controllers", f"{UC}:SimplePD", "--out", str(out))
+    assert r.returncode == 2 and "exists and is not empty; use --resume" in r.stderr
+    assert (out / "summary.json").read_bytes() == before
+    r = cli("run", "--suite", "paper", "--out", str(out), "--resume")
+    assert r.returncode == 2 and "was made by suite 'smoke' with other settings" in r.stderr
+
+
+def test_export_csv(smoke_run, tmp_path):
+    out, _ = smoke_run
+    target = tmp_path / "e.csv"
+    assert main(["export", str(out), "--output", str(target)]) == 0
+    import csv
+
+    rows = list(csv.DictReader(target.open()))
+    assert len(rows) == 24 and "impact_velocity_mps" in rows[0]
