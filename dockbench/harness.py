@@ -97,12 +97,10 @@ def _worker_main(conn, suite: Suite, specs: list[ControllerSpec]) -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C
-    try:
-        import torch  # noqa: F401  (only if a controller already needs it)
-    except ImportError:
-        pass
-    else:
-        torch.set_num_threads(1)
+    # one thread per worker: on a 2-core machine two torch/OpenMP threads per process were
+    # measured several times slower under load (research/measurements.md)
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
     runner = _Runner(suite, specs)
     while True:
         try:
