@@ -7,9 +7,10 @@ themselves (suites, registry, harness, store, summary, reports).
 
 from __future__ import annotations
 
+import json
 import shutil
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +50,7 @@ class RunOptions:
     progress: bool = True
     trajectories: int = 3
     argv: list[str] | None = None
+    _configs: dict[str, Any] = field(default_factory=dict, repr=False)
 
 
 def _spec_dict(spec: ControllerSpec) -> dict[str, Any]:
@@ -56,6 +58,19 @@ def _spec_dict(spec: ControllerSpec) -> dict[str, Any]:
     return {"id": spec.id, "target": spec.target, "options": dict(spec.options),
             "privileged": spec.privileged, "kind": entry.kind if entry else "user",
             "summary": entry.summary if entry else ""}
+
+
+def controller_config(controller: Any) -> dict[str, Any]:
+    """A controller's own description for the manifest: its optional ``config()`` dict."""
+    fn = getattr(controller, "config", None)
+    if not callable(fn):
+        return {}
+    try:
+        cfg = fn()
+        json.dumps(cfg, allow_nan=False)
+    except Exception:  # noqa: BLE001 - a description must not break a run
+        return {"error": "config() failed or is not JSON-serializable"}
+    return cfg if isinstance(cfg, dict) else {"value": cfg}
 
 
 def _specs_from_manifest(manifest: dict[str, Any]) -> list[ControllerSpec]:
@@ -106,14 +121,16 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
             raise RunDirectoryError(
                 f"--resume: {out} was run with controllers {', '.join(c['id'] for c in manifest['controllers'])}; "
                 "leave out --controllers to resume it, or start a new --out")
+    configs = {}
     for spec in specs:  # fail now, not in a worker, if a controller cannot be built
         try:
-            build_controller(spec)
+            configs[spec.id] = controller_config(build_controller(spec))
         except ConfigError:
             raise
         except Exception as exc:  # noqa: BLE001
             raise ConfigError(f"controller {spec.id!r} ({spec.target}) cannot be built: "
                               f"{type(exc).__name__}: {exc}") from None
+    opts._configs = configs
     from dockbench.harness import default_workers
 
     workers = default_workers() if opts.workers is None else opts.workers
@@ -149,7 +166,8 @@ def run_benchmark(opts: RunOptions) -> tuple[Path, dict[str, Any]]:
     # -- from here on, files are written -------------------------------------------------
     _prepare_dir(out, opts.force and not opts.resume)
     if manifest is None:
-        manifest = make_manifest(suite_dict=suite_to_dict(suite), controllers=[_spec_dict(s) for s in specs],
+        controllers = [{**_spec_dict(s), "config": opts._configs.get(s.id, {})} for s in specs]
+        manifest = make_manifest(suite_dict=suite_to_dict(suite), controllers=controllers,
                                  workers=workers, backend=opts.backend, argv=opts.argv)
     else:
         manifest.setdefault("resumed", []).append(

@@ -72,8 +72,19 @@ def _cmd_run(args: argparse.Namespace) -> int:
                       trajectories=args.trajectories, argv=sys.argv[1:] if argv_is_cli() else None)
     out, summary = run_benchmark(opts)
     print_leaderboard(summary)
+    if not args.no_report:
+        _build_reports(out)
     print(f"run directory: {out}")
     return EXIT_OK
+
+
+def _build_reports(out) -> None:
+    try:
+        from dockbench.reports import build_reports
+    except ImportError:  # the reports layer is optional at this stage of the project
+        return
+    for path in build_reports(out, formats=("html", "pdf")):
+        print(f"wrote {path}")
 
 
 def argv_is_cli() -> bool:
@@ -110,6 +121,7 @@ def _add_run_parser(sub) -> None:
     p.add_argument("--trajectories", type=int, default=3,
                    help="scenarios per condition whose trajectories are stored (default 3)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-report", action="store_true", help="do not build report.html / report.pdf")
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("export", help="export a run's episode table")
@@ -152,7 +164,7 @@ def _optional_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
     import importlib
 
     out = []
-    for module in ("dockbench.agents.cli",):
+    for module in ("dockbench.agents.cli", "dockbench.reports.cli"):
         try:
             out.append(importlib.import_module(module).register)
         except ModuleNotFoundError as exc:

@@ -11,6 +11,11 @@ sequence). A controller that declares ``privileged = True`` (the oracle) is addi
 handed the exact deck motion in ``EpisodeSpec.deck_oracle``; reports show it as a bound,
 not a competitor.
 
+Optional methods the harness uses when present: ``episode_info() -> dict`` after each
+episode (e.g. ``{"solver_fallbacks": n}``), and ``config() -> dict`` once per run, a
+JSON-serializable description (gains, horizon, policy metadata, training curves) that is
+written to the run's manifest and shown in reports.
+
 Batched evaluation (optional): a controller may also provide ``reset_batch(specs)`` and
 ``act_batch(obs: BatchObservation) -> np.ndarray``; the harness uses them when present and
 third-party controllers need nothing more than ``reset`` and ``act``.
