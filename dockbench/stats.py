@@ -102,12 +102,14 @@ def describe(x: Sequence[float], *, seed: int = 0, n_resamples: int = 2000,
     return out
 
 
-def _penalized(x: np.ndarray) -> np.ndarray:
-    """Non-finite values (no landing) become larger than any observation, for ranking."""
-    x = np.asarray(x, dtype=float)
-    finite = x[np.isfinite(x)]
-    worst = (finite.max() if finite.size else 0.0) * 10 + 1e6
-    return np.where(np.isfinite(x), x, worst)
+def _penalized(*samples: np.ndarray) -> list[np.ndarray]:
+    """Non-finite values (no landing) become one common value larger than any observation
+    in any of ``samples``, so failures rank worst and two failures tie."""
+    arrays = [np.asarray(x, dtype=float) for x in samples]
+    finite = [a[np.isfinite(a)] for a in arrays]
+    top = max((f.max() for f in finite if f.size), default=0.0)
+    worst = abs(top) * 10 + 1e6
+    return [np.where(np.isfinite(a), a, worst) for a in arrays]
 
 
 def paired_wilcoxon(a: Sequence[float], b: Sequence[float]) -> tuple[float, float, int]:
@@ -117,7 +119,7 @@ def paired_wilcoxon(a: Sequence[float], b: Sequence[float]) -> tuple[float, floa
     and are dropped (zero differences, Wilcoxon's zero_method). Returns (statistic, p, n_used);
     p = 1 when no pair differs.
     """
-    x, y = _penalized(np.asarray(a, float)), _penalized(np.asarray(b, float))
+    x, y = _penalized(np.asarray(a, float), np.asarray(b, float))
     if x.shape != y.shape:
         raise ValueError(f"paired samples need one length, got {x.shape} and {y.shape}")
     d = x - y
@@ -156,10 +158,11 @@ def probability_of_improvement(a_by_task: Sequence[Sequence[float]], b_by_task: 
     (sea state) k; failures rank worst. CI: stratified bootstrap, resampling episodes within
     each task, seeded.
     """
-    xs = [_penalized(np.asarray(a, float)) for a in a_by_task]
-    ys = [_penalized(np.asarray(b, float)) for b in b_by_task]
-    if not xs or len(xs) != len(ys) or any(x.size == 0 or y.size == 0 for x, y in zip(xs, ys)):
+    if not a_by_task or len(a_by_task) != len(b_by_task) or any(
+            len(a) == 0 or len(b) == 0 for a, b in zip(a_by_task, b_by_task)):
         raise ValueError("probability_of_improvement needs non-empty samples for every task")
+    flat = _penalized(*[np.asarray(v, float) for v in (*a_by_task, *b_by_task)])
+    xs, ys = flat[:len(a_by_task)], flat[len(a_by_task):]
     point = float(np.mean([_poi(x, y) for x, y in zip(xs, ys)]))
     rng = np.random.default_rng(seed)
     boots = np.empty(n_resamples)

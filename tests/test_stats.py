@@ -1,0 +1,107 @@
+"""dockbench.stats on hand-made cases (rliable-style: tiny inputs, known answers)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats as sps
+
+from dockbench import stats
+
+
+def test_wilson_interval_hand_worked():
+    # 8/10 at 95 %: centre (0.8 + z^2/20)/(1 + z^2/10), half z sqrt(0.016 + z^2/400)/(1 + z^2/10)
+    z = 1.959963984540054
+    centre = (0.8 + z * z / 20) / (1 + z * z / 10)
+    half = z * math.sqrt(0.8 * 0.2 / 10 + z * z / 400) / (1 + z * z / 10)
+    assert stats.wilson_interval(8, 10) == pytest.approx((centre - half, centre + half))
+    assert stats.wilson_interval(8, 10) == pytest.approx((0.4902, 0.9433), abs=1e-4)
+    lo, hi = stats.wilson_interval(0, 20)
+    assert lo == 0.0 and 0.16 < hi < 0.17
+    assert stats.wilson_interval(0, 0) == (0.0, 1.0)
+
+
+def test_iqm_is_mean_of_middle_half():
+    x = np.array([0, 1, 2, 3, 4, 5, 6, 100.0])
+    assert stats.iqm(x) == pytest.approx(np.mean([2, 3, 4, 5]))
+
+
+def test_describe_points_and_seeded_intervals():
+    x = [0.1, 0.2, 0.2, 0.3, 0.4, 0.5, 0.9, 1.1]
+    a = stats.describe(x, seed=3)
+    b = stats.describe(x, seed=3)
+    c = stats.describe(x, seed=4)
+    assert a == b  # one seed, one interval
+    assert a["median_ci95"] != c["median_ci95"] or a["mean_ci95"] != c["mean_ci95"]
+    assert a["median"] == pytest.approx(0.35) and a["mean"] == pytest.approx(np.mean(x))
+    assert a["p95"] == pytest.approx(np.percentile(x, 95))
+    for k in ("median", "mean", "iqm", "p95"):
+        lo, hi = a[f"{k}_ci95"]
+        assert lo <= a[k] <= hi
+    assert a["ci95"] == a["median_ci95"] and a["n"] == 8
+
+
+def test_describe_degenerate_inputs():
+    assert stats.describe([])["median"] is None
+    one = stats.describe([0.3])
+    assert one["median"] == 0.3 and one["median_ci95"] == [0.3, 0.3]
+    same = stats.describe([0.2] * 5)
+    assert same["p95_ci95"] == [0.2, 0.2]
+    assert stats.describe([0.1, None, float("nan"), 0.3])["n"] == 2
+
+
+def test_bootstrap_coverage_is_near_nominal():
+    # 200 synthetic samples of n = 50 from a lognormal: the median's 95 % CI must cover the
+    # true median in about 95 % of them (BCa; binomial sd ~1.5 %).
+    rng = np.random.default_rng(0)
+    true_median = math.exp(0.0)
+    hits = 0
+    trials = 200
+    for i in range(trials):
+        x = rng.lognormal(0.0, 0.5, 50)
+        lo, hi = stats.describe(x, seed=i, n_resamples=1000)["median_ci95"]
+        hits += lo <= true_median <= hi
+    assert 0.89 <= hits / trials <= 0.99
+
+
+def test_holm_hand_worked():
+    # p = (0.01, 0.04, 0.03) -> sorted 0.01*3 = 0.03, 0.03*2 = 0.06, max(0.06, 0.04*1) = 0.06
+    assert stats.holm([0.01, 0.04, 0.03]) == pytest.approx([0.03, 0.06, 0.06])
+    assert stats.holm([0.5, 0.9]) == pytest.approx([1.0, 1.0])
+
+
+def test_paired_wilcoxon_matches_scipy_and_ranks_failures_worst():
+    a = [0.2, 0.25, 0.3, 0.22, 0.5, 0.21]
+    b = [0.3, 0.35, 0.31, 0.4, 0.6, 0.2]
+    stat, p, n = stats.paired_wilcoxon(a, b)
+    ref = sps.wilcoxon(a, b)
+    assert (stat, p, n) == pytest.approx((ref.statistic, ref.pvalue, 6))
+    # a failure (inf) is worse than any landing; both failing carries no information
+    _, p_fail, n_fail = stats.paired_wilcoxon([math.inf, 0.2, math.inf], [0.3, 0.3, math.inf])
+    assert n_fail == 2
+    assert stats.paired_wilcoxon([1, 2], [1, 2]) == (0.0, 1.0, 0)
+
+
+def test_probability_of_improvement_hand_worked():
+    # task 1: A = [1, 2], B = [3]: both better -> 1. Task 2: A = [2], B = [1, 2]: 0 + 0.5 -> 0.25
+    out = stats.probability_of_improvement([[1, 2], [2]], [[3], [1, 2]], seed=0, n_resamples=200)
+    assert out["poi"] == pytest.approx((1.0 + 0.25) / 2)
+    lo, hi = out["ci95"]
+    assert 0 <= lo <= out["poi"] <= hi <= 1
+    same = stats.probability_of_improvement([[1, 2, 3]], [[1, 2, 3]], seed=1, n_resamples=100)
+    assert same["poi"] == pytest.approx(0.5)
+
+
+def test_performance_profile_and_pareto():
+    assert stats.performance_profile([0.1, 0.2, None, 0.4], [0.0, 0.15, 0.4, 1.0]) == [0, 0.25, 0.75, 0.75]
+    front = stats.pareto_front({"soft-slow": (0.1, 9.0), "hard-fast": (0.5, 4.0),
+                                "dominated": (0.6, 9.5), "failed": (math.nan, math.nan)})
+    assert sorted(front) == ["hard-fast", "soft-slow"]
+
+
+def test_poi_two_failures_tie():
+    out = stats.probability_of_improvement([[math.inf]], [[math.inf]], seed=0, n_resamples=10)
+    assert out["poi"] == 0.5
+    assert stats.probability_of_improvement([[0.3]], [[math.inf]], seed=0, n_resamples=10)["poi"] == 1.0
