@@ -15,7 +15,12 @@ from pathlib import Path
 from typing import Any
 
 from dockbench.errors import ConfigError, RunDirectoryError
-from dockbench.registry import ControllerSpec, available_controllers, build_controller, parse_controller_list
+from dockbench.registry import (
+    ControllerSpec,
+    available_controllers,
+    build_controller,
+    parse_controller_list,
+)
 from dockbench.rundir import (
     RUN_FILES,
     check_out_dir,

@@ -70,12 +70,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
                       seed=args.seed, trust_model=args.trust_model, backend=args.backend,
                       ray_address=args.ray_address, progress=not args.no_progress,
                       trajectories=args.trajectories, argv=sys.argv[1:] if argv_is_cli() else None)
+    if args.check is not None:
+        from pathlib import Path
+
+        from dockbench.errors import ConfigError
+
+        if not Path(args.check).is_file():
+            raise ConfigError(f"--check: thresholds file not found: {args.check}")
     out, summary = run_benchmark(opts)
     print_leaderboard(summary)
+    status = EXIT_OK
+    if args.check is not None:
+        from dockbench.check import check_run, format_text
+
+        results, doc = check_run(out, thresholds=args.check)
+        print(format_text(results))
+        status = EXIT_OK if doc["passed"] else EXIT_FAILED_CHECK
     if not args.no_report:
         _build_reports(out)
     print(f"run directory: {out}")
-    return EXIT_OK
+    return status
 
 
 def _build_reports(out) -> None:
@@ -97,6 +111,37 @@ def _cmd_export(args: argparse.Namespace) -> int:
     path = export_episodes(args.run_dir, fmt=args.format, out=args.output)
     print(f"wrote {path}")
     return EXIT_OK
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from dockbench.check import check_run, dumps, format_github, format_text, write_junit
+
+    results, doc = check_run(args.run_dir, thresholds=args.thresholds, baseline=args.baseline,
+                             tolerance=args.tolerance, use_ci=args.use_ci)
+    if args.junit:
+        write_junit(results, args.junit)
+    if args.format == "json":
+        print(dumps(doc))
+    elif args.format == "github":
+        print(format_github(results))
+    else:
+        print(format_text(results))
+    return EXIT_OK if doc["passed"] else EXIT_FAILED_CHECK
+
+
+def _add_check_parser(sub) -> None:
+    p = sub.add_parser("check", help="gate a run on regression thresholds (exit 1 when a bound fails)",
+                       description="Judge a run's summary against a threshold file and/or a baseline "
+                                   "run. Exit 0 when every bound holds, 1 when any fails, 2 on bad input.")
+    p.add_argument("run_dir", help="run directory")
+    p.add_argument("--thresholds", metavar="FILE", help="threshold file (TOML)")
+    p.add_argument("--baseline", metavar="DIR_B", help="an earlier run of the same suite")
+    p.add_argument("--tolerance", default="10%", help="allowed relative regression vs --baseline (default 10%%)")
+    p.add_argument("--use-ci", action="store_true",
+                   help="judge the pessimistic end of the 95%% CI for every bound that has one")
+    p.add_argument("--junit", metavar="FILE", help="write JUnit XML (one testcase per check)")
+    p.add_argument("--format", default="text", choices=["text", "json", "github"])
+    p.set_defaults(func=_cmd_check)
 
 
 def _add_run_parser(sub) -> None:
@@ -122,6 +167,7 @@ def _add_run_parser(sub) -> None:
                    help="scenarios per condition whose trajectories are stored (default 3)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-report", action="store_true", help="do not build report.html / report.pdf")
+    p.add_argument("--check", metavar="FILE", help="gate the run on this threshold file (exit 1 on failure)")
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("export", help="export a run's episode table")
@@ -154,6 +200,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_waves)
 
     _add_run_parser(sub)
+    _add_check_parser(sub)
     for register in _EXTRA_COMMANDS:
         register(sub)
     return parser

@@ -1,0 +1,368 @@
+"""``dockbench check``: regression gating of a run against thresholds and/or a baseline run.
+
+Owns: the threshold-file schema (TOML), judging a summary against it (point estimate, or
+the pessimistic end of the 95 % CI so a gate does not flap on noise), relative regression
+against an earlier run, and the outputs (text table, JSON, GitHub annotations, JUnit XML,
+``DIR/check.json`` for the report). Does not own: statistics (read from summary.json).
+
+Threshold file::
+
+    [lqr]                                   # a controller id
+    success_rate = { min = 0.95 }
+    "impact_velocity.p95" = { max = 0.40, use_ci = true }
+    "inference_us.p99" = { max = 200 }
+
+    [lqr.conditions.ss5]                    # optional per-condition bounds
+    success_rate = { min = 0.90 }
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+from xml.etree import ElementTree as ET
+
+from dockbench.config import closest, unknown_key_message
+from dockbench.errors import ConfigError
+from dockbench.summary import METRIC_PATHS
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+__all__ = ["Bound", "CheckResult", "load_thresholds", "evaluate", "compare_to_baseline",
+           "format_text", "format_github", "write_junit", "REGRESSION_METRICS"]
+
+HIGHER_IS_BETTER = {"success_rate", "landed_rate"}
+REGRESSION_METRICS = ("success_rate", "impact_velocity.median", "impact_velocity.p95", "time_to_land.median")
+_CI_KEY = {"success_rate": "success_ci95", "inference_us.p50": "p50_ci95"}
+
+
+@dataclass(frozen=True)
+class Bound:
+    """One bound from a threshold file."""
+
+    controller: str
+    condition: str | None
+    metric: str
+    kind: str
+    """"min" or "max"."""
+    bound: float
+    use_ci: bool = False
+
+
+@dataclass
+class CheckResult:
+    controller: str
+    condition: str | None
+    metric: str
+    kind: str
+    bound: float
+    value: float | None
+    ci95: list[float] | None
+    use_ci: bool
+    verdict: str
+    note: str = ""
+    source: str = "thresholds"
+    """"thresholds" (a bound from the file) or "baseline" (relative regression)."""
+
+    @property
+    def judged(self) -> float | None:
+        """The number compared with the bound: the value, or its pessimistic CI end."""
+        if self.use_ci and self.ci95:
+            return self.ci95[1] if self.kind == "max" else self.ci95[0]
+        return self.value
+
+    def describe(self) -> str:
+        what = f"{self.metric} {'CI end ' if self.use_ci else ''}{_fmt(self.judged)}"
+        rel = ">=" if self.kind == "min" else "<="
+        return f"{what} must be {rel} {self.bound:.4g}" + (f" ({self.note})" if self.note else "")
+
+    @property
+    def name(self) -> str:
+        where = f"[{self.condition}]" if self.condition else ""
+        return f"{self.controller}{where} {self.metric} {self.kind} {self.bound:g}"
+
+
+def _metric_value(group: dict[str, Any], metric: str) -> tuple[float | None, list[float] | None]:
+    if "." in metric:
+        head, stat = metric.split(".", 1)
+        block = group.get(head) or {}
+        value = block.get(stat)
+        ci = block.get(_CI_KEY.get(metric, f"{stat}_ci95").split(".")[-1])
+        return value, ci
+    return group.get(metric), group.get(_CI_KEY.get(metric, ""))
+
+
+def _has_ci(metric: str) -> bool:
+    return metric in _CI_KEY or (metric.split(".", 1)[0] in ("impact_velocity", "time_to_land",
+                                                              "uav_velocity", "control_effort"))
+
+
+def _parse_bounds(where: str, table: dict[str, Any], controller: str, condition: str | None) -> list[Bound]:
+    out = []
+    for metric, rule in table.items():
+        if metric == "conditions" and condition is None:
+            continue
+        if metric not in METRIC_PATHS:
+            raise ConfigError(unknown_key_message(metric, where, METRIC_PATHS).replace("unknown key", "unknown metric"))
+        if not isinstance(rule, dict):
+            raise ConfigError(f"{where}.{metric} must be a table like {{ max = 0.4 }}, got {rule!r}")
+        for key in rule:
+            if key not in ("min", "max", "use_ci"):
+                raise ConfigError(unknown_key_message(key, f"{where}.{metric}", ("min", "max", "use_ci")))
+        use_ci = rule.get("use_ci", False)
+        if not isinstance(use_ci, bool):
+            raise ConfigError(f"{where}.{metric}.use_ci must be true or false, got {use_ci!r}")
+        if use_ci and not _has_ci(metric):
+            raise ConfigError(f"{where}.{metric}: use_ci needs a metric with a 95 % CI; {metric} has none")
+        kinds = [k for k in ("min", "max") if k in rule]
+        if not kinds:
+            raise ConfigError(f"{where}.{metric} needs min = ... or max = ...")
+        for kind in kinds:
+            v = rule[kind]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ConfigError(f"{where}.{metric}.{kind} must be a finite number, got {v!r}")
+            out.append(Bound(controller, condition, metric, kind, float(v), use_ci))
+    return out
+
+
+def load_thresholds(path: str | Path, summary: dict[str, Any]) -> list[Bound]:
+    """Parse and validate a threshold file against the run it will judge."""
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ConfigError(f"thresholds file not found: {p}") from None
+    except (UnicodeDecodeError, IsADirectoryError):
+        raise ConfigError(f"thresholds file {p} is not a UTF-8 text file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"thresholds file {p} is not valid TOML: {exc}") from None
+    if not data:
+        raise ConfigError(f"thresholds file {p} has no bounds")
+    controllers = summary["controllers"]
+    bounds: list[Bound] = []
+    for cid, table in data.items():
+        if cid not in controllers:
+            hint = closest(cid, controllers)
+            extra = f" (did you mean {hint!r}?)" if hint else ""
+            raise ConfigError(f"{p}: controller {cid!r} is not in this run; the run has "
+                              f"{', '.join(controllers)}{extra}")
+        if not isinstance(table, dict):
+            raise ConfigError(f"{p}: [{cid}] must be a table of metric bounds")
+        bounds += _parse_bounds(f"[{cid}]", table, cid, None)
+        conditions = table.get("conditions", {})
+        if not isinstance(conditions, dict):
+            raise ConfigError(f"{p}: [{cid}.conditions] must be a table of condition tables")
+        for cond, ctable in conditions.items():
+            if cond not in summary["conditions"]:
+                raise ConfigError(unknown_key_message(cond, f"[{cid}.conditions]", summary["conditions"])
+                                  .replace("unknown key", "unknown condition"))
+            if not isinstance(ctable, dict):
+                raise ConfigError(f"{p}: [{cid}.conditions.{cond}] must be a table of metric bounds")
+            bounds += _parse_bounds(f"[{cid}.conditions.{cond}]", ctable, cid, cond)
+    return bounds
+
+
+def _judge(bound: Bound, value: float | None, ci: list[float] | None) -> tuple[str, str]:
+    if value is None:
+        return "fail", "no value (no episode landed)"
+    if bound.use_ci and not ci:
+        return "fail", "no confidence interval"
+    # the pessimistic end: the upper end must respect a max, the lower end a min
+    judged = (ci[1] if bound.kind == "max" else ci[0]) if bound.use_ci else value
+    ok = judged <= bound.bound if bound.kind == "max" else judged >= bound.bound
+    return ("pass" if ok else "fail"), ""
+
+
+def evaluate(summary: dict[str, Any], bounds: list[Bound]) -> list[CheckResult]:
+    out = []
+    for b in bounds:
+        groups = summary["controllers"] if b.condition is None else summary["conditions"][b.condition]
+        group = groups.get(b.controller)
+        if group is None:
+            out.append(CheckResult(b.controller, b.condition, b.metric, b.kind, b.bound, None, None,
+                                   b.use_ci, "fail", "controller has no episodes in this condition"))
+            continue
+        value, ci = _metric_value(group, b.metric)
+        verdict, note = _judge(b, value, ci)
+        out.append(CheckResult(b.controller, b.condition, b.metric, b.kind, b.bound, value, ci,
+                               b.use_ci, verdict, note))
+    return out
+
+
+def parse_tolerance(text: str) -> float:
+    t = text.strip()
+    try:
+        v = float(t[:-1]) / 100 if t.endswith("%") else float(t)
+    except ValueError:
+        raise ConfigError(f"--tolerance must be a fraction (0.1) or percentage (10%), got {text!r}") from None
+    if not 0 <= v <= 10:
+        raise ConfigError(f"--tolerance must be in [0, 1000%], got {text!r}")
+    return v
+
+
+def compare_to_baseline(current: dict[str, Any], baseline: dict[str, Any], tolerance: float,
+                        metrics: dict[str, list[str]] | None = None,
+                        paired: dict[str, dict[str, Any]] | None = None) -> list[CheckResult]:
+    """Fail where ``current`` is worse than ``baseline`` by more than ``tolerance`` (relative).
+
+    ``metrics`` maps controller -> metric paths (default: :data:`REGRESSION_METRICS` for every
+    controller in both runs). ``paired`` may carry a paired test per controller (noted only).
+    """
+    common = [c for c in current["controllers"] if c in baseline["controllers"]]
+    if not common:
+        raise ConfigError("--baseline: the two runs have no controller in common")
+    out = []
+    for cid in common:
+        for metric in (metrics or {}).get(cid, REGRESSION_METRICS):
+            v, _ = _metric_value(current["controllers"][cid], metric)
+            ref, _ = _metric_value(baseline["controllers"][cid], metric)
+            if ref is None:
+                continue
+            if metric in HIGHER_IS_BETTER:
+                limit, kind = ref * (1 - tolerance), "min"
+            else:
+                limit, kind = ref * (1 + tolerance), "max"
+            ok = v is not None and (v >= limit if kind == "min" else v <= limit)
+            note = f"baseline {ref:.4g}, tolerance {100 * tolerance:g}%"
+            if paired and cid in paired and metric.startswith("impact_velocity"):
+                note += f", paired Wilcoxon p = {paired[cid]['wilcoxon_p']:.3g}"
+            out.append(CheckResult(cid, None, metric, kind, limit, v, None, False,
+                                   "pass" if ok else "fail", note, source="baseline"))
+    return out
+
+
+def _fmt(v: float | None) -> str:
+    return "-" if v is None else f"{v:.4g}"
+
+
+def format_text(results: list[CheckResult]) -> str:
+    rows = sorted(results, key=lambda r: (r.verdict == "pass", r.controller, r.condition or "", r.metric))
+    head = ("verdict", "controller", "condition", "metric", "value", "95% CI", "bound")
+    table = [head] + [(r.verdict.upper(), r.controller, r.condition or "all", r.metric, _fmt(r.value),
+                       f"[{_fmt(r.ci95[0])}, {_fmt(r.ci95[1])}]" if r.ci95 else "-",
+                       f"{'>=' if r.kind == 'min' else '<='} {r.bound:.4g}"
+                       + (" (CI end)" if r.use_ci else "") + (f"  {r.note}" if r.note else ""))
+                      for r in rows]
+    widths = [max(len(row[i]) for row in table) for i in range(len(head) - 1)]
+    lines = ["  ".join(cell.ljust(w) for cell, w in zip(row[:-1], widths)) + "  " + row[-1] for row in table]
+    failed = sum(r.verdict == "fail" for r in results)
+    lines.append(f"{len(results) - failed} passed, {failed} failed")
+    return "\n".join(lines)
+
+
+def format_github(results: list[CheckResult]) -> str:
+    lines = []
+    for r in results:
+        level = "error" if r.verdict == "fail" else "notice"
+        lines.append(f"::{level} title=dockbench check {r.verdict}::{r.name}: {r.describe()}")
+    return "\n".join(lines)
+
+
+def write_junit(results: list[CheckResult], path: str | Path) -> None:
+    from dockbench.rundir import atomic_write_bytes
+
+    suite = ET.Element("testsuite", name="dockbench check", tests=str(len(results)),
+                       failures=str(sum(r.verdict == "fail" for r in results)))
+    for r in results:
+        case = ET.SubElement(suite, "testcase", classname=f"dockbench.{r.controller}", name=r.name)
+        if r.verdict == "fail":
+            f = ET.SubElement(case, "failure", message=r.describe())
+            f.text = f"value {_fmt(r.value)}, 95% CI {r.ci95}, bound {r.kind} {r.bound:g}"
+    root = ET.Element("testsuites")
+    root.append(suite)
+    atomic_write_bytes(path, ET.tostring(root, encoding="utf-8", xml_declaration=True))
+
+
+def check_document(results: list[CheckResult], thresholds_file: str | None, baseline: str | None) -> dict:
+    return {"thresholds_file": thresholds_file, "baseline": baseline,
+            "passed": all(r.verdict == "pass" for r in results),
+            "checks": [asdict(r) for r in results]}
+
+
+def dumps(doc: dict) -> str:
+    return json.dumps(doc, indent=2)
+
+
+def _load_summary(run_dir: Path) -> dict[str, Any]:
+    from dockbench.errors import RunDirectoryError
+    from dockbench.rundir import read_manifest
+
+    manifest = read_manifest(run_dir)
+    p = run_dir / "summary.json"
+    try:
+        summary = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise RunDirectoryError(f"{run_dir} has no summary.json (the run did not finish; "
+                                "resume it with dockbench run --out DIR --resume)") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise RunDirectoryError(f"{p} is not valid JSON ({exc})") from None
+    if not isinstance(summary, dict) or "controllers" not in summary:
+        raise RunDirectoryError(f"{p} is not a dockbench summary")
+    summary["_manifest"] = manifest
+    return summary
+
+
+def check_run(run_dir: str | Path, *, thresholds: str | None = None, baseline: str | None = None,
+              tolerance: str = "10%", use_ci: bool = False) -> tuple[list[CheckResult], dict]:
+    """Judge a run directory; write ``DIR/check.json``; return (results, document)."""
+    from dockbench.rundir import suite_fingerprint, write_json
+
+    if thresholds is None and baseline is None:
+        raise ConfigError("dockbench check needs --thresholds FILE and/or --baseline DIR")
+    run_dir = Path(run_dir)
+    summary = _load_summary(run_dir)
+    tol = parse_tolerance(tolerance)
+    results: list[CheckResult] = []
+    metrics: dict[str, list[str]] | None = None
+    if thresholds is not None:
+        bounds = load_thresholds(thresholds, summary)
+        if use_ci:
+            bounds = [Bound(b.controller, b.condition, b.metric, b.kind, b.bound, _has_ci(b.metric) or b.use_ci)
+                      for b in bounds]
+        results += evaluate(summary, bounds)
+        metrics = {}
+        for b in bounds:
+            if b.condition is None and b.metric in REGRESSION_METRICS + ("inference_us.p50",):
+                metrics.setdefault(b.controller, [])
+                if b.metric not in metrics[b.controller]:
+                    metrics[b.controller].append(b.metric)
+    if baseline is not None:
+        base = _load_summary(Path(baseline))
+        same = (suite_fingerprint(summary["_manifest"]["suite"]) == suite_fingerprint(base["_manifest"]["suite"]))
+        if base.get("suite") != summary.get("suite"):
+            raise ConfigError(f"--baseline {baseline} ran suite {base.get('suite')!r}, this run "
+                              f"{summary.get('suite')!r}; compare runs of the same suite")
+        paired = _paired_between(run_dir, Path(baseline)) if same else None
+        results += compare_to_baseline(summary, base, tol, metrics or None, paired)
+    doc = check_document(results, str(thresholds) if thresholds else None, str(baseline) if baseline else None)
+    write_json(run_dir / "check.json", doc)
+    return results, doc
+
+
+def _paired_between(run_a: Path, run_b: Path) -> dict[str, dict[str, Any]]:
+    """Wilcoxon on impact velocity per controller over the scenarios both runs share."""
+    from dockbench.stats import paired_wilcoxon
+    from dockbench.store import ResultStore
+
+    def values(run):
+        with ResultStore(run / "results.sqlite", readonly=True) as s:
+            out: dict[str, dict] = {}
+            for r in s.episodes():
+                v = r["impact_velocity_mps"] if r["landed"] and r["impact_velocity_mps"] is not None else math.inf
+                out.setdefault(r["controller"], {})[(r["condition"], r["scenario"])] = v
+            return out
+
+    a, b = values(run_a), values(run_b)
+    out = {}
+    for cid in set(a) & set(b):
+        keys = sorted(set(a[cid]) & set(b[cid]))
+        _, p, n = paired_wilcoxon([a[cid][k] for k in keys], [b[cid][k] for k in keys])
+        out[cid] = {"wilcoxon_p": p, "n": n}
+    return out

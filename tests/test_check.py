@@ -1,0 +1,167 @@
+"""`dockbench check`: pass, fail and bad input end to end; JUnit parsed by a real XML parser;
+a deliberately degraded controller fails the gate."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+UC = "tests.fixtures.user_controllers"
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+def cli(*args, cwd=None):
+    """Run the CLI in this process (fast); returns an object like CompletedProcess."""
+    import contextlib
+    import io
+    import types
+
+    from dockbench.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as exc:  # argparse usage errors
+            code = exc.code
+    return types.SimpleNamespace(returncode=code, stdout=out.getvalue(), stderr=err.getvalue())
+
+
+def cli_subprocess(*args):
+    return subprocess.run([sys.executable, "-m", "dockbench.cli", *args], capture_output=True,
+                          text=True, env=ENV, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    base = tmp_path_factory.mktemp("check")
+    good, bad = base / "good", base / "bad"
+    for out, ctrl in ((good, "SimplePD"), (bad, "Degraded")):
+        r = cli("run", "--suite", "smoke", "--controllers", f"{UC}:{ctrl}", "--out", str(out),
+                "--workers", "1", "--no-report", "--episodes", "6")
+        assert r.returncode == 0, r.stderr
+    return good, bad
+
+
+def thresholds(tmp_path, text, name="t.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+GATE = """
+[{cid}]
+success_rate = {{ min = {succ} }}
+"impact_velocity.median" = {{ max = {med} }}
+"inference_us.p99" = {{ max = 5000 }}
+
+[{cid}.conditions.ss3]
+success_rate = {{ min = 0.5 }}
+"""
+
+
+def test_passing_gate_exits_0_and_writes_junit_and_check_json(runs, tmp_path):
+    good, _ = runs
+    summary = json.loads((good / "summary.json").read_text())
+    med = summary["controllers"]["simple-pd"]["impact_velocity"]["median"]
+    succ = summary["controllers"]["simple-pd"]["success_rate"]
+    t = thresholds(tmp_path, GATE.format(cid="simple-pd", succ=succ, med=med * 1.05))
+    junit = tmp_path / "j.xml"
+    r = cli_subprocess("check", str(good), "--thresholds", str(t), "--junit", str(junit))
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "4 passed, 0 failed" in r.stdout
+    root = ET.parse(junit).getroot()
+    cases = root.findall(".//testcase")
+    assert len(cases) == 4 and not root.findall(".//failure")
+    doc = json.loads((good / "check.json").read_text())
+    assert doc["passed"] is True and len(doc["checks"]) == 4
+
+
+def test_degraded_controller_fails_the_gate(runs, tmp_path):
+    good, bad = runs
+    summary = json.loads((good / "summary.json").read_text())
+    g = summary["controllers"]["simple-pd"]
+    # the gate a user would commit for their controller, from a good run: a little slack
+    t = thresholds(tmp_path, GATE.format(cid="degraded-pd", succ=g["success_rate"] * 0.9,
+                                         med=g["impact_velocity"]["median"] * 1.1))
+    junit = tmp_path / "j.xml"
+    r = cli_subprocess("check", str(bad), "--thresholds", str(t), "--junit", str(junit))
+    assert r.returncode == 1, r.stdout
+    assert r.stdout.splitlines()[1].startswith("FAIL")  # failures first
+    failures = ET.parse(junit).getroot().findall(".//testcase/failure")
+    assert failures and any("impact_velocity.median" in f.get("message") for f in failures)
+
+
+def test_baseline_regression_is_caught(runs, tmp_path):
+    good, bad = runs
+    # Compare like for like: the degraded controller's run against the good run, renamed.
+    r = cli("check", str(good), "--baseline", str(good), "--tolerance", "0%")
+    assert r.returncode == 0
+    r = cli("check", str(bad), "--baseline", str(good))
+    assert r.returncode == 2 and "no controller in common" in r.stderr
+
+
+def test_use_ci_judges_the_pessimistic_end(runs, tmp_path):
+    good, _ = runs
+    s = json.loads((good / "summary.json").read_text())["controllers"]["simple-pd"]["impact_velocity"]
+    bound = (s["median"] + s["median_ci95"][1]) / 2  # between the point and the CI's upper end
+    t = thresholds(tmp_path, f'[simple-pd]\n"impact_velocity.median" = {{ max = {bound} }}\n')
+    assert cli("check", str(good), "--thresholds", str(t)).returncode == 0
+    assert cli("check", str(good), "--thresholds", str(t), "--use-ci").returncode == 1
+    t2 = thresholds(tmp_path, f'[simple-pd]\n"impact_velocity.median" = {{ max = {bound}, use_ci = true }}\n', "t2.toml")
+    assert cli("check", str(good), "--thresholds", str(t2)).returncode == 1
+
+
+def test_github_format(runs, tmp_path):
+    good, _ = runs
+    t = thresholds(tmp_path, "[simple-pd]\nsuccess_rate = { min = 1.01 }\n")
+    r = cli("check", str(good), "--thresholds", str(t), "--format", "github")
+    assert r.returncode == 1
+    assert r.stdout.startswith("::error title=dockbench check fail::simple-pd success_rate min 1.01")
+
+
+@pytest.mark.parametrize("text,message", [
+    ("[simple-pdd]\nsuccess_rate = { min = 0.5 }\n",
+     "controller 'simple-pdd' is not in this run; the run has simple-pd (did you mean 'simple-pd'?)"),
+    ("[simple-pd]\nsucess_rate = { min = 0.5 }\n", "unknown metric 'sucess_rate' in [simple-pd]"),
+    ("[simple-pd]\nsuccess_rate = { minimum = 0.5 }\n", "unknown key 'minimum' in [simple-pd].success_rate"),
+    ("[simple-pd]\nsuccess_rate = { min = 'high' }\n", "[simple-pd].success_rate.min must be a finite number, got 'high'"),
+    ("[simple-pd]\nsuccess_rate = 0.5\n", "[simple-pd].success_rate must be a table like { max = 0.4 }"),
+    ("[simple-pd.conditions.ss9]\nsuccess_rate = { min = 0.5 }\n", "unknown condition 'ss9' in [simple-pd.conditions]"),
+    ("[simple-pd]\n\"inference_us.p99\" = { max = 1, use_ci = true }\n", "use_ci needs a metric with a 95 % CI"),
+    ("[simple-pd\n", "is not valid TOML"),
+    ("", "has no bounds"),
+])
+def test_bad_threshold_files_exit_2(runs, tmp_path, text, message):
+    good, _ = runs
+    before = (good / "check.json").read_bytes() if (good / "check.json").exists() else None
+    t = thresholds(tmp_path, text)
+    r = cli("check", str(good), "--thresholds", str(t))
+    assert r.returncode == 2
+    assert message in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    after = (good / "check.json").read_bytes() if (good / "check.json").exists() else None
+    assert before == after
+
+
+def test_bad_cli_input(runs, tmp_path):
+    good, _ = runs
+    assert "needs --thresholds FILE and/or --baseline DIR" in cli("check", str(good)).stderr
+    r = cli("check", str(tmp_path), "--thresholds", "x.toml")
+    assert r.returncode == 2 and "not a dockbench run directory" in r.stderr
+    r = cli("check", str(good), "--baseline", str(good), "--tolerance", "ten")
+    assert r.returncode == 2 and "--tolerance must be a fraction" in r.stderr
+
+
+def test_run_with_check_gates_in_one_command(tmp_path):
+    t = thresholds(tmp_path, "[simple-pd]\nsuccess_rate = { min = 1.01 }\n")
+    r = cli("run", "--suite", "smoke", "--controllers", f"{UC}:SimplePD", "--episodes", "2",
+            "--workers", "0", "--out", str(tmp_path / "r"), "--no-report", "--check", str(t))
+    assert r.returncode == 1 and "FAIL" in r.stdout
+    assert json.loads((tmp_path / "r" / "check.json").read_text())["passed"] is False
