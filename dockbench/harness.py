@@ -64,6 +64,7 @@ def plan_work(suite: Suite, specs: list[ControllerSpec], done: set[tuple[str, st
 
 
 ResultSink = Callable[[EpisodeResult], None]
+WORKER_CRASH_ERROR = "worker process died twice running this episode"
 
 
 def _failure(spec: ControllerSpec, key: ScenarioKey, reason: str, error: str) -> EpisodeResult:
@@ -258,8 +259,7 @@ def _recover(pool: _Pool, w: _Worker, items: list[WorkItem], queue: deque, retri
             retries[i] = retries.get(i, 0) + 1
             batch.appendleft((i, item))
         else:
-            sink(_failure(spec, item.key, "worker_crash",
-                          f"worker process died twice running this episode (exit code {w.proc.exitcode})"))
+            sink(_failure(spec, item.key, "worker_crash", WORKER_CRASH_ERROR))
             finished = 1
     if batch:
         queue.appendleft(batch)

@@ -1,0 +1,106 @@
+"""The Ray backend: the same work items as the local pool, run as Ray tasks.
+
+Owns: starting (or joining) a Ray cluster, shipping (controller specs, batch of scenario
+keys) tasks, streaming their records back to the driver -- which alone writes the store --
+and Ray-level fault handling. Does not own the episodes (``dockbench.harness._Runner`` runs
+them, exactly as locally, so the episode table is identical whatever the backend).
+
+Faults: a task lost with its worker is retried by Ray (``max_retries``); a batch's records
+reach the driver only when the whole task finishes, and the store ignores a key it already
+holds, so no episode is counted twice. A controller fault stays an episode failure.
+
+Clusters: without ``address`` a local Ray instance with ``workers`` CPUs is started (and shut
+down afterwards). With one (``ray start --head`` on one node, ``ray start --address=HEAD:6379``
+on the others, then ``--ray-address HEAD:6379``) the run joins it; every node needs the same
+dockbench (and any user controller module) installed.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable
+from typing import Any
+
+from dockbench.errors import ConfigError
+from dockbench.harness import WORKER_CRASH_ERROR, WorkItem, _failure, _Runner
+from dockbench.registry import ControllerSpec
+from dockbench.suites import Suite
+
+__all__ = ["run_items_ray", "DEFAULT_BATCH"]
+
+DEFAULT_BATCH = 16
+_RUNNERS: dict[int, _Runner] = {}  # per Ray worker process: controllers built once per run
+
+
+def _run_batch(run_token: int, suite: Suite, specs: list[ControllerSpec], batch: list[WorkItem]):
+    runner = _RUNNERS.get(run_token)
+    if runner is None:
+        _RUNNERS.clear()
+        runner = _RUNNERS[run_token] = _Runner(suite, specs)
+    return [runner.run(item) for item in batch]
+
+
+def _import_ray():
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("--backend ray needs Ray: pip install -c constraints.txt -e \".[ray]\"") from None
+    return ray
+
+
+def run_items_ray(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem],
+                  sink: Callable[[Any], None], *, workers: int = 2, address: str | None = None,
+                  batch_size: int = DEFAULT_BATCH, max_retries: int = 2) -> None:
+    """Run ``items`` on Ray and pass every record to ``sink`` as its task completes."""
+    ray = _import_ray()
+    started = False
+    if not ray.is_initialized():
+        env = {"PYTHONPATH": os.pathsep.join(p for p in sys.path if p), "OMP_NUM_THREADS": "1"}
+        kwargs: dict[str, Any] = {"runtime_env": {"env_vars": env}, "log_to_driver": False,
+                                  "include_dashboard": False}
+        try:
+            if address:
+                ray.init(address=address, **kwargs)
+            else:
+                ray.init(num_cpus=max(1, workers), **kwargs)
+        except (ConnectionError, ValueError, RuntimeError) as exc:
+            raise ConfigError(f"--ray-address {address!r}: cannot join the Ray cluster ({exc})") from None
+        started = True
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=max_retries)(_run_batch)
+        token = hash((id(items), len(items), os.getpid()))
+        suite_ref, specs_ref = ray.put(suite), ray.put(specs)
+        batches = [items[i:i + batch_size] for i in range(0, len(items), batch_size)]
+        window = max(2, 2 * int(ray.cluster_resources().get("CPU", workers)))
+        pending: list[Any] = []
+        submitted: dict[Any, list[WorkItem]] = {}
+        nxt = 0
+        while nxt < len(batches) or pending:
+            while nxt < len(batches) and len(pending) < window:
+                ref = remote.remote(token, suite_ref, specs_ref, batches[nxt])
+                submitted[ref] = batches[nxt]
+                pending.append(ref)
+                nxt += 1
+            ready, pending = ray.wait(pending, num_returns=1)
+            ref = ready[0]
+            try:
+                results = ray.get(ref)
+            except ray.exceptions.RayError:
+                batch = submitted.pop(ref)
+                if len(batch) > 1:  # find the episode that kills workers: rerun one by one
+                    for item in batch:
+                        r = remote.remote(token, suite_ref, specs_ref, [item])
+                        submitted[r] = [item]
+                        pending.append(r)
+                    continue
+                item = batch[0]
+                spec = specs[item.controller]
+                results = [_failure(spec, item.key, "worker_crash", WORKER_CRASH_ERROR)]
+            else:
+                submitted.pop(ref, None)
+            for res in results:
+                sink(res)
+    finally:
+        if started:
+            ray.shutdown()
