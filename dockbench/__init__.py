@@ -7,7 +7,28 @@ everything heavier (SciPy, control, torch) is imported only by the modules that 
 
 from __future__ import annotations
 
+import os as _os
+import sys as _sys
+
 __version__ = "0.1.0"
+
+# dockbench's linear algebra is on 2x2..6x6 matrices, where a multithreaded BLAS only adds
+# contention: on this 2-core machine under load, scipy.linalg.expm of a 5x5 matrix took
+# 8.5 ms with OpenBLAS's default threads and 11 us with one. Ask for one BLAS thread when
+# numpy is not loaded yet; the CLI and the harness's workers also pin it at run time
+# (threadpoolctl), which works whatever was imported first.
+if "numpy" not in _sys.modules:
+    for _var in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS"):
+        _os.environ.setdefault(_var, "1")
+
+
+def pin_blas_threads() -> None:
+    """Limit BLAS to one thread in this process (see the comment above)."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - a core dependency
+        return
+    threadpool_limits(limits=1, user_api="blas")
 
 ENV_ID = "dockbench/DeckLanding-v0"
 

@@ -229,6 +229,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_BAD_INPUT
+    if args.command not in ("suites", "controllers"):
+        from dockbench import pin_blas_threads
+
+        pin_blas_threads()
     try:
         return int(args.func(args))
     except DockbenchError as exc:

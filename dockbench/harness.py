@@ -102,6 +102,9 @@ def _worker_main(conn, suite: Suite, specs: list[ControllerSpec]) -> None:
     # measured several times slower under load (research/measurements.md)
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
+    from dockbench import pin_blas_threads
+
+    pin_blas_threads()
     runner = _Runner(suite, specs)
     while True:
         try:

@@ -36,6 +36,9 @@ _RUNNERS: dict[int, _Runner] = {}  # per Ray worker process: controllers built o
 def _run_batch(run_token: int, suite: Suite, specs: list[ControllerSpec], batch: list[WorkItem]):
     runner = _RUNNERS.get(run_token)
     if runner is None:
+        from dockbench import pin_blas_threads
+
+        pin_blas_threads()
         _RUNNERS.clear()
         runner = _RUNNERS[run_token] = _Runner(suite, specs)
     return [runner.run(item) for item in batch]
