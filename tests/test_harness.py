@@ -23,6 +23,8 @@ ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 
 def cli(*args, cwd=None):
+    if args and args[0] == "run":  # reports have their own tests; keep these about the harness
+        args = (*args, "--no-report")
     return subprocess.run([sys.executable, "-m", "dockbench.cli", *args], capture_output=True,
                           text=True, cwd=cwd, env=ENV, timeout=300)
 
@@ -94,7 +96,7 @@ def test_same_rows_whatever_the_worker_count(tmp_path, smoke_run):
     out2, _ = smoke_run
     ids = f"{UC}:SimplePD,{UC}:Raising,{UC}:ReturnsNaN"
     assert main(["run", "--suite", "smoke", "--controllers", ids, "--out", str(tmp_path / "w0"),
-                 "--workers", "0", "--no-progress"]) == 0
+                 "--workers", "0", "--no-progress", "--no-report"]) == 0
     r1 = cli("run", "--suite", "smoke", "--controllers", ids, "--out", str(tmp_path / "w1"), "--workers", "1")
     assert r1.returncode == 0, r1.stderr
     assert comparable_rows(tmp_path / "w0") == comparable_rows(tmp_path / "w1") == comparable_rows(out2)
@@ -105,7 +107,7 @@ def test_resume_after_a_killed_run_equals_an_uninterrupted_run(tmp_path):
     full = cli(*args, "--out", str(tmp_path / "full"))
     assert full.returncode == 0, full.stderr
     out = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-m", "dockbench.cli", *args, "--out", str(out)],
+    proc = subprocess.Popen([sys.executable, "-m", "dockbench.cli", *args, "--out", str(out), "--no-report"],
                             env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
     db = out / "results.sqlite"
