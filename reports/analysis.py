@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from dockbench.reports.rundata import RunData, episode_key
 
-__all__ = ["impact_values", "profile_curves", "pareto_points", "paired_by_condition",
+__all__ = ["impact_values", "profile_curves", "pareto_points", "paired_by_condition", "pooled_differences",
            "common_trajectory", "training_curves", "CURVE_X_KEYS"]
 
 CURVE_X_KEYS = ("timesteps", "episode", "step", "steps", "iteration")
@@ -85,7 +85,7 @@ def paired_by_condition(run: RunData, *, n_resamples: int = 500) -> dict[str, di
     out: dict[str, dict[str, dict[str, Any]]] = {}
     ref_vals = dict(zip(map(episode_key, run.by_controller[ref]), impact_values(run.by_controller[ref])))
     for cond in run.condition_names:
-        rows: dict[str, dict[str, Any]] = {}
+        rows = {}
         for cid in run.controller_ids:
             if cid == ref or cid not in run.by_controller:
                 continue
@@ -108,6 +108,28 @@ def paired_by_condition(run: RunData, *, n_resamples: int = 500) -> dict[str, di
             rows[cid]["holm_p"] = adj
         if rows:
             out[cond] = rows
+    return out
+
+
+def pooled_differences(run: RunData) -> dict[str, dict[str, Any]]:
+    """CI of the pooled median paired difference (the summary gives its point, not its interval)."""
+    from dockbench import stats
+
+    ref = run.summary.get("reference")
+    if ref not in run.by_controller:
+        return {}
+    seed = int(run.summary.get("seed", 0))
+    ref_vals = dict(zip(map(episode_key, run.by_controller[ref]), impact_values(run.by_controller[ref])))
+    out = {}
+    for cid in run.controller_ids:
+        if cid == ref or cid not in run.by_controller:
+            continue
+        mine = dict(zip(map(episode_key, run.by_controller[cid]), impact_values(run.by_controller[cid])))
+        diffs = [mine[k] - ref_vals[k] for k in sorted(set(mine) & set(ref_vals))
+                 if math.isfinite(mine[k]) and math.isfinite(ref_vals[k])]
+        d = stats.describe(diffs, seed=_seed(seed, "diff", "all", cid), n_resamples=1000)
+        out[cid] = {"median_difference_mps": d["median"], "median_difference_ci95": d["median_ci95"],
+                    "n_both_landed": len(diffs)}
     return out
 
 

@@ -82,7 +82,8 @@ def _ranking_table(run: RunData, groups: dict[str, dict[str, Any]], *, key: str,
     tgroups: list[tuple[str | None, list]] = [(None, ranked)]
     if bound:
         tgroups.append(("privileged bound (sees the future deck; not ranked)", bound))
-    return Table(LEADERBOARD_COLUMNS, tgroups, caption=caption, key=key)
+    return Table(LEADERBOARD_COLUMNS, tgroups, caption=caption, key=key,
+                 text_columns=(len(LEADERBOARD_COLUMNS) - 1,))
 
 
 def _header(run: RunData, doc_built: str) -> Section:
@@ -298,16 +299,20 @@ def _trajectories(run: RunData, colors: dict[str, Any]) -> Section:
     return sec
 
 
-def _paired_rows(res: dict[str, dict[str, Any]], cond: str) -> list:
+def _paired_rows(res: dict[str, dict[str, Any]], cond: str, order: list[str]) -> list:
     rows = []
-    for cid, p in res.items():
+    for cid in [c for c in order if c in res]:
+        p = res[cid]
         holm = p.get("holm_p")
+        d = p.get("median_difference_mps")
+        poi = p.get("poi")
+        better = (d is not None and d < 0) or (d is None and poi is not None and poi > 0.5)
+        tone = "" if holm is None or holm >= 0.05 else ("good" if better else "bad")
         rows.append([
             cell(cid, cid), cell(cond, cond), cell(p.get("n"), p.get("n")),
-            cell(fmt_ci(p.get("median_difference_mps"), p.get("median_difference_ci95")),
-                 p.get("median_difference_mps")),
+            cell(fmt_ci(d, p.get("median_difference_ci95")), d, tone),
             cell(fmt_p(p.get("wilcoxon_p")), p.get("wilcoxon_p")),
-            cell(fmt_p(holm), holm, "good" if holm is not None and holm < 0.05 else ""),
+            cell(fmt_p(holm), holm, tone),
             cell(fmt_ci(p.get("poi"), p.get("poi_ci95"), 2), p.get("poi")),
         ])
     return rows
@@ -321,9 +326,12 @@ def _paired(run: RunData) -> Section:
         sec.blocks.append(Paragraph("Paired comparisons need at least two controllers.", "note"))
         return sec
     per = analysis.paired_by_condition(run)
-    rows = _paired_rows(pooled, "all")
+    order = leaderboard_order(run.summary["controllers"], run.controller_ids)
+    cis = analysis.pooled_differences(run)
+    pooled = {cid: {**p, **cis.get(cid, {})} for cid, p in pooled.items()}
+    rows = _paired_rows(pooled, "all", order)
     for cond in run.condition_names:
-        rows += _paired_rows(per.get(cond, {}), cond)
+        rows += _paired_rows(per.get(cond, {}), cond, order)
     sec.blocks.append(Paragraph(
         f"Each controller against the reference {ref} on the scenarios both ran (common random "
         "numbers), on impact velocity with failures ranked worst. Difference: median of the "

@@ -56,6 +56,8 @@ class Table:
     caption: str = ""
     sortable: bool = True
     key: str = ""
+    text_columns: tuple[int, ...] = ()
+    """Columns shown as text (left-aligned, wrapping) even though they sort by a number."""
 
     @property
     def rows(self) -> list[list[Cell]]:

@@ -45,7 +45,8 @@ def _text_columns(t: Table) -> list[bool]:
     """Columns with no numeric sort value anywhere are text (left-aligned)."""
     out = []
     for j in range(len(t.columns)):
-        out.append(not any(isinstance(r[j].sort, (int, float)) for r in t.rows if j < len(r)))
+        out.append(j in t.text_columns
+                   or not any(isinstance(r[j].sort, (int, float)) for r in t.rows if j < len(r)))
     return out
 
 

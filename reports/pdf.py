@@ -114,7 +114,8 @@ def _table_flows(t: Table) -> list[_Flow]:
     xs = [_MARGIN[0]]
     for w in widths[:-1]:
         xs.append(xs[-1] + (w + 2) * cw)
-    numeric = [any(isinstance(r[j].sort, (int, float)) for r in t.rows if j < len(r)) for j in range(len(widths))]
+    numeric = [j not in t.text_columns and any(isinstance(r[j].sort, (int, float)) for r in t.rows if j < len(r))
+               for j in range(len(widths))]
 
     def row_flow(texts: list[str], *, bold: bool = False, rule: bool = False, label: bool = False) -> _Flow:
         cells = [_wrap(s, widths[j]) if j else [s] for j, s in enumerate(texts)] if not label else [[texts[0]]]

@@ -176,7 +176,7 @@ def draw_inference(fig, *, order: Sequence[str], groups: dict[str, dict[str, Any
     ax.grid(axis="y", visible=False)
     handles = [plt.Line2D([], [], ls="", marker=m, color="#444444", label=t, ms=s)
                for m, t, s in (("o", "p50", 5), ("|", "p99", 9), ("x", "max", 4))]
-    ax.legend(handles=handles, loc="lower right")
+    ax.legend(handles=handles, loc="center left", bbox_to_anchor=(1.0, 0.5))
 
 
 def draw_profiles(fig, *, taus: np.ndarray, curves: dict[str, list[float]], colors: dict[str, Any],
