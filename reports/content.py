@@ -354,8 +354,11 @@ def _thresholds(run: RunData) -> Section | None:
         return sec
     c = run.check
     passed = bool(c.get("passed"))
-    sec.blocks.append(Paragraph(f"{'PASSED' if passed else 'FAILED'}: thresholds from "
-                                f"{c.get('thresholds_file', '?')}", "pass" if passed else "fail"))
+    against = [f"thresholds from {c['thresholds_file']}" if c.get("thresholds_file") else "",
+               f"regression against the baseline run {c['baseline']}" if c.get("baseline") else ""]
+    sec.blocks.append(Paragraph(f"{'PASSED' if passed else 'FAILED'}: "
+                                + ("; ".join(a for a in against if a) or "checks"),
+                                "pass" if passed else "fail"))
     rows = []
     for ch in c.get("checks", []):
         if not isinstance(ch, dict):
@@ -371,9 +374,10 @@ def _thresholds(run: RunData) -> Section | None:
                      cell(fmt(ch.get("bound")) if isinstance(ch.get("bound"), (int, float)) else str(ch.get("bound")),
                           ch.get("bound") if isinstance(ch.get("bound"), (int, float)) else None),
                      cell("yes" if ch.get("use_ci") else "no"),
-                     cell(verdict, verdict, "good" if verdict == "pass" else "bad")])
+                     cell(verdict, verdict, "good" if verdict == "pass" else "bad"),
+                     cell(" ".join(str(x) for x in (ch.get("source") or "", ch.get("note") or "") if x))])
     sec.blocks.append(Table(["controller", "sea state", "metric", "value [95% CI]", "kind", "bound",
-                             "judged on CI", "verdict"], [(None, rows)],
+                             "judged on CI", "verdict", "note"], [(None, rows)],
                             caption="`dockbench check` results (check.json).", key="checks"))
     return sec
 

@@ -1,0 +1,159 @@
+"""`dockbench compare`: paired on the same suite and seed, unpaired with a note otherwise,
+refusing different suites unless --unpaired; checked against hand-worked cases."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+
+import numpy as np
+import pytest
+from dockbench.reports.compare import compare_runs
+from dockbench.reports.synthetic import SyntheticController, make_synthetic_run
+from scipy import stats as sps
+
+from dockbench.cli import main
+from dockbench.store import ResultStore
+
+BASE = (SyntheticController("pid", 0.3, 5.0, 0.1), SyntheticController("lqr", 0.25, 5.0, 0.0))
+
+
+def _softer(scale: float = 0.7):
+    return tuple(dataclasses.replace(c, impact_scale_mps=c.impact_scale_mps * scale) if c.id == "pid" else c
+                 for c in BASE)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    root = tmp_path_factory.mktemp("cmp")
+    kw = {"suite": "smoke", "trajectories": 0}
+    return {
+        "a": make_synthetic_run(root / "a", controllers=BASE, episodes=20, **kw),
+        "same": make_synthetic_run(root / "same", controllers=BASE, episodes=20, **kw),
+        "softer": make_synthetic_run(root / "softer", controllers=_softer(), episodes=20, **kw),
+        "short": make_synthetic_run(root / "short", controllers=_softer(), episodes=8, **kw),
+        "seed": make_synthetic_run(root / "seed", controllers=BASE, episodes=20, seed=99, outcome_seed=3, **kw),
+        "suite": make_synthetic_run(root / "suite", controllers=BASE, episodes=3, suite="offshore", trajectories=0),
+    }
+
+
+def _row(cmp, cid, cond):
+    return next(r for r in cmp.rows if r["controller"] == cid and r["condition"] == cond)
+
+
+def _impacts(run_dir, cid, cond):
+    with ResultStore(run_dir / "results.sqlite", readonly=True) as s:
+        rows = [r for r in s.episodes(cid) if r["condition"] == cond]
+    return {r["scenario"]: (r["impact_velocity_mps"] if r["landed"] else np.inf) for r in rows}
+
+
+def test_identical_runs_show_no_difference(runs):
+    cmp = compare_runs(runs["a"], runs["same"])
+    assert cmp.paired
+    for r in cmp.rows:
+        assert r["impact_diff"] == 0.0 and r["impact_diff_ci95"] == [0.0, 0.0]
+        assert r["impact_p"] == 1.0 and r["success_p"] == 1.0 and r["time_diff"] == 0.0
+
+
+def test_paired_differences_match_a_hand_computation(runs):
+    cmp = compare_runs(runs["a"], runs["softer"])
+    assert cmp.paired and "Paired comparison: same suite 'smoke' and seed 7" in cmp.notes[0]
+    a, b = _impacts(runs["a"], "pid", "ss5"), _impacts(runs["softer"], "pid", "ss5")
+    assert sorted(a) == sorted(b) == list(range(20))
+    landed = [k for k in a if np.isfinite(a[k])]
+    # the same outcome draws with impacts scaled by 0.7: every difference is -0.3 v_A
+    d = [b[k] - a[k] for k in landed]
+    np.testing.assert_allclose(d, [-0.3 * a[k] for k in landed], rtol=1e-12)
+    r = _row(cmp, "pid", "ss5")
+    assert r["n_a"] == 20
+    assert r["impact_diff"] == pytest.approx(float(np.median(d)))
+    lo, hi = r["impact_diff_ci95"]
+    assert lo <= r["impact_diff"] <= hi < 0
+    # every landed pair differs in one direction; both-failed pairs (both +inf) tie and drop out
+    # (zero_method "wilcox"); failures rank worst, as a large finite value
+    big = 1e9
+    want = sps.wilcoxon([min(b[k], big) for k in sorted(a)], [min(a[k], big) for k in sorted(a)],
+                        zero_method="wilcox").pvalue
+    assert r["impact_p"] == pytest.approx(want)
+    assert r["impact_holm_p"] >= r["impact_p"]
+    assert _row(cmp, "lqr", "ss5")["impact_diff"] == 0.0  # lqr is the same in both runs
+
+
+def test_holm_correction_over_all_rows(runs):
+    cmp = compare_runs(runs["a"], runs["softer"])
+    from dockbench import stats
+
+    ps = [r["impact_p"] for r in cmp.rows]
+    assert [r["impact_holm_p"] for r in cmp.rows] == pytest.approx(stats.holm(ps))
+    assert {r["condition"] for r in cmp.rows} == {"ss3", "ss5", "all"}
+
+
+def test_paired_on_common_scenarios_when_episode_counts_differ(runs):
+    cmp = compare_runs(runs["a"], runs["short"])
+    assert cmp.paired
+    assert _row(cmp, "pid", "ss3")["n_a"] == 8 and _row(cmp, "pid", "all")["n_a"] == 16
+
+
+def test_other_seed_is_unpaired_with_a_note(runs):
+    cmp = compare_runs(runs["a"], runs["seed"])
+    assert not cmp.paired
+    assert cmp.notes[0] == ("Unpaired comparison: same suite 'smoke' but different seeds (7 vs 99), "
+                            "so the scenarios differ.")
+    r = _row(cmp, "lqr", "ss3")
+    a = list(_impacts(runs["a"], "lqr", "ss3").values())
+    b = list(_impacts(runs["seed"], "lqr", "ss3").values())
+    assert r["n_a"] == r["n_b"] == 20
+    assert r["impact_p"] == pytest.approx(sps.mannwhitneyu(b, a, alternative="two-sided").pvalue)
+    assert r["impact_diff"] == pytest.approx(np.median(b) - np.median(a))
+
+
+def test_cli_paired_text_table(runs, capsys):
+    assert main(["compare", str(runs["a"]), str(runs["softer"])]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"A = {runs['a']}  (suite smoke, seed 7, 20 episodes")
+    assert "p (Wilcoxon)" in out and "p (McNemar)" in out and "Holm p" in out
+    assert re.search(r"^pid\s+ss5\s+20\s", out, re.M)
+    assert "Differences are B − A" in out
+
+
+def test_cli_refuses_different_suites_unless_unpaired(runs, capsys):
+    assert main(["compare", str(runs["a"]), str(runs["suite"])]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("dockbench: error: the runs used different suites ('smoke' in ")
+    assert "pass --unpaired" in err and "\n" not in err
+    assert main(["compare", str(runs["a"]), str(runs["suite"]), "--unpaired"]) == 0
+    out = capsys.readouterr().out
+    assert "Unpaired comparison: the suites differ" in out and "p (Mann-Whitney)" in out
+    assert re.search(r"^pid\s+ss5\s+20/3\s", out, re.M)  # sea states matched by name
+    assert not re.search(r"^pid\s+ss2\s", out, re.M)
+
+
+def test_cli_unpaired_flag_on_the_same_suite(runs, capsys):
+    assert main(["compare", str(runs["a"]), str(runs["softer"]), "--unpaired"]) == 0
+    assert "Unpaired comparison (--unpaired)" in capsys.readouterr().out
+
+
+def test_cli_html_output_is_escaped(tmp_path, capsys):
+    evil = "<script>alert(1)</script>"
+    ctrl = (SyntheticController(evil, 0.3),)
+    a = make_synthetic_run(tmp_path / "a", suite="smoke", episodes=3, trajectories=0, controllers=ctrl,
+                           command=f"dockbench run {evil}")
+    b = make_synthetic_run(tmp_path / "b", suite="smoke", episodes=3, trajectories=0, controllers=ctrl,
+                           outcome_seed=5)
+    out = tmp_path / "cmp.html"
+    assert main(["compare", str(a), str(b), "--html", str(out)]) == 0
+    assert f"wrote {out}" in capsys.readouterr().out
+    html = out.read_text()
+    assert evil not in html and "&lt;script&gt;alert(1)&lt;/script&gt;" in html
+    assert html.count("<script") == 1 and "Comparison (paired)" in html
+
+
+def test_cli_errors(runs, tmp_path, capsys):
+    other = make_synthetic_run(tmp_path / "o", suite="smoke", episodes=2, trajectories=0,
+                               controllers=(SyntheticController("mpc"),))
+    assert main(["compare", str(runs["a"]), str(other)]) == 2
+    assert "no controller is in both runs" in capsys.readouterr().err
+    assert main(["compare", str(runs["a"]), str(tmp_path / "missing")]) == 2
+    assert "run directory not found" in capsys.readouterr().err
+    assert main(["compare", str(runs["a"]), str(runs["same"]), "--html", str(tmp_path / "no" / "x.html")]) == 2
+    assert "--html must name a file in an existing directory" in capsys.readouterr().err
