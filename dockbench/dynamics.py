@@ -30,7 +30,7 @@ from scipy.optimize import brentq
 
 from dockbench.waves import DeckMotion
 
-__all__ = ["PlantParams", "ExactPlant", "LsodaPlant", "make_plant", "TOUCHDOWN_SUBSAMPLES"]
+__all__ = ["PlantParams", "ExactPlant", "LsodaPlant", "make_plant", "zoh_step", "TOUCHDOWN_SUBSAMPLES"]
 
 TOUCHDOWN_SUBSAMPLES = 8
 # A step is searched for contact when its start or end is within this many metres of the
@@ -90,6 +90,26 @@ class PlantParams:
         return np.array([z_m, vz_mps])
 
 
+def zoh_step(phi, gam, x, u):
+    """x+ = Phi x + Gamma [u, 1], evaluated term by term in one fixed order.
+
+    Works alike on floats (one episode: ``phi`` nested lists, ``x`` a list) and on arrays
+    (a batch: ``phi[i][j]`` and ``x[j]`` of shape (N,)): IEEE arithmetic in the same order
+    gives the same bits, which a matrix product (BLAS, possibly FMA) would not promise.
+    """
+    n = len(x)
+    if n == 2:
+        p0, p1 = phi
+        g0, g1 = gam
+        return [p0[0] * x[0] + p0[1] * x[1] + g0[0] * u + g0[1],
+                p1[0] * x[0] + p1[1] * x[1] + g1[0] * u + g1[1]]
+    p0, p1, p2 = phi
+    g0, g1, g2 = gam
+    return [p0[0] * x[0] + p0[1] * x[1] + p0[2] * x[2] + g0[0] * u + g0[1],
+            p1[0] * x[0] + p1[1] * x[1] + p1[2] * x[2] + g1[0] * u + g1[1],
+            p2[0] * x[0] + p2[1] * x[1] + p2[2] * x[2] + g2[0] * u + g2[1]]
+
+
 def _zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     n, m = a.shape[0], b.shape[1]
     aug = np.zeros((n + m, n + m))
@@ -105,6 +125,8 @@ class ExactPlant:
         self.params, self.dt_s = params, float(dt_s)
         self._a, self._b = params.continuous()
         self.phi, self.gamma = _zoh(self._a, self._b, self.dt_s)
+        self._phi_rows = self.phi.tolist()
+        self._gam_rows = self.gamma.tolist()
         taus = self.dt_s * np.arange(1, TOUCHDOWN_SUBSAMPLES + 1) / TOUCHDOWN_SUBSAMPLES
         self.sub_taus = taus
         subs = [_zoh(self._a, self._b, tau) for tau in taus]
@@ -113,28 +135,40 @@ class ExactPlant:
         self._sub_gam_z = np.array([g[0] for _, g in subs])
         self._guard_m = _GUARD_BASE_M
 
-    def step(self, x: np.ndarray, u: float) -> np.ndarray:
-        """State after one control period with U held at ``u``."""
-        return self.phi @ x + self.gamma[:, 0] * u + self.gamma[:, 1]
+    def step(self, x, u: float) -> list[float]:
+        """State after one control period with U held at ``u`` (a list of floats).
 
-    def state_at(self, x: np.ndarray, u: float, tau: float) -> np.ndarray:
+        The arithmetic is :func:`zoh_step`'s fixed order, shared with the batched core, so the
+        one-episode and the batched paths give bit-identical states.
+        """
+        return zoh_step(self._phi_rows, self._gam_rows, [float(v) for v in x], float(u))
+
+    def state_at(self, x, u: float, tau: float) -> np.ndarray:
         """State ``tau`` seconds (0 <= tau <= dt) into a step that started at ``x``."""
         phi, gam = _zoh(self._a, self._b, tau)
-        return phi @ x + gam[:, 0] * u + gam[:, 1]
+        return phi @ np.asarray(x, dtype=float) + gam[:, 0] * u + gam[:, 1]
 
-    def advance(self, x: np.ndarray, u: float, t0: float, deck: DeckMotion,
-                zw0: float, zw1: float) -> tuple[np.ndarray, float | None]:
+    def needs_search(self, h0, h1, vz0):
+        """Whether a step from relative height h0 to h1 (own speed vz0) may touch the deck.
+
+        Elementwise on arrays (the batched core) as on floats."""
+        return np.minimum(h0, h1) <= self._guard_m + np.abs(vz0) * self.dt_s
+
+    def advance(self, x, u: float, t0: float, deck: DeckMotion,
+                zw0: float, zw1: float) -> tuple[list[float], float | None]:
         """Step once; return (state at step end, touchdown offset tau in the step or None).
 
         ``zw0``/``zw1`` are the deck heave at the step's start and end (the caller has them).
         """
         x_next = self.step(x, u)
         h0 = x[0] - zw0
-        if min(h0, x_next[0] - zw1) > self._guard_m + abs(x[1]) * self.dt_s:
+        if not self.needs_search(h0, x_next[0] - zw1, x[1]):
             return x_next, None
-        return x_next, self._locate(x, u, t0, deck, h0)
+        return x_next, self.locate(x, u, t0, deck, h0)
 
-    def _locate(self, x, u, t0, deck, h0) -> float | None:
+    def locate(self, x, u, t0, deck, h0) -> float | None:
+        """First tau in (0, dt] with z(tau) <= z_w(t0 + tau), or None."""
+        x = np.asarray(x, dtype=float)
         z = self._sub_phi_z @ x + self._sub_gam_z[:, 0] * u + self._sub_gam_z[:, 1]
         h = z - deck.position(t0 + self.sub_taus)
         below = np.flatnonzero(h <= 0.0)

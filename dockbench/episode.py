@@ -23,7 +23,8 @@ from dockbench.errors import EpisodeTimeoutError
 from dockbench.scenarios import Scenario
 from dockbench.simulation import LandingSim
 
-__all__ = ["EpisodeResult", "run_episode", "FAILURE_REASONS", "TIMING_FIELDS"]
+__all__ = ["EpisodeResult", "run_episode", "finish_result", "set_timing", "FAILURE_REASONS",
+           "TIMING_FIELDS", "WallClock"]
 
 FAILURE_REASONS = ("timeout", "hard_impact", "out_of_bounds", "controller_error",
                    "nonfinite_action", "wall_timeout", "worker_crash")
@@ -76,7 +77,7 @@ class EpisodeResult:
         return d
 
 
-class _WallClock:
+class WallClock:
     """Raise :class:`EpisodeTimeoutError` in the main thread after ``limit_s`` (SIGALRM).
 
     Only armed in the main thread of a process with SIGALRM; elsewhere the harness's
@@ -133,7 +134,7 @@ def run_episode(scenario: Scenario, controller: Controller, *, controller_id: st
     start = time.perf_counter()
     out = None
     try:
-        with _WallClock(limit):
+        with WallClock(limit):
             controller.reset(spec)
             obs = sim.reset()
             while True:
@@ -151,7 +152,8 @@ def run_episode(scenario: Scenario, controller: Controller, *, controller_id: st
                 if traj is not None:
                     _record(traj, sim, u)
                 out = sim.step(u)
-                effort_sq += (out.u_applied - u0) ** 2
+                d = out.u_applied - u0
+                effort_sq += d * d
                 saturated += out.saturated
                 obs = out.obs
                 if out.done:
@@ -161,8 +163,10 @@ def run_episode(scenario: Scenario, controller: Controller, *, controller_id: st
     except Exception as exc:  # noqa: BLE001 - any controller fault fails only its episode
         res.failure_reason, res.error = "controller_error", _describe(exc)
     res.wall_time_s = time.perf_counter() - start
-    res.steps = sim.k
-    _finish(res, sim, out, times_ns, effort_sq, saturated, scenario)
+    set_timing(res, times_ns)
+    finish_result(res, steps=sim.k, effort_sq=effort_sq, saturated=saturated, touchdown=sim.touchdown,
+                  end_reason=None if out is None else out.reason,
+                  impact_limit_mps=scenario.suite.success.impact_velocity_max_mps)
     res.solver_fallbacks = int(_episode_info(controller).get("solver_fallbacks", 0))
     if traj is not None:
         traj["t"].append(sim.t)
@@ -193,18 +197,24 @@ def _episode_info(controller: Any) -> dict[str, Any]:
         return {}
 
 
-def _finish(res: EpisodeResult, sim: LandingSim, out, times_ns: list[int], effort_sq: float,
-            saturated: int, scenario: Scenario) -> None:
+def set_timing(res: EpisodeResult, times_ns: list[int]) -> None:
+    """Inference-time columns from per-decision times (ns)."""
     if times_ns:
         us = np.asarray(times_ns, dtype=float) / 1e3
         res.inference_us_p50 = float(np.percentile(us, 50))
         res.inference_us_p99 = float(np.percentile(us, 99))
         res.inference_us_max = float(us.max())
         res.inference_us_mean = float(us.mean())
-    if sim.k:
-        res.control_effort_mps2 = math.sqrt(effort_sq / sim.k)
-        res.saturation_share = saturated / sim.k
-    td = sim.touchdown
+
+
+def finish_result(res: EpisodeResult, *, steps: int, effort_sq: float, saturated: int,
+                  touchdown, end_reason: str | None, impact_limit_mps: float) -> None:
+    """Metrics and verdict of an episode from its accumulated totals (shared with the batch)."""
+    res.steps = steps
+    if steps:
+        res.control_effort_mps2 = math.sqrt(effort_sq / steps)
+        res.saturation_share = saturated / steps
+    td = touchdown
     if td is not None:
         res.landed = True
         res.time_to_land_s = td.t_s
@@ -216,8 +226,8 @@ def _finish(res: EpisodeResult, sim: LandingSim, out, times_ns: list[int], effor
     if res.failure_reason is not None:
         return
     if td is not None:
-        res.success = td.impact_velocity_mps <= scenario.suite.success.impact_velocity_max_mps
+        res.success = td.impact_velocity_mps <= impact_limit_mps
         if not res.success:
             res.failure_reason = "hard_impact"
-    elif out is not None and out.reason in ("timeout", "out_of_bounds"):
-        res.failure_reason = out.reason
+    elif end_reason in ("timeout", "out_of_bounds"):
+        res.failure_reason = end_reason

@@ -17,6 +17,7 @@ hangs inside C code (where the in-episode alarm cannot reach) is killed at the h
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing as mp
 import os
 import time
@@ -41,6 +42,8 @@ class WorkItem:
     controller: int
     key: ScenarioKey
     record_trajectory: bool = False
+    batch: bool = True
+    """May run inside a batch of its controller (False after a batch it was in failed)."""
 
 
 def default_workers() -> int:
@@ -53,10 +56,12 @@ def default_workers() -> int:
 def plan_work(suite: Suite, specs: list[ControllerSpec], done: set[tuple[str, str, int, str]],
               *, episodes: int | None = None, trajectories_per_condition: int = 3,
               split: str = "eval") -> list[WorkItem]:
-    """Every (controller, scenario) pair not yet in ``done``, scenario-major for early coverage."""
+    """Every (controller, scenario) pair not yet in ``done``, controller by controller (so
+    consecutive items can share a batch when the controller has ``act_batch``)."""
     items = []
-    for key in scenario_keys(suite, split, episodes):
-        for ci, spec in enumerate(specs):
+    keys = scenario_keys(suite, split, episodes)
+    for ci, spec in enumerate(specs):
+        for key in keys:
             if (spec.id, key.condition, key.index, key.split) in done:
                 continue
             items.append(WorkItem(ci, key, key.index < trajectories_per_condition))
@@ -79,12 +84,16 @@ class _Runner:
         self.suite, self.specs = suite, specs
         self._controllers: dict[int, Any] = {}
 
+    def _controller(self, ci: int) -> Any:
+        controller = self._controllers.get(ci)
+        if controller is None:
+            controller = self._controllers[ci] = build_controller(self.specs[ci])
+        return controller
+
     def run(self, item: WorkItem) -> EpisodeResult:
         spec = self.specs[item.controller]
         try:
-            controller = self._controllers.get(item.controller)
-            if controller is None:
-                controller = self._controllers[item.controller] = build_controller(spec)
+            controller = self._controller(item.controller)
         except Exception as exc:  # noqa: BLE001 - a broken controller fails its episodes
             return _failure(spec, item.key, "controller_error", f"building the controller failed: "
                                                                 f"{type(exc).__name__}: {exc}")
@@ -92,9 +101,38 @@ class _Runner:
         return run_episode(scenario, controller, controller_id=spec.id, privileged=spec.privileged,
                            record_trajectory=item.record_trajectory)
 
+    def try_batch(self, items: list[WorkItem]) -> list[EpisodeResult] | None:
+        """Run items of one controller as one batch if it has ``act_batch``; else None."""
+        from dockbench.batch import run_batch, supports_batch
+
+        spec = self.specs[items[0].controller]
+        if len(items) < 2 or spec.privileged or not all(it.batch for it in items):
+            return None
+        try:
+            controller = self._controller(items[0].controller)
+        except Exception:  # noqa: BLE001 - reported per episode by run()
+            return None
+        scenarios = [make_scenario(self.suite, it.key.condition, it.key.index, it.key.split) for it in items]
+        if not supports_batch(controller, scenarios):
+            return None
+        return run_batch(scenarios, controller, controller_id=spec.id,
+                         controller_factory=lambda: build_controller(spec),
+                         record_trajectory=[it.record_trajectory for it in items])
+
+
+def _groups(batch: list[tuple[int, WorkItem]]) -> list[list[tuple[int, WorkItem]]]:
+    """Consecutive items of the same controller."""
+    out: list[list[tuple[int, WorkItem]]] = []
+    for pair in batch:
+        if out and out[-1][0][1].controller == pair[1].controller:
+            out[-1].append(pair)
+        else:
+            out.append([pair])
+    return out
+
 
 def _worker_main(conn, suite: Suite, specs: list[ControllerSpec]) -> None:
-    """Worker process: receive batches, send ("start", i) / ("result", i, record) / ("idle",)."""
+    """Worker process: receive batches, send ("start", [i...]) / ("result", i, record) / ("idle",)."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C
@@ -113,9 +151,18 @@ def _worker_main(conn, suite: Suite, specs: list[ControllerSpec]) -> None:
             return
         if batch is None:
             return
-        for i, item in batch:
-            conn.send(("start", i))
-            conn.send(("result", i, runner.run(item)))
+        for group in _groups(batch):
+            ids = [i for i, _ in group]
+            conn.send(("start", ids))
+            results = runner.try_batch([item for _, item in group])
+            if results is not None:
+                for i, res in zip(ids, results):
+                    conn.send(("result", i, res))
+                continue
+            for n, (i, item) in enumerate(group):
+                if n:
+                    conn.send(("start", [i]))
+                conn.send(("result", i, runner.run(item)))
         conn.send(("idle",))
 
 
@@ -133,7 +180,7 @@ class _Worker:
     proc: Any
     conn: Any
     batch: deque | None = None
-    current: int | None = None
+    current: list[int] | None = None
     started: float = 0.0
 
 
@@ -183,15 +230,20 @@ def run_items(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem], 
     ``workers = 0`` runs in this process (no crash isolation; the in-episode alarm still
     guards hangs). Otherwise ``workers`` processes share the items in batches.
     """
+    if batch_size is None:
+        # big enough for batched controllers to amortize, small enough to balance the load
+        batch_size = max(1, min(64, len(items) // (max(workers, 1) * 6) or 1))
     if workers <= 0:
         runner = _Runner(suite, specs)
-        for item in items:
-            sink(runner.run(item))
+        for start in range(0, len(items), batch_size):
+            for group in _groups(list(enumerate(items[start:start + batch_size]))):
+                chunk = [item for _, item in group]
+                results = runner.try_batch(chunk)
+                for res in results if results is not None else map(runner.run, chunk):
+                    sink(res)
         return
     if not items:
         return
-    if batch_size is None:
-        batch_size = max(1, min(16, len(items) // (workers * 8) or 1))
     queue: deque[deque[tuple[int, WorkItem]]] = deque()
     indexed = list(enumerate(items))
     for start in range(0, len(indexed), batch_size):
@@ -215,7 +267,7 @@ def run_items(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem], 
                 if w.batch is None:
                     continue
                 crashed = not w.proc.is_alive()
-                overdue = w.current is not None and now - w.started > hard_limit
+                overdue = bool(w.current) and now - w.started > hard_limit * len(w.current)
                 if crashed or overdue:
                     remaining -= _recover(pool, w, items, queue, retries, sink, overdue, hard_limit)
     finally:
@@ -234,12 +286,13 @@ def _drain(w: _Worker, items: list[WorkItem], sink: ResultSink) -> int:
             return finished  # a dead or corrupt channel: liveness check recovers it
         kind = msg[0]
         if kind == "start":
-            w.current, w.started = msg[1], time.monotonic()
+            w.current, w.started = list(msg[1]), time.monotonic()
         elif kind == "result":
             _, i, res = msg
             if w.batch and w.batch[0][0] == i:
                 w.batch.popleft()
-            w.current = None
+            if w.current and i in w.current:
+                w.current.remove(i)
             sink(res)
             finished += 1
         elif kind == "idle":
@@ -248,24 +301,35 @@ def _drain(w: _Worker, items: list[WorkItem], sink: ResultSink) -> int:
 
 def _recover(pool: _Pool, w: _Worker, items: list[WorkItem], queue: deque, retries: dict[int, int],
              sink: ResultSink, overdue: bool, hard_limit: float) -> int:
-    """Replace a dead or hung worker; retry or fail its in-flight episode; requeue the rest."""
+    """Replace a dead or hung worker; retry or fail its in-flight work; requeue the rest.
+
+    A single in-flight episode is retried once after a crash (then ``worker_crash``) and
+    fails ``wall_timeout`` when overdue. Episodes that were in flight together in a batch are
+    requeued to run one by one, so the next attempt isolates the culprit.
+    """
     finished = _drain(w, items, sink)  # results it sent before dying still count
     batch = w.batch or deque()
-    if batch and w.current is not None and batch[0][0] == w.current:
-        i, item = batch.popleft()
+    inflight = [p for p in batch if w.current and p[0] in w.current]
+    rest = deque(p for p in batch if not (w.current and p[0] in w.current))
+    if len(inflight) > 1:
+        singles = deque((i, dataclasses.replace(item, batch=False)) for i, item in inflight)
+        for pair in reversed(singles):
+            queue.appendleft(deque([pair]))
+    elif inflight:
+        i, item = inflight[0]
         spec = pool.specs[item.controller]
         if overdue:
             sink(_failure(spec, item.key, "wall_timeout",
                           f"worker killed after {hard_limit:g} s without finishing the episode"))
-            finished = 1
+            finished += 1
         elif retries.get(i, 0) < 1:
             retries[i] = retries.get(i, 0) + 1
-            batch.appendleft((i, item))
+            rest.appendleft((i, item))
         else:
             sink(_failure(spec, item.key, "worker_crash", WORKER_CRASH_ERROR))
-            finished = 1
-    if batch:
-        queue.appendleft(batch)
+            finished += 1
+    if rest:
+        queue.appendleft(rest)
     pool.replace(w)
     return finished
 

@@ -17,13 +17,14 @@ dockbench (and any user controller module) installed.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 from collections.abc import Callable
 from typing import Any
 
 from dockbench.errors import ConfigError
-from dockbench.harness import WORKER_CRASH_ERROR, WorkItem, _failure, _Runner
+from dockbench.harness import WORKER_CRASH_ERROR, WorkItem, _failure, _groups, _Runner
 from dockbench.registry import ControllerSpec
 from dockbench.suites import Suite
 
@@ -41,7 +42,12 @@ def _run_batch(run_token: int, suite: Suite, specs: list[ControllerSpec], batch:
         pin_blas_threads()
         _RUNNERS.clear()
         runner = _RUNNERS[run_token] = _Runner(suite, specs)
-    return [runner.run(item) for item in batch]
+    out = []
+    for group in _groups(list(enumerate(batch))):
+        chunk = [item for _, item in group]
+        results = runner.try_batch(chunk)
+        out += results if results is not None else [runner.run(item) for item in chunk]
+    return out
 
 
 def _import_ray():
@@ -92,7 +98,7 @@ def run_items_ray(suite: Suite, specs: list[ControllerSpec], items: list[WorkIte
             except ray.exceptions.RayError:
                 batch = submitted.pop(ref)
                 if len(batch) > 1:  # find the episode that kills workers: rerun one by one
-                    for item in batch:
+                    for item in (dataclasses.replace(it, batch=False) for it in batch):
                         r = remote.remote(token, suite_ref, specs_ref, [item])
                         submitted[r] = [item]
                         pending.append(r)

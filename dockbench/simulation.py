@@ -19,9 +19,9 @@ from dockbench.controller import Observation
 from dockbench.dynamics import make_plant
 from dockbench.scenarios import Scenario
 
-__all__ = ["LandingSim", "StepOutcome", "Touchdown"]
+__all__ = ["LandingSim", "StepOutcome", "Touchdown", "deck_block", "initial_state", "DECK_BLOCK"]
 
-_BLOCK = 64
+DECK_BLOCK = 64
 
 
 @dataclass(frozen=True)
@@ -78,7 +78,7 @@ class LandingSim:
         sc = self.scenario
         self.k = 0
         self.t = 0.0
-        self.x = sc.plant.initial_state(sc.z0_m, sc.vz0_mps, sc.plant.hover_thrust(sc.z0_m))
+        self.x = initial_state(sc)
         self.done = False
         self.touchdown: Touchdown | None = None
         zw, vw = self._deck_at_step(0)
@@ -122,7 +122,7 @@ class LandingSim:
             reason = "landed"
         self.k += 1
         self.t = t_next
-        self.x = x_next
+        self.x = [float(v) for v in x_next]
         self._zw = zw
         h = float(x_next[0]) - zw
         self.rel_velocity = float(x_next[1]) - vw
@@ -139,15 +139,26 @@ class LandingSim:
 
     def _deck_at_step(self, k: int) -> tuple[float, float]:
         """Deck (position, velocity) at t = k dt, evaluated in vectorized blocks of steps."""
-        b, i = divmod(k, _BLOCK)
+        b, i = divmod(k, DECK_BLOCK)
         block = self._deck_blocks.get(b)
         if block is None:
-            t = (b * _BLOCK + np.arange(_BLOCK)) * self.dt
-            deck = self.scenario.deck
-            block = (deck.position(t).tolist(), deck.velocity(t).tolist())
-            self._deck_blocks[b] = block
+            z, v = deck_block(self.scenario.deck, b, self.dt)
+            block = self._deck_blocks[b] = (z.tolist(), v.tolist())
         return block[0][i], block[1][i]
 
     def true_state(self) -> np.ndarray:
         """The plant state (hidden from controllers): [z, dz/dt(, U_a)]."""
-        return self.x.copy()
+        return np.array(self.x)
+
+
+def initial_state(sc: Scenario) -> list[float]:
+    """The plant state at t = 0: hovering (actuator at the true hover thrust) at z0."""
+    return [float(v) for v in sc.plant.initial_state(sc.z0_m, sc.vz0_mps, sc.plant.hover_thrust(sc.z0_m))]
+
+
+def deck_block(deck, block: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Deck position and velocity at steps [block*B, (block+1)*B), B = DECK_BLOCK.
+
+    The one place step-time deck values come from, for the single and the batched core."""
+    t = (block * DECK_BLOCK + np.arange(DECK_BLOCK)) * dt
+    return deck.position(t), deck.velocity(t)

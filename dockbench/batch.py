@@ -1,0 +1,284 @@
+"""The batched core: many episodes of one controller stepped at once, bit-identical rows.
+
+Owns: :class:`BatchLandingSim` (numpy arrays over episodes: exact ZOH step, deck motion,
+sensors with latency, in-step touchdown location, per-episode termination) and
+:func:`run_batch`, the episode runner for controllers that provide the optional batched
+interface ``reset_batch(specs)`` / ``act_batch(obs: BatchObservation) -> array``. Does not
+own the physics' definition: every number comes from the same functions as the one-episode
+path (``dynamics.zoh_step``, ``ExactPlant.needs_search/locate/state_at``,
+``simulation.deck_block``), in the same order, so a test can demand identical tables.
+
+Inference time stays honest: ``act_batch`` amortizes work, so its time per row is not a
+per-decision latency. The per-decision columns of batched episodes are measured on single
+``act()`` calls of a shadow controller that follows the batch's first episode, decision by
+decision; ``wall_time_s`` is the batch's wall time divided among its episodes. A batch whose
+``act_batch`` raises or overruns is re-run episode by episode (the one-episode path), so a
+fault costs time, never a different result.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dockbench.dynamics import ExactPlant, zoh_step
+from dockbench.episode import EpisodeResult, WallClock, finish_result, run_episode, set_timing
+from dockbench.errors import EpisodeTimeoutError
+from dockbench.scenarios import Scenario
+from dockbench.simulation import DECK_BLOCK, Touchdown, deck_block, initial_state
+
+__all__ = ["BatchObservation", "BatchLandingSim", "run_batch", "supports_batch"]
+
+
+@dataclass(frozen=True)
+class BatchObservation:
+    """Measurements of the still-running episodes at one control instant (rows = episodes)."""
+
+    t_s: float
+    index: np.ndarray
+    """Episode of each row: its position in the list given to ``reset_batch``."""
+    height_m: np.ndarray
+    altitude_m: np.ndarray
+    velocity_mps: np.ndarray
+    step: int
+
+    def row(self, i: int):
+        """Row ``i`` as a single :class:`~dockbench.controller.Observation`."""
+        from dockbench.controller import Observation
+
+        return Observation(t_s=self.t_s, height_m=float(self.height_m[i]), altitude_m=float(self.altitude_m[i]),
+                           velocity_mps=float(self.velocity_mps[i]), step=self.step)
+
+
+def supports_batch(controller: Any, scenarios: list[Scenario]) -> bool:
+    """Whether ``run_batch`` can run these scenarios for this controller."""
+    if not (callable(getattr(controller, "reset_batch", None)) and callable(getattr(controller, "act_batch", None))):
+        return False
+    if not scenarios:
+        return False
+    suite = scenarios[0].suite
+    return suite.dynamics.integrator == "exact" and all(sc.suite is suite for sc in scenarios)
+
+
+class BatchLandingSim:
+    """N scenarios of one suite stepped together; finished episodes leave the active set."""
+
+    def __init__(self, scenarios: list[Scenario]):
+        self.scenarios = scenarios
+        s = scenarios[0].suite
+        self.n = len(scenarios)
+        self.dt = s.dynamics.dt_s
+        self.u_min, self.u_max = s.dynamics.u_min_mps2, s.dynamics.u_max_mps2
+        self.max_steps, self.max_height = s.max_steps, s.success.max_height_m
+        self.latency = s.sensors.latency_steps
+        self.plants = [ExactPlant(sc.plant, self.dt) for sc in scenarios]
+        ns = self.plants[0].phi.shape[0]
+        self._phi = np.array([p.phi for p in self.plants])   # (N, n, n)
+        self._gam = np.array([p.gamma for p in self.plants])  # (N, n, 2)
+        self._noise = np.stack([sc.noise for sc in scenarios])  # (N, steps + 1, 3)
+        self._u0 = np.array([sc.nominal.hover_thrust(0.0) for sc in scenarios])
+        self.ns = ns
+
+    # -- state ---------------------------------------------------------------------------
+    def reset(self) -> BatchObservation:
+        self.k, self.t = 0, 0.0
+        self.ids = np.arange(self.n)
+        self.x = [np.array(col) for col in zip(*[initial_state(sc) for sc in self.scenarios])]
+        self.touchdown: list[Touchdown | None] = [None] * self.n
+        self.reason: list[str | None] = [None] * self.n
+        self.steps = np.zeros(self.n, dtype=int)
+        self.effort_sq = np.zeros(self.n)
+        self.saturated = np.zeros(self.n, dtype=int)
+        self.final: dict[int, tuple[float, float]] = {}
+        self.last_done_ids = np.zeros(0, dtype=int)
+        self._load_deck_block(0)
+        self.zw = self._zblk[:, 0].copy()
+        self.h = self.x[0] - self.zw
+        self._hist = [(self.x[0].copy(), self.x[1].copy(), self.h.copy())]
+        return self._observe()
+
+    @property
+    def active(self) -> int:
+        return int(self.ids.size)
+
+    def _load_deck_block(self, b: int) -> None:
+        blocks = [deck_block(self.scenarios[i].deck, b, self.dt) for i in self.ids]
+        self._zblk = np.array([z for z, _ in blocks]).reshape(len(blocks), DECK_BLOCK)
+        self._vblk = np.array([v for _, v in blocks]).reshape(len(blocks), DECK_BLOCK)
+
+    def _observe(self) -> BatchObservation:
+        z, vz, h = self._hist[max(len(self._hist) - 1 - self.latency, 0)]
+        n = self._noise[self.ids, min(self.k, self.max_steps)]
+        return BatchObservation(t_s=self.t, index=self.ids.copy(), height_m=h + n[:, 0],
+                                altitude_m=z + n[:, 1], velocity_mps=vz + n[:, 2], step=self.k)
+
+    def true_height(self) -> np.ndarray:
+        return self.h
+
+    # -- stepping -------------------------------------------------------------------------
+    def step(self, u_cmd: np.ndarray) -> BatchObservation | None:
+        """Advance every active episode with its command (rows as in the last observation)."""
+        u = np.minimum(np.maximum(u_cmd, self.u_min), self.u_max)
+        sat = u != u_cmd
+        d = u - self._u0[self.ids]
+        self.effort_sq[self.ids] += d * d
+        self.saturated[self.ids] += sat
+        t0, k1 = self.t, self.k + 1
+        t1 = k1 * self.dt
+        if k1 % DECK_BLOCK == 0:
+            self._load_deck_block(k1 // DECK_BLOCK)
+        zw1, vw1 = self._zblk[:, k1 % DECK_BLOCK], self._vblk[:, k1 % DECK_BLOCK]
+        phi = [[self._phi[self.ids, i, j] for j in range(self.ns)] for i in range(self.ns)]
+        gam = [[self._gam[self.ids, i, j] for j in range(2)] for i in range(self.ns)]
+        xn = zoh_step(phi, gam, self.x, u)
+        h0 = self.x[0] - self.zw
+        search = self.plants[0].needs_search(h0, xn[0] - zw1, self.x[1])
+        landed = np.zeros(self.ids.size, dtype=bool)
+        for r in np.flatnonzero(search):
+            e = int(self.ids[r])
+            xe = [float(c[r]) for c in self.x]
+            tau = self.plants[e].locate(xe, float(u[r]), t0, self.scenarios[e].deck, float(h0[r]))
+            if tau is not None:
+                xs = self.plants[e].state_at(xe, float(u[r]), tau)
+                zc, vc = self.scenarios[e].deck.state(t0 + tau)
+                self.touchdown[e] = Touchdown(t_s=t0 + tau, relative_velocity_mps=float(xs[1]) - vc,
+                                              uav_velocity_mps=float(xs[1]), deck_velocity_mps=vc,
+                                              deck_position_m=zc)
+                landed[r] = True
+        self.k, self.t = k1, t1
+        self.x, self.zw = xn, zw1
+        self.h = xn[0] - zw1
+        self.rel_velocity = xn[1] - vw1
+        self.steps[self.ids] = k1
+        oob = ~landed & ~(np.isfinite(self.h) & (self.h <= self.max_height))
+        timeout = ~landed & ~oob & (k1 >= self.max_steps)
+        for mask, why in ((landed, "landed"), (oob, "out_of_bounds"), (timeout, "timeout")):
+            for r in np.flatnonzero(mask):
+                self.reason[int(self.ids[r])] = why
+        self._hist.append((xn[0].copy(), xn[1].copy(), self.h.copy()))
+        self._hist = self._hist[-(self.latency + 1):]
+        done = landed | oob | timeout
+        self.last_done_ids = self.ids[done]
+        if done.any():
+            for r in np.flatnonzero(done):
+                self.final[int(self.ids[r])] = (float(xn[0][r]), float(self.h[r]))
+            self._keep(~done)
+        return self._observe() if self.ids.size else None
+
+    def drop(self, rows: np.ndarray) -> None:
+        """Remove rows (positions in the current active order) from the active set."""
+        for r in rows:
+            self.final[int(self.ids[r])] = (float(self.x[0][r]), float(self.h[r]))
+        keep = np.ones(self.ids.size, dtype=bool)
+        keep[rows] = False
+        self._keep(keep)
+
+    def _keep(self, keep: np.ndarray) -> None:
+        self.ids = self.ids[keep]
+        self.x = [c[keep] for c in self.x]
+        self.zw, self.h = self.zw[keep], self.h[keep]
+        self._zblk, self._vblk = self._zblk[keep], self._vblk[keep]
+        self._hist = [tuple(a[keep] for a in entry) for entry in self._hist]
+
+
+def _fallback(scenarios, controller_factory, controller_id, record) -> list[EpisodeResult]:
+    ctrl = controller_factory()
+    return [run_episode(sc, ctrl, controller_id=controller_id, record_trajectory=rec)
+            for sc, rec in zip(scenarios, record)]
+
+
+def run_batch(scenarios: list[Scenario], controller: Any, *, controller_id: str,
+              controller_factory, record_trajectory: list[bool] | None = None) -> list[EpisodeResult]:
+    """Run ``controller`` (with ``act_batch``) on ``scenarios`` at once; rows as run_episode's.
+
+    ``controller_factory()`` builds fresh instances: the shadow that measures per-decision
+    latency, and the one-episode fallback if the batch fails.
+    """
+    record = record_trajectory or [False] * len(scenarios)
+    limit = scenarios[0].suite.success.wall_time_limit_s * len(scenarios)
+    start = time.perf_counter()
+    try:
+        with WallClock(limit):
+            rows, times_ns = _run_batch(scenarios, controller, controller_id, controller_factory, record)
+    except (EpisodeTimeoutError, Exception):  # noqa: BLE001 - any batch fault: redo one by one
+        return _fallback(scenarios, controller_factory, controller_id, record)
+    share = (time.perf_counter() - start) / len(scenarios)
+    for res in rows:
+        set_timing(res, times_ns)
+        res.wall_time_s = share
+    return rows
+
+
+def _run_batch(scenarios, controller, controller_id, controller_factory, record):
+    sim = BatchLandingSim(scenarios)
+    specs = [sc.episode_spec() for sc in scenarios]
+    controller.reset_batch(specs)
+    shadow = controller_factory()
+    shadow.reset(specs[0])
+    times_ns: list[int] = []
+    errors: dict[int, str] = {}
+    trajs = {i: {"t": [], "z": [], "deck": [], "h": [], "u": []} for i, r in enumerate(record) if r}
+    obs = sim.reset()
+    clock = time.perf_counter_ns
+    while obs is not None:
+        if obs.index[0] == 0:  # the shadow follows episode 0 while it runs
+            o = obs.row(0)
+            t0 = clock()
+            shadow.act(o)
+            times_ns.append(clock() - t0)
+        u = np.asarray(controller.act_batch(obs), dtype=float).reshape(-1)
+        if u.shape != (obs.index.size,):
+            raise ValueError(f"act_batch returned shape {u.shape}, expected ({obs.index.size},)")
+        bad = ~np.isfinite(u)
+        if bad.any():
+            for r in np.flatnonzero(bad):
+                e = int(obs.index[r])
+                errors[e] = f"act() returned {float(u[r])!r} at t = {obs.t_s:.2f} s"
+            sim.drop(np.flatnonzero(bad))
+            _close(sim, trajs, obs.index[bad])
+            u = u[~bad]
+            if sim.active == 0:
+                break
+            obs = BatchObservation(obs.t_s, obs.index[~bad], obs.height_m[~bad], obs.altitude_m[~bad],
+                                   obs.velocity_mps[~bad], obs.step)
+        for r, e in enumerate(obs.index):
+            if int(e) in trajs:
+                tr = trajs[int(e)]
+                z, h = float(sim.x[0][r]), float(sim.h[r])
+                tr["t"].append(sim.t)
+                tr["z"].append(z)
+                tr["deck"].append(z - h)
+                tr["h"].append(h)
+                tr["u"].append(min(max(float(u[r]), sim.u_min), sim.u_max))
+        obs = sim.step(u)
+        _close(sim, trajs, sim.last_done_ids)
+    out = []
+    for e, sc in enumerate(scenarios):
+        res = EpisodeResult(controller=controller_id, condition=sc.key.condition, scenario=sc.key.index,
+                            split=sc.key.split)
+        if e in errors:
+            res.failure_reason, res.error = "nonfinite_action", errors[e]
+        finish_result(res, steps=int(sim.steps[e]), effort_sq=float(sim.effort_sq[e]),
+                      saturated=int(sim.saturated[e]), touchdown=sim.touchdown[e], end_reason=sim.reason[e],
+                      impact_limit_mps=sc.suite.success.impact_velocity_max_mps)
+        res.trajectory = trajs.get(e)
+        out.append(res)
+    return out, times_ns
+
+
+def _close(sim: BatchLandingSim, trajs: dict[int, dict], ended) -> None:
+    """Append the final sample of recorded episodes that just ended (as run_episode does)."""
+    for e in ended:
+        tr = trajs.get(int(e))
+        if tr is None:
+            continue
+        z, h = sim.final[int(e)]
+        tr["t"].append(sim.t)
+        tr["z"].append(z)
+        tr["deck"].append(z - h)
+        tr["h"].append(h)
+        tr["u"].append(math.nan)

@@ -1,0 +1,100 @@
+"""The batched core gives exactly the one-episode path's rows (timing aside)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dockbench.batch import BatchLandingSim, run_batch, supports_batch
+from dockbench.episode import run_episode
+from dockbench.scenarios import make_scenario
+from tests.fixtures.user_controllers import BatchNaNSometimes, BatchPD, SimplePD
+
+
+def _scenarios(suite, n=6):
+    return [make_scenario(suite, c.name, i) for c in suite.conditions for i in range(n)]
+
+
+@pytest.mark.parametrize("suite_name", ["smoke", "paper"])
+def test_batch_rows_equal_single_rows(suite_name):
+    from dockbench.suites import load_suite
+
+    suite = load_suite(suite_name)
+    scs = _scenarios(suite)
+    record = [i % 3 == 0 for i in range(len(scs))]
+    single = [run_episode(sc, BatchPD(), controller_id="pd", record_trajectory=r) for sc, r in zip(scs, record)]
+    batch = run_batch(scs, BatchPD(), controller_id="pd", controller_factory=BatchPD, record_trajectory=record)
+    assert [r.comparable() for r in batch] == [r.comparable() for r in single]
+    for a, b in zip(batch, single):
+        if b.trajectory is None:
+            assert a.trajectory is None
+        else:
+            assert a.trajectory.keys() == b.trajectory.keys()
+            for k in b.trajectory:
+                np.testing.assert_array_equal(a.trajectory[k], b.trajectory[k])
+    assert all(r.inference_us_p50 is not None for r in batch)
+
+
+def test_nonfinite_rows_fail_only_their_episodes(smoke_suite):
+    scs = _scenarios(smoke_suite, 4)
+    single = [run_episode(sc, BatchNaNSometimes(), controller_id="x") for sc in scs]
+    batch = run_batch(scs, BatchNaNSometimes(), controller_id="x", controller_factory=BatchNaNSometimes)
+    assert [r.comparable() for r in batch] == [r.comparable() for r in single]
+    reasons = {r.failure_reason for r in batch}
+    assert "nonfinite_action" in reasons and len(reasons) > 1
+
+
+def test_a_raising_batch_falls_back_to_single_episodes(smoke_suite):
+    class Breaks(BatchPD):
+        def act_batch(self, obs):
+            raise RuntimeError("batch bug")
+
+    scs = _scenarios(smoke_suite, 2)
+    rows = run_batch(scs, Breaks(), controller_id="b", controller_factory=Breaks)
+    single = [run_episode(sc, Breaks(), controller_id="b") for sc in scs]
+    assert [r.comparable() for r in rows] == [r.comparable() for r in single]
+
+
+def test_supports_batch(smoke_suite):
+    scs = _scenarios(smoke_suite, 1)
+    assert supports_batch(BatchPD(), scs) and not supports_batch(SimplePD(), scs)
+
+
+def test_batch_sim_state_matches_single_sim_step_by_step(smoke_suite):
+    from dockbench.simulation import LandingSim
+
+    scs = _scenarios(smoke_suite, 3)
+    bsim = BatchLandingSim(scs)
+    bobs = bsim.reset()
+    sims = [LandingSim(sc) for sc in scs]
+    obs = [s.reset() for s in sims]
+    for _ in range(40):
+        u = np.full(bobs.index.size, 9.6)
+        for r, e in enumerate(bobs.index):
+            assert bobs.height_m[r] == obs[e].height_m and bobs.velocity_mps[r] == obs[e].velocity_mps
+        bobs = bsim.step(u)
+        obs = [s.step(9.6).obs for s in sims]
+        if bobs is None:
+            break
+
+
+@pytest.mark.parametrize("workers", [0, 2])
+def test_harness_uses_batches_and_gives_the_same_rows(smoke_suite, workers):
+    from dockbench.harness import WorkItem, run_items
+    from dockbench.registry import ControllerSpec
+    from dockbench.scenarios import scenario_keys
+
+    keys = scenario_keys(smoke_suite, episodes=5)
+    specs = [ControllerSpec("pd", "tests.fixtures.user_controllers:SimplePD"),
+             ControllerSpec("pd", "tests.fixtures.user_controllers:BatchPD")]
+    items = [WorkItem(c, k, k.index < 2) for c in (0, 1) for k in keys]
+    out = []
+    BatchPD.batches = 0
+    run_items(smoke_suite, specs, items, out.append, workers=workers, batch_size=10)
+    assert len(out) == 2 * len(keys)
+    # both specs are called "pd": every scenario's two rows (plain, batched) must be identical
+    rows = sorted((r.comparable() for r in out), key=lambda d: (d["condition"], d["scenario"]))
+    assert rows[::2] == rows[1::2]
+    assert len({(d["condition"], d["scenario"]) for d in rows}) == len(keys)
+    if workers == 0:  # in this process we can see that the batched interface was used
+        assert BatchPD.batches >= 1
