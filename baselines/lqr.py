@@ -1,0 +1,114 @@
+"""``lqr``: discrete LQR tracking the descent reference, with a model-free relative observer.
+
+Owns: :class:`LQRController` and :func:`tracking_gain`, the LQR design both LQR baselines
+use (``kf-lqr`` reuses it). Does not own the estimate of the relative state
+(``observers.RelativeObserver``) or the reference (``models.Descent``).
+
+Design. The error state e = [h - h_ref, h' - h_ref', U_a - U_ff] (the actuator term only
+when the nominal plant has lag) obeys the nominal model exactly discretized at the control
+period, e+ = Phi e + Gamma (U - U_ff), with Phi, Gamma the ZOH of the nominal plant
+(``models.discretize``). ``control.dlqr(Phi, Gamma, Q, R)`` gives the gain K minimising
+sum e' Q e + R (U - U_ff)^2 with Q = diag(q_h, q_v, 0); the law is
+
+    U = U_ff - K e,     U_ff = U_0 + c_v h_ref' + h_ref'' - a_hat
+
+with U_0 the nominal hover thrust, c_v h_ref' the drag at the reference rate, h_ref'' the
+reference's acceleration and a_hat the observer's unexplained relative acceleration (the
+mass/drag error and the deck's acceleration, as a slow random walk): offset-free tracking
+without an integrator. The observer (``RelativeObserver``) uses the altimeter and the
+commands only -- no deck model -- and bridges the sensor latency with the nominal model.
+
+Tuning (defaults): Q = diag(400, 40), R = 1 -- the prototype's weights, which stay good with
+the lag state added (the actuator pole at e^(-dt/tau) is left where it is: its weight is 0);
+observer intensities accel_noise = 3, bias_noise = 1 from ``benchmarks/tune_baselines.py
+lqr`` on the training scenarios.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from dockbench.controller import EpisodeSpec, Observation
+from dockbench.dynamics import PlantParams
+from dockbench.errors import ConfigError
+
+from . import options
+from .models import Descent, discrete_model
+from .observers import SteadyStateObserver
+
+__all__ = ["LQRController", "tracking_gain"]
+
+
+@lru_cache(maxsize=32)
+def tracking_gain(plant: PlantParams, dt_s: float, q_h: float, q_v: float, r: float) -> np.ndarray:
+    """K (1-D, one entry per error state) of ``control.dlqr`` on the exact ZOH error model."""
+    import control  # ~1.2 s to import: only when a gain is designed
+
+    model = discrete_model(plant, dt_s)
+    n = model.n - 1  # drop the unknown-acceleration state: it is fed forward, not controlled
+    phi, gam = model.phi[:n, :n], model.gamma[:n, :1]
+    q = np.zeros((n, n))
+    q[0, 0], q[1, 1] = q_h, q_v
+    k, _, _ = control.dlqr(phi, gam, q, np.array([[r]]))
+    k = np.asarray(k, dtype=float).reshape(-1).copy()
+    k.setflags(write=False)
+    return k
+
+
+class LQRController:
+    """DLQR on [height error, rate error, (actuator error)] with observer and feed-forward."""
+
+    name = "lqr"
+
+    def __init__(self, *, q_height: float = 400.0, q_rate: float = 40.0, r_thrust: float = 1.0,
+                 deck_accel_noise: float = 1.0, reference: str = "trajectory",
+                 _prefix: str = "lqr"):
+        """Args:
+            q_height: weight of (h - h_ref)^2, >= 0.
+            q_rate: weight of (h' - h_ref')^2, >= 0.
+            r_thrust: weight of (U - U_ff)^2, > 0.
+            deck_accel_noise: the observer's white deck acceleration (sqrt intensity), > 0.
+            reference: "trajectory" (h_ref(t) from the start) or "field" (re-anchored at the
+                estimated height every step: only the rate error is fed back).
+        """
+        p = _prefix
+        self.q_h = options.number(f"{p}.q_height", q_height, ge=0.0)
+        self.q_v = options.number(f"{p}.q_rate", q_rate, ge=0.0)
+        self.r = options.number(f"{p}.r_thrust", r_thrust, gt=0.0)
+        if self.q_h == 0.0 and self.q_v == 0.0:
+            raise ConfigError(f"{p}.q_height and {p}.q_rate must not both be 0, got 0 and 0")
+        self.reference = options.choice(f"{p}.reference", reference, ("trajectory", "field"))
+        self.observer = SteadyStateObserver(
+            deck_accel_noise=options.number(f"{p}.deck_accel_noise", deck_accel_noise, gt=0.0))
+
+    def reset(self, spec: EpisodeSpec) -> None:
+        self._spec = spec
+        self.k = tracking_gain(spec.plant, spec.dt_s, self.q_h, self.q_v, self.r)
+        self.observer.reset(spec)
+        self._descent = Descent(spec.reference)
+        self._u0, self._cv = spec.plant.hover_thrust(0.0), spec.plant.c_v
+        self._started = False
+
+    def act(self, obs: Observation) -> float:
+        if not self._started:
+            self._descent.start(obs.height_m)
+            self._started = True
+        x = self.observer.update(obs)
+        ob = self.observer
+        h, v = x[0] - x[ob.i_zw], x[1] - x[ob.i_vw]
+        if self.reference == "trajectory":
+            h_ref, v_ref, a_ref = self._descent.at(obs.t_s)
+        else:
+            h_ref = h
+            v_ref, a_ref = self._descent.field(obs.t_s, h)
+        d = x[ob.i_zw - 1]
+        u_ff = self._u0 + self._cv * x[1] + a_ref - d
+        k = self.k
+        u = u_ff - k[0] * (h - h_ref) - k[1] * (v - v_ref)
+        if k.size == 3:
+            u -= k[2] * (x[2] - u_ff)
+        u = min(max(float(u), self._spec.u_min_mps2), self._spec.u_max_mps2)
+        self.observer.record(u)
+        return u

@@ -1,0 +1,103 @@
+"""``pid``: PID on the relative height, tracking the suite's descent reference.
+
+Owns: :class:`PIDController`, the classical baseline. It uses only the altimeter (relative
+height h = z - z_w) and, for the drag feed-forward, the own-velocity sensor; it has no model
+of the deck. Does not own the reference (``dockbench.reference``) or latency handling
+beyond comparing like with like (below).
+
+Control law, with e = h_ref(t_m) - h_m the error at the measured instant t_m = t - L dt
+(the sensors are L periods old, so the measurement is compared with the reference *of its
+own time*, not with where the reference is now)::
+
+    U = U_0 + c_v v_m + h_ref''(t) + kp e + kd (h_ref'(t_m) - h_f') + ki I
+
+* U_0 + c_v v_m: gravity (nominal hover) and drag feed-forward; h_ref'': the reference's
+  acceleration.
+* h_f': derivative on the filtered measurement -- the backward-Euler "dirty derivative"
+  s / (Tf s + 1) of h, so the reference never kicks it and the noise (sigma_h / dt = 0.4 m/s
+  raw at 2 cm, 20 Hz) is cut to about sigma_h sqrt(2 / (dt Tf)) ~ 0.2 m/s at Tf = 0.2 s.
+  It carries the deck's velocity as part of h', which is what matters for a soft contact.
+* I = integral of e: removes the hover-thrust offset of an unknown mass (+-5 % mass is
+  +-0.5 m/s^2). Anti-windup by conditional integration: I is frozen while the command is
+  saturated in the direction e would push it, and clamped to +-``integral_limit``.
+
+Tuning (defaults): kp = 4 1/s^2, kd = 5 1/s, ki = 1 1/s^3, Tf = 0.15 s, chosen by
+``benchmarks/tune_baselines.py pid`` on the offshore suite's *training* scenarios (worst
+condition's p95 |impact|, then success). The prototype's kp 4 / kd 8 (tuned without lag and
+latency) loses phase margin with the 50 ms lag plus one period of latency; kd is therefore
+lower here.
+"""
+
+from __future__ import annotations
+
+from dockbench.controller import EpisodeSpec, Observation
+
+from . import options
+from .models import Descent
+
+__all__ = ["PIDController"]
+
+
+class PIDController:
+    """PID with gravity/drag feed-forward, filtered derivative and conditional anti-windup."""
+
+    name = "pid"
+
+    def __init__(self, *, kp: float = 4.0, kd: float = 5.0, ki: float = 1.0,
+                 derivative_filter_s: float = 0.15, integral_limit: float = 2.0):
+        """Args (all >= 0; units for U in m/s^2 and h in m):
+            kp: proportional gain on the height error, 1/s^2.
+            kd: gain on the rate error, 1/s.
+            ki: integral gain, 1/s^3 (0 disables the integrator).
+            derivative_filter_s: time constant Tf of the derivative filter, s (> 0).
+            integral_limit: clamp of the integral term ki I, m/s^2.
+        """
+        self.kp = options.number("pid.kp", kp, ge=0.0)
+        self.kd = options.number("pid.kd", kd, ge=0.0)
+        self.ki = options.number("pid.ki", ki, ge=0.0)
+        self.tf = options.number("pid.derivative_filter_s", derivative_filter_s, gt=0.0)
+        self.i_max = options.number("pid.integral_limit", integral_limit, ge=0.0)
+        self._spec: EpisodeSpec | None = None
+
+    def reset(self, spec: EpisodeSpec) -> None:
+        self._spec = spec
+        self._descent = Descent(spec.reference)
+        self._u0 = spec.plant.hover_thrust(0.0)
+        self._cv = spec.plant.c_v
+        self._lag_s = spec.latency_steps * spec.dt_s
+        self._m_last = -1       # measured instant (step index) of the previous sample
+        self._h_last = 0.0
+        self._rate = 0.0        # filtered dh/dt
+        self._integral = 0.0    # ki * integral of e (kept in m/s^2 so the clamp is physical)
+
+    def act(self, obs: Observation) -> float:
+        spec = self._spec
+        if self._m_last < 0:
+            self._descent.start(obs.height_m)
+        m = max(obs.step - spec.latency_steps, 0)
+        self._filter_rate(obs.height_m, m)
+        t_m = max(obs.t_s - self._lag_s, 0.0)
+        h_ref, v_ref, _ = self._descent.at(t_m)
+        a_ref = self._descent.at(obs.t_s)[2]
+        e = h_ref - obs.height_m
+        u_pd = (self._u0 + self._cv * obs.velocity_mps + a_ref
+                + self.kp * e + self.kd * (v_ref - self._rate))
+        u = u_pd + self._integral
+        lo, hi = spec.u_min_mps2, spec.u_max_mps2
+        pushing_out = (u >= hi and e > 0.0) or (u <= lo and e < 0.0)
+        if not pushing_out:
+            i = self._integral + self.ki * e * spec.dt_s
+            self._integral = min(max(i, -self.i_max), self.i_max)
+        return min(max(u, lo), hi)
+
+    def _filter_rate(self, h: float, m: int) -> None:
+        """Dirty derivative s/(Tf s + 1), advanced once per *new* measured instant."""
+        if self._m_last < 0:
+            self._h_last, self._m_last = h, m
+            return
+        steps = m - self._m_last
+        if steps <= 0:  # a second sample of the same instant (start-up with latency): skip
+            return
+        dt = steps * self._spec.dt_s
+        self._rate = (self.tf * self._rate + (h - self._h_last)) / (self.tf + dt)
+        self._h_last, self._m_last = h, m
