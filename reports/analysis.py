@@ -69,7 +69,7 @@ def _seed(base: int, *parts: str) -> int:
     return (base + zlib.crc32("/".join(parts).encode())) % (2**32)
 
 
-def paired_by_condition(run: RunData, *, n_resamples: int = 500) -> dict[str, dict[str, dict[str, Any]]]:
+def paired_by_condition(run: RunData, *, n_resamples: int = 300) -> dict[str, dict[str, dict[str, Any]]]:
     """Each controller vs the summary's reference on each sea state's common scenarios.
 
     Impact velocity, failures +inf (as ``dockbench.summary``); Wilcoxon signed-rank, Holm over

@@ -154,7 +154,7 @@ def _leaderboard(run: RunData) -> Section:
         _ranking_table(run, run.summary["controllers"], key="leaderboard",
                        caption=f"All sea states pooled; {crit}. Impact velocity and time to land are over "
                                "landed episodes; intervals are 95 % (Wilson for rates, seeded BCa "
-                               "bootstrap for the rest). Click a column to sort."),
+                               "bootstrap for the rest)."),
     ])
 
 

@@ -108,39 +108,42 @@ def _table_layout(t: Table) -> tuple[list[int], float]:
 
 
 def _table_flows(t: Table) -> list[_Flow]:
+    """One monospace text line per table line (cells padded to their column), so a table
+    costs a few text objects per row, and the extracted text reads row by row."""
     widths, pt = _table_layout(t)
     lh = _line_in(pt)
-    cw = 0.602 * pt / 72  # one monospace character, inches
-    xs = [_MARGIN[0]]
-    for w in widths[:-1]:
-        xs.append(xs[-1] + (w + 2) * cw)
     numeric = [j not in t.text_columns and any(isinstance(r[j].sort, (int, float)) for r in t.rows if j < len(r))
                for j in range(len(widths))]
 
-    def row_flow(texts: list[str], *, bold: bool = False, rule: bool = False, label: bool = False) -> _Flow:
-        cells = [_wrap(s, widths[j]) if j else [s] for j, s in enumerate(texts)] if not label else [[texts[0]]]
+    def lines_of(texts: list[str], align: bool) -> list[str]:
+        cells = [_wrap(s, widths[j]) if j else [s] for j, s in enumerate(texts)]
         n = max(len(c) for c in cells)
+        out = []
+        for i in range(n):
+            parts = []
+            for j, c in enumerate(cells):
+                piece = c[i] if i < len(c) else ""
+                parts.append(piece.rjust(widths[j]) if align and numeric[j] else piece.ljust(widths[j]))
+            out.append("  ".join(parts).rstrip())
+        return out
 
+    def row_flow(lines: list[str], *, rule: bool = False, family: str = _MONO, weight: str = "normal") -> _Flow:
         def draw(page, top):
             y0 = PAGE_IN[1] - top
-            for j, lines in enumerate(cells):
-                for i, line in enumerate(lines):
-                    right = numeric[j] and not bold and not label
-                    x = xs[j] + (widths[j] * cw if right else 0)
-                    page.text(x, y0 - (i + 0.8) * lh, line, fontsize=pt, family=_MONO, parse_math=False,
-                              weight="bold" if bold else "normal", style="italic" if label else "normal",
-                              ha="right" if right else "left", transform=page.dpi_scale_trans, va="baseline")
+            for i, line in enumerate(lines):
+                page.text(_MARGIN[0], y0 - (i + 0.8) * lh, line, fontsize=pt, family=family, weight=weight,
+                          parse_math=False, transform=page.dpi_scale_trans, va="baseline")
             if rule:
-                page.add_artist(_hline(page, y0 - n * lh - 0.02))
+                page.add_artist(_hline(page, y0 - len(lines) * lh - 0.02))
 
-        return _Flow(n * lh + (0.04 if rule else 0.0), draw)
+        return _Flow(len(lines) * lh + (0.04 if rule else 0.0), draw)
 
-    header = row_flow(list(t.columns), bold=True, rule=True)
+    header = row_flow(lines_of(list(t.columns), align=False), rule=True)
     flows: list[_Flow] = []
     for glabel, rows in t.groups:
         if glabel:
-            flows.append(row_flow([glabel], label=True))
-        flows += [row_flow([c.text for c in r]) for r in rows]
+            flows.append(row_flow([glabel], family=_SANS, weight="bold"))
+        flows += [row_flow(lines_of([c.text for c in r], align=True)) for r in rows]
     for f in flows:
         f.header = header  # type: ignore[attr-defined]  # repeated after a page break
     return [header, *flows]
