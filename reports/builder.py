@@ -11,10 +11,10 @@ import time
 from collections.abc import Iterable
 from pathlib import Path
 
-from dockbench.errors import ConfigError
-from dockbench.rundir import atomic_write_bytes, atomic_write_text
+from dockbench.errors import ConfigError, RunDirectoryError
+from dockbench.rundir import atomic_write_bytes
 
-__all__ = ["build_reports", "parse_formats"]
+__all__ = ["build_reports", "parse_formats", "write_output"]
 
 _FORMATS = ("html", "pdf")
 
@@ -48,10 +48,18 @@ def build_reports(run_dir: str | Path, formats: Iterable[str] | str = _FORMATS) 
         if f == "html":
             from dockbench.reports.html import render_html
 
-            atomic_write_text(path, render_html(doc))
+            write_output(path, render_html(doc).encode("utf-8"))
         else:
             from dockbench.reports.pdf import render_pdf
 
-            atomic_write_bytes(path, render_pdf(doc))
+            write_output(path, render_pdf(doc))
         written.append(path)
     return written
+
+
+def write_output(path: Path, data: bytes) -> None:
+    """Atomic replace; an unwritable target is a ``RunDirectoryError`` (one line, exit 2)."""
+    try:
+        atomic_write_bytes(path, data)
+    except OSError as exc:
+        raise RunDirectoryError(f"cannot write {path}: {exc.strerror or exc}") from None

@@ -35,12 +35,11 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     cmp = compare_runs(args.run_a, args.run_b, unpaired=args.unpaired)
     print(format_comparison(cmp), end="")
     if args.html is not None:
+        from dockbench.reports.builder import write_output
         from dockbench.reports.html import render_html
 
-        from dockbench.rundir import atomic_write_text
-
         doc = comparison_document(cmp, built=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
-        atomic_write_text(args.html, render_html(doc))
+        write_output(Path(args.html), render_html(doc).encode("utf-8"))
         print(f"wrote {args.html}")
     return 0
 

@@ -102,12 +102,12 @@ def _header(run: RunData, doc_built: str) -> Section:
              ("command", str(m.get("command", "?"))),
              ("report built", doc_built)]
     sec = Section("header", "Run", [KeyValues(items)])
-    counts = Counter(r["condition"] for r in run.episodes)
-    n_ctrl = max(len(run.controller_ids), 1)
+    counts = Counter((r["condition"], r["controller"]) for r in run.episodes)
+    per_ctrl = {c["name"]: max((n for (cond, _), n in counts.items() if cond == c["name"]), default=0)
+                for c in run.conditions}
     rows = [[cell(c["name"], c["name"]), cell(c.get("description", "")),
              cell(fmt(c.get("hs_m"), 2), c.get("hs_m")), cell(fmt(c.get("tp_s"), 2), c.get("tp_s")),
-             cell(fmt(c.get("gamma"), 2), c.get("gamma")),
-             cell(counts.get(c["name"], 0) // n_ctrl, counts.get(c["name"], 0) // n_ctrl)]
+             cell(fmt(c.get("gamma"), 2), c.get("gamma")), cell(per_ctrl[c["name"]], per_ctrl[c["name"]])]
             for c in run.conditions]
     sec.blocks.append(Table(["sea state", "description", "Hs m", "Tp s", "γ", "episodes per controller"],
                             [(None, rows)], caption="Sea states (JONSWAP, DNV-RP-C205 form).",

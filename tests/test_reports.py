@@ -296,3 +296,44 @@ def test_reports_import_is_light():
             "print(sorted(m for m in ('matplotlib', 'jinja2', 'scipy') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_report_shows_a_real_check_result(tmp_path, capsys):
+    out = make_synthetic_run(tmp_path / "r", suite="smoke", episodes=4, trajectories=0,
+                             controllers=(SyntheticController("pid", 0.3), SyntheticController("lqr", 0.2)))
+    thresholds = tmp_path / "gate.toml"
+    thresholds.write_text('[pid]\nsuccess_rate = { min = 0.999 }\n[lqr]\n"impact_velocity.median" = { max = 5.0 }\n')
+    assert main(["check", str(out), "--thresholds", str(thresholds)]) == 1
+    capsys.readouterr()
+    from dockbench.reports.content import build_document
+    from dockbench.reports.rundata import load_run
+
+    doc = build_document(load_run(out))
+    sec = next(s for s in doc.sections if s.key == "thresholds")
+    assert sec.blocks[0].kind == "fail" and str(thresholds) in sec.blocks[0].text
+    rows = {(r[0].text, r[2].text): r[7].text for r in sec.blocks[1].rows}
+    assert rows == {("pid", "success_rate"): "fail", ("lqr", "impact_velocity.median"): "pass"}
+
+
+def test_unreadable_check_json_is_reported_not_fatal(tmp_path):
+    out = make_synthetic_run(tmp_path / "r", suite="smoke", episodes=1, trajectories=0,
+                             controllers=(SyntheticController("pid"),))
+    (out / "check.json").write_text("{nope")
+    from dockbench.reports.content import build_document
+    from dockbench.reports.rundata import load_run
+
+    sec = next(s for s in build_document(load_run(out)).sections if s.key == "thresholds")
+    assert sec.blocks[0].kind == "warn" and "check.json is not valid JSON" in sec.blocks[0].text
+
+
+def test_unwritable_run_directory_is_one_line(tmp_path, capsys, monkeypatch):
+    out = make_synthetic_run(tmp_path / "r", suite="smoke", episodes=1, trajectories=0,
+                             controllers=(SyntheticController("pid"),))
+    from dockbench.reports import builder
+
+    def denied(path, data):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(builder, "atomic_write_bytes", denied)
+    err = _error(capsys, ["report", str(out), "--format", "html"])
+    assert f"cannot write {out / 'report.html'}: Permission denied" in err
