@@ -51,7 +51,7 @@ def main() -> None:
     t0 = timed(lambda: run_items(suite, [SPEC], work, sink, workers=0))
     print(f"in process          : {n / t0:8.1f} episodes/s")
     for w in (1, 2):
-        t = timed(lambda: run_items(suite, [SPEC], work, sink, workers=w))
+        t = timed(lambda w=w: run_items(suite, [SPEC], work, sink, workers=w))
         print(f"local pool, {w} worker: {n / t:8.1f} episodes/s (includes ~1 s process start-up)")
     try:
         import ray
@@ -66,7 +66,7 @@ def main() -> None:
         run_items_ray(suite, [SPEC], work[:4], sink, workers=w, batch_size=2)  # warm the workers
         rows = []
         for batch in (1, 4, 16, 64):
-            t = timed(lambda b=batch: run_items_ray(suite, [SPEC], work, sink, workers=w, batch_size=b))
+            t = timed(lambda b=batch, w=w: run_items_ray(suite, [SPEC], work, sink, workers=w, batch_size=b))
             rows.append((batch, t))
             print(f"ray, {w} CPU, batch {batch:3d}: {n / t:8.1f} episodes/s")
         (b1, t1), (b64, t64) = rows[0], rows[-1]

@@ -29,7 +29,7 @@ from dockbench.dynamics import ExactPlant, zoh_step
 from dockbench.episode import EpisodeResult, WallClock, finish_result, run_episode, set_timing
 from dockbench.errors import EpisodeTimeoutError
 from dockbench.scenarios import Scenario
-from dockbench.simulation import DECK_BLOCK, Touchdown, deck_block, initial_state
+from dockbench.simulation import DECK_BLOCK, Touchdown, deck_block, initial_state, plant_bounds
 
 __all__ = ["BatchObservation", "BatchLandingSim", "run_batch", "supports_batch"]
 
@@ -75,7 +75,10 @@ class BatchLandingSim:
         self.u_min, self.u_max = s.dynamics.u_min_mps2, s.dynamics.u_max_mps2
         self.max_steps, self.max_height = s.max_steps, s.success.max_height_m
         self.latency = s.sensors.latency_steps
-        self.plants = [ExactPlant(sc.plant, self.dt) for sc in scenarios]
+        self.plants = [ExactPlant(sc.plant, self.dt, **plant_bounds(sc)) for sc in scenarios]
+        self._acc0 = np.array([p._acc0 for p in self.plants])
+        self._cz = np.array([sc.plant.c_z for sc in scenarios])
+        self._cv = np.array([sc.plant.c_v for sc in scenarios])
         ns = self.plants[0].phi.shape[0]
         self._phi = np.array([p.phi for p in self.plants])   # (N, n, n)
         self._gam = np.array([p.gamma for p in self.plants])  # (N, n, 2)
@@ -107,8 +110,7 @@ class BatchLandingSim:
 
     def _load_deck_block(self, b: int) -> None:
         blocks = [deck_block(self.scenarios[i].deck, b, self.dt) for i in self.ids]
-        self._zblk = np.array([z for z, _ in blocks]).reshape(len(blocks), DECK_BLOCK)
-        self._vblk = np.array([v for _, v in blocks]).reshape(len(blocks), DECK_BLOCK)
+        self._zblk = np.array(blocks).reshape(len(blocks), DECK_BLOCK)
 
     def _observe(self) -> BatchObservation:
         z, vz, h = self._hist[max(len(self._hist) - 1 - self.latency, 0)]
@@ -131,12 +133,12 @@ class BatchLandingSim:
         t1 = k1 * self.dt
         if k1 % DECK_BLOCK == 0:
             self._load_deck_block(k1 // DECK_BLOCK)
-        zw1, vw1 = self._zblk[:, k1 % DECK_BLOCK], self._vblk[:, k1 % DECK_BLOCK]
+        zw1 = self._zblk[:, k1 % DECK_BLOCK]
         phi = [[self._phi[self.ids, i, j] for j in range(self.ns)] for i in range(self.ns)]
         gam = [[self._gam[self.ids, i, j] for j in range(2)] for i in range(self.ns)]
         xn = zoh_step(phi, gam, self.x, u)
         h0 = self.x[0] - self.zw
-        search = self.plants[0].needs_search(h0, xn[0] - zw1, self.x[1])
+        search = np.minimum(h0, xn[0] - zw1) <= self._guard(self.x[1], self.x[0])
         landed = np.zeros(self.ids.size, dtype=bool)
         for r in np.flatnonzero(search):
             e = int(self.ids[r])
@@ -152,7 +154,6 @@ class BatchLandingSim:
         self.k, self.t = k1, t1
         self.x, self.zw = xn, zw1
         self.h = xn[0] - zw1
-        self.rel_velocity = xn[1] - vw1
         self.steps[self.ids] = k1
         oob = ~landed & ~(np.isfinite(self.h) & (self.h <= self.max_height))
         timeout = ~landed & ~oob & (k1 >= self.max_steps)
@@ -169,6 +170,13 @@ class BatchLandingSim:
             self._keep(~done)
         return self._observe() if self.ids.size else None
 
+    def _guard(self, vz0: np.ndarray, z0: np.ndarray) -> np.ndarray:
+        """ExactPlant.contact_guard per episode, in the same arithmetic order."""
+        i, dt = self.ids, self.dt
+        a_nodrag = self._acc0[i] + self._cz[i] * (np.abs(z0) + 1.0)
+        v_max = np.abs(vz0) + 2.0 * (a_nodrag + self._cv[i] * np.abs(vz0)) * dt
+        return 2.0 * (a_nodrag + self._cv[i] * v_max) * dt * dt / 8.0
+
     def drop(self, rows: np.ndarray) -> None:
         """Remove rows (positions in the current active order) from the active set."""
         for r in rows:
@@ -181,7 +189,7 @@ class BatchLandingSim:
         self.ids = self.ids[keep]
         self.x = [c[keep] for c in self.x]
         self.zw, self.h = self.zw[keep], self.h[keep]
-        self._zblk, self._vblk = self._zblk[keep], self._vblk[keep]
+        self._zblk = self._zblk[keep]
         self._hist = [tuple(a[keep] for a in entry) for entry in self._hist]
 
 
@@ -207,8 +215,11 @@ def run_batch(scenarios: list[Scenario], controller: Any, *, controller_id: str,
     except (EpisodeTimeoutError, Exception):  # noqa: BLE001 - any batch fault: redo one by one
         return _fallback(scenarios, controller_factory, controller_id, record)
     share = (time.perf_counter() - start) / len(scenarios)
+    timing = EpisodeResult(controller_id, "", 0)
+    set_timing(timing, times_ns)
     for res in rows:
-        set_timing(res, times_ns)
+        res.inference_us_p50, res.inference_us_p99 = timing.inference_us_p50, timing.inference_us_p99
+        res.inference_us_max, res.inference_us_mean = timing.inference_us_max, timing.inference_us_mean
         res.wall_time_s = share
     return rows
 

@@ -13,9 +13,12 @@ controller commands); b = m_nominal/m_true is the thrust gain a mass error cause
 
 Because the plant is linear and U is held over a step, the exact step is
 x+ = Phi x + Gamma [U, 1], from the matrix exponential of the augmented matrix (gravity
-enters as a constant input). Touchdown: h(tau) = z(tau) - z_w(t0 + tau) is sampled at
-``TOUCHDOWN_SUBSAMPLES`` instants inside any step that ends near the deck, and the first
-sign change is refined with Brent's method to 1e-9 s (the contract is 1 ms).
+enters as a constant input). Touchdown: a step is searched only when it can touch the deck. With h = z - z_w twice
+differentiable, h stays above its chord minus max|h''| dt^2/8 (the linear-interpolation
+error bound), so a step whose ends are both higher than that bound (x2 for safety) cannot
+cross. A searched step samples h at ``TOUCHDOWN_SUBSAMPLES`` instants (between samples the
+same bound is below a millimetre) and the first sign change is refined with Brent's method
+to 1e-9 s (the contract is 1 ms).
 """
 
 from __future__ import annotations
@@ -33,11 +36,6 @@ from dockbench.waves import DeckMotion
 __all__ = ["PlantParams", "ExactPlant", "LsodaPlant", "make_plant", "zoh_step", "TOUCHDOWN_SUBSAMPLES"]
 
 TOUCHDOWN_SUBSAMPLES = 8
-# A step is searched for contact when its start or end is within this many metres of the
-# deck. Between samples dt/8 apart the relative trajectory can dip at most a dt^2/128 below
-# the chord (a <= 50 m/s^2 relative acceleration: 1 mm at dt = 0.05 s), so a crossing the
-# samples miss is physically irrelevant; this guard only bounds where we look.
-_GUARD_BASE_M = 0.05
 
 
 @dataclass(frozen=True)
@@ -119,21 +117,50 @@ def _zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarra
 
 
 class ExactPlant:
-    """The exact ZOH step of :class:`PlantParams` at a fixed control period ``dt_s``."""
+    """The exact ZOH step of :class:`PlantParams` at a fixed control period ``dt_s``.
 
-    def __init__(self, params: PlantParams, dt_s: float):
+    One matrix exponential per plant: E = expm(M dt/K) of the augmented matrix
+    M = [[A, B], [0, 0]] (state, then [U, 1]); the sub-step matrices are its powers E^j and
+    the control step is E^K. Inside a sub-interval the state is the Taylor series of
+    expm(M s) (|M s| <= 1/4, 12 terms: truncation below 1e-16 relative), which makes
+    locating a touchdown cheap and exact to rounding.
+    """
+
+    _TAYLOR_TERMS = 12
+
+    def __init__(self, params: PlantParams, dt_s: float, *, u_abs_max: float = 200.0,
+                 deck_accel_max: float = 0.0):
+        """``u_abs_max`` bounds |U| and ``deck_accel_max`` the deck's |acceleration|; both only
+        size the contact-search guard (see the module docstring)."""
         self.params, self.dt_s = params, float(dt_s)
         self._a, self._b = params.continuous()
-        self.phi, self.gamma = _zoh(self._a, self._b, self.dt_s)
+        n = self._a.shape[0]
+        m = np.zeros((n + 2, n + 2))
+        m[:n, :n], m[:n, n:] = self._a, self._b
+        self._m = m
+        norm = float(np.abs(m).sum(axis=0).max()) * self.dt_s
+        k = max(TOUCHDOWN_SUBSAMPLES, int(math.ceil(4.0 * norm)))
+        e1 = scipy.linalg.expm(m * (self.dt_s / k))
+        powers = [np.eye(n + 2), e1]
+        for _ in range(k - 1):
+            powers.append(powers[-1] @ e1)
+        self._powers = np.array(powers)  # E^0 .. E^k, shape (k + 1, n + 2, n + 2)
+        self._h = self.dt_s / k
+        self.sub_taus = self._h * np.arange(1, k + 1)
+        e = powers[-1]
+        self.phi, self.gamma = e[:n, :n].copy(), e[:n, n:].copy()
         self._phi_rows = self.phi.tolist()
         self._gam_rows = self.gamma.tolist()
-        taus = self.dt_s * np.arange(1, TOUCHDOWN_SUBSAMPLES + 1) / TOUCHDOWN_SUBSAMPLES
-        self.sub_taus = taus
-        subs = [_zoh(self._a, self._b, tau) for tau in taus]
-        # rows of Phi(tau_j), Gamma(tau_j) that give z(tau_j): shapes (K, n) and (K, 2)
-        self._sub_phi_z = np.array([p[0] for p, _ in subs])
-        self._sub_gam_z = np.array([g[0] for _, g in subs])
-        self._guard_m = _GUARD_BASE_M
+        self._sub_z = self._powers[1:, 0, :]  # rows giving z(tau_j) from [x, u, 1]: (k, n + 2)
+        self._acc0 = params.thrust_gain * u_abs_max + params.g_mps2 + deck_accel_max
+        self._n = n
+
+    def contact_guard(self, vz0, z0):
+        """2 x max|h''| dt^2/8 over the coming step, from a bound on |z''| (elementwise)."""
+        p, dt = self.params, self.dt_s
+        a_nodrag = self._acc0 + p.c_z * (np.abs(z0) + 1.0)
+        v_max = np.abs(vz0) + 2.0 * (a_nodrag + p.c_v * np.abs(vz0)) * dt
+        return 2.0 * (a_nodrag + p.c_v * v_max) * dt * dt / 8.0
 
     def step(self, x, u: float) -> list[float]:
         """State after one control period with U held at ``u`` (a list of floats).
@@ -143,16 +170,32 @@ class ExactPlant:
         """
         return zoh_step(self._phi_rows, self._gam_rows, [float(v) for v in x], float(u))
 
+    def _taylor(self, y: np.ndarray) -> np.ndarray:
+        """Coefficients c_k = M^k y / k!, shape (terms, n + 2)."""
+        t = getattr(self, "_taylor_mats", None)
+        if t is None:  # M^k / k!, built on first use (most plants never search for contact)
+            t = [np.eye(self._m.shape[0])]
+            for k in range(1, self._TAYLOR_TERMS):
+                t.append(self._m @ t[-1] / k)
+            t = self._taylor_mats = np.array(t)
+        return t @ y
+
+    def _split(self, tau: float) -> tuple[int, float]:
+        j = min(int(tau / self._h), self.sub_taus.size - 1)
+        return j, tau - j * self._h
+
     def state_at(self, x, u: float, tau: float) -> np.ndarray:
         """State ``tau`` seconds (0 <= tau <= dt) into a step that started at ``x``."""
-        phi, gam = _zoh(self._a, self._b, tau)
-        return phi @ np.asarray(x, dtype=float) + gam[:, 0] * u + gam[:, 1]
+        y = np.concatenate([np.asarray(x, dtype=float), [float(u), 1.0]])
+        j, s = self._split(float(tau))
+        coef = self._taylor(self._powers[j] @ y)
+        powers = s ** np.arange(self._TAYLOR_TERMS)
+        return (powers @ coef)[: self._n]
 
-    def needs_search(self, h0, h1, vz0):
-        """Whether a step from relative height h0 to h1 (own speed vz0) may touch the deck.
-
-        Elementwise on arrays (the batched core) as on floats."""
-        return np.minimum(h0, h1) <= self._guard_m + np.abs(vz0) * self.dt_s
+    def needs_search(self, h0, h1, vz0, z0):
+        """Whether a step from relative height h0 to h1 may touch the deck (own speed vz0 and
+        altitude z0 at its start). Elementwise on arrays (the batched core) as on floats."""
+        return np.minimum(h0, h1) <= self.contact_guard(vz0, z0)
 
     def advance(self, x, u: float, t0: float, deck: DeckMotion,
                 zw0: float, zw1: float) -> tuple[list[float], float | None]:
@@ -162,15 +205,14 @@ class ExactPlant:
         """
         x_next = self.step(x, u)
         h0 = x[0] - zw0
-        if not self.needs_search(h0, x_next[0] - zw1, x[1]):
+        if not self.needs_search(h0, x_next[0] - zw1, x[1], x[0]):
             return x_next, None
         return x_next, self.locate(x, u, t0, deck, h0)
 
     def locate(self, x, u, t0, deck, h0) -> float | None:
         """First tau in (0, dt] with z(tau) <= z_w(t0 + tau), or None."""
-        x = np.asarray(x, dtype=float)
-        z = self._sub_phi_z @ x + self._sub_gam_z[:, 0] * u + self._sub_gam_z[:, 1]
-        h = z - deck.position(t0 + self.sub_taus)
+        y = np.concatenate([np.asarray(x, dtype=float), [float(u), 1.0]])
+        h = self._sub_z @ y - deck.position(t0 + self.sub_taus)
         below = np.flatnonzero(h <= 0.0)
         if below.size == 0:
             return None
@@ -182,9 +224,13 @@ class ExactPlant:
             return lo
         if h[j] == 0.0:
             return hi
+        zc = self._taylor(self._powers[j] @ y)[:, 0][::-1].tolist()  # z(lo + s), highest power first
 
         def rel_height(tau: float) -> float:
-            return float(self.state_at(x, u, tau)[0] - deck.position(t0 + tau))
+            s, z = tau - lo, 0.0
+            for c in zc:  # Horner
+                z = z * s + c
+            return z - deck.position(t0 + tau)
 
         return float(brentq(rel_height, lo, hi, xtol=1e-9, rtol=1e-12))
 
@@ -236,10 +282,11 @@ class LsodaPlant:
         return sol.y[:, -1]
 
 
-def make_plant(params: PlantParams, dt_s: float, integrator: str = "exact"):
+def make_plant(params: PlantParams, dt_s: float, integrator: str = "exact", *,
+               u_abs_max: float = 200.0, deck_accel_max: float = 0.0):
     """The plant stepping object for ``integrator`` ("exact" or "lsoda")."""
     if integrator == "exact":
-        return ExactPlant(params, dt_s)
+        return ExactPlant(params, dt_s, u_abs_max=u_abs_max, deck_accel_max=deck_accel_max)
     if integrator == "lsoda":
         return LsodaPlant(params, dt_s)
     raise ValueError(f"integrator must be 'exact' or 'lsoda', got {integrator!r}")

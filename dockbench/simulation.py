@@ -19,7 +19,8 @@ from dockbench.controller import Observation
 from dockbench.dynamics import make_plant
 from dockbench.scenarios import Scenario
 
-__all__ = ["LandingSim", "StepOutcome", "Touchdown", "deck_block", "initial_state", "DECK_BLOCK"]
+__all__ = ["LandingSim", "StepOutcome", "Touchdown", "deck_block", "initial_state", "plant_bounds",
+           "DECK_BLOCK"]
 
 DECK_BLOCK = 64
 
@@ -61,15 +62,18 @@ class StepOutcome:
 class LandingSim:
     """A scenario's episode, advanced one control period at a time."""
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: Scenario, *, deck_velocity: bool = True):
+        """``deck_velocity=False`` skips the deck's velocity at step times (the harness does
+        not need the relative velocity between decisions; ``rel_velocity_mps`` is then NaN)."""
         self.scenario = scenario
+        self._with_velocity = deck_velocity
         s = scenario.suite
         self.dt = s.dynamics.dt_s
         self.u_min, self.u_max = s.dynamics.u_min_mps2, s.dynamics.u_max_mps2
         self.max_steps = s.max_steps
         self.max_height = s.success.max_height_m
         self.latency = s.sensors.latency_steps
-        self.plant = make_plant(scenario.plant, self.dt, s.dynamics.integrator)
+        self.plant = make_plant(scenario.plant, self.dt, s.dynamics.integrator, **plant_bounds(scenario))
         self._noise = scenario.noise.tolist()
         self._deck_blocks: dict[int, tuple[list, list]] = {}
         self.reset()
@@ -142,8 +146,10 @@ class LandingSim:
         b, i = divmod(k, DECK_BLOCK)
         block = self._deck_blocks.get(b)
         if block is None:
-            z, v = deck_block(self.scenario.deck, b, self.dt)
-            block = self._deck_blocks[b] = (z.tolist(), v.tolist())
+            z = deck_block(self.scenario.deck, b, self.dt).tolist()
+            v = (deck_block(self.scenario.deck, b, self.dt, velocity=True).tolist()
+                 if self._with_velocity else [math.nan] * DECK_BLOCK)
+            block = self._deck_blocks[b] = (z, v)
         return block[0][i], block[1][i]
 
     def true_state(self) -> np.ndarray:
@@ -151,14 +157,20 @@ class LandingSim:
         return np.array(self.x)
 
 
+def plant_bounds(sc: Scenario) -> dict[str, float]:
+    """What sizes the plant's contact-search guard for this scenario."""
+    d = sc.suite.dynamics
+    return {"u_abs_max": max(abs(d.u_min_mps2), abs(d.u_max_mps2)),
+            "deck_accel_max": sc.deck.acceleration_bound()}
+
+
 def initial_state(sc: Scenario) -> list[float]:
     """The plant state at t = 0: hovering (actuator at the true hover thrust) at z0."""
     return [float(v) for v in sc.plant.initial_state(sc.z0_m, sc.vz0_mps, sc.plant.hover_thrust(sc.z0_m))]
 
 
-def deck_block(deck, block: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Deck position and velocity at steps [block*B, (block+1)*B), B = DECK_BLOCK.
+def deck_block(deck, block: int, dt: float, *, velocity: bool = False) -> np.ndarray:
+    """Deck position (or velocity) at steps [block*B, (block+1)*B), B = DECK_BLOCK.
 
     The one place step-time deck values come from, for the single and the batched core."""
-    t = (block * DECK_BLOCK + np.arange(DECK_BLOCK)) * dt
-    return deck.position(t), deck.velocity(t)
+    return deck.on_grid(block * DECK_BLOCK * dt, dt, DECK_BLOCK, velocity=velocity)

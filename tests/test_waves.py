@@ -156,3 +156,11 @@ def test_spectrum_stats_of_reference_case():
     st = spectrum_stats(F, jonswap_spectrum(F, 2.0, 8.0, 3.3))
     assert st.hs_m == pytest.approx(2.0, rel=3e-3)
     assert st.tp_s == pytest.approx(8.0, rel=1e-3)
+
+
+def test_grid_sampling_by_rotation_matches_the_analytic_record():
+    deck = DeckMotion.from_jonswap(3.25, 9.5, duration_s=40, seed=5)
+    t0, dt, n = 12.8, 0.05, 64
+    t = t0 + dt * np.arange(n)
+    np.testing.assert_allclose(deck.on_grid(t0, dt, n), deck.position(t), atol=1e-12, rtol=0)
+    np.testing.assert_allclose(deck.on_grid(t0, dt, n, velocity=True), deck.velocity(t), atol=1e-12, rtol=0)
