@@ -220,15 +220,20 @@ def _paginate(flows: list[_Flow]) -> list[list[_Flow]]:
 def _draw_page(page, flows: list[_Flow], footer: str) -> None:
     """Text at absolute positions; figures in subfigures of one gridspec (constrained layout)."""
     avail = PAGE_IN[1] - _MARGIN[2] - _MARGIN[3]
-    heights = [f.height for f in flows]
-    filler = max(avail - sum(heights), 0.01)
     if any(f.figure is not None for f in flows):
-        gs = page.add_gridspec(len(flows) + 1, 1, height_ratios=[*[max(h, 1e-3) for h in heights], filler],
-                               hspace=0)
-        for k, f in enumerate(flows):
-            if f.figure is not None:
-                sub = page.add_subfigure(gs[k])
-                f.figure.draw(sub)
+        # one gridspec row per figure and one per run of text between figures: the layout
+        # solver's cost grows with the rows, and text needs none
+        rows: list[tuple[float, FigureBlock | None]] = []
+        for f in flows:
+            if f.figure is None and rows and rows[-1][1] is None:
+                rows[-1] = (rows[-1][0] + f.height, None)
+            else:
+                rows.append((f.height, f.figure))
+        rows.append((max(avail - sum(h for h, _ in rows), 0.01), None))
+        gs = page.add_gridspec(len(rows), 1, height_ratios=[max(h, 1e-3) for h, _ in rows], hspace=0)
+        for k, (_, fig) in enumerate(rows):
+            if fig is not None:
+                fig.draw(page.add_subfigure(gs[k]))
     top = _MARGIN[2]
     for f in flows:
         f.draw(page, top)

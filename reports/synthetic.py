@@ -95,11 +95,12 @@ def make_synthetic_run(out: str | Path, *, suite: str = "offshore",
                        controllers: tuple[SyntheticController, ...] = OFFSHORE_LIKE,
                        episodes: int | None = None, seed: int | None = None, trajectories: int = 3,
                        suite_overrides: dict[str, dict[str, Any]] | None = None,
-                       command: str | None = None, outcome_seed: int = 0) -> Path:
+                       command: str | None = None, outcome_seed: int = 0, summary: bool = True) -> Path:
     """Write manifest.json, results.sqlite and summary.json of a made-up run into ``out``.
 
     ``suite_overrides`` patches the resolved suite dict after loading (e.g. a hostile name
-    for escaping tests: ``{"suite": {"name": "<b>x</b>"}}``).
+    for escaping tests: ``{"suite": {"name": "<b>x</b>"}}``). ``summary=False`` skips
+    summary.json (the reports rebuild it from the store; ``compare`` does not need it).
     """
     from dockbench.rundir import make_manifest, write_json
     from dockbench.scenarios import make_scenario, scenario_keys
@@ -140,5 +141,6 @@ def make_synthetic_run(out: str | Path, *, suite: str = "offshore",
                 traj = (_trajectory(scen[(k.condition, k.index)], row, s.dynamics.dt_s)
                         if k.index < trajectories else None)
                 store.add_episode(row, traj)
-        write_json(out / "summary.json", build_summary(store, manifest))
+        if summary:
+            write_json(out / "summary.json", build_summary(store, manifest))
     return out

@@ -26,14 +26,15 @@ def _softer(scale: float = 0.7):
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     root = tmp_path_factory.mktemp("cmp")
-    kw = {"suite": "smoke", "trajectories": 0}
+    kw = {"suite": "smoke", "trajectories": 0, "summary": False}
     return {
         "a": make_synthetic_run(root / "a", controllers=BASE, episodes=20, **kw),
         "same": make_synthetic_run(root / "same", controllers=BASE, episodes=20, **kw),
         "softer": make_synthetic_run(root / "softer", controllers=_softer(), episodes=20, **kw),
         "short": make_synthetic_run(root / "short", controllers=_softer(), episodes=8, **kw),
         "seed": make_synthetic_run(root / "seed", controllers=BASE, episodes=20, seed=99, outcome_seed=3, **kw),
-        "suite": make_synthetic_run(root / "suite", controllers=BASE, episodes=3, suite="offshore", trajectories=0),
+        "suite": make_synthetic_run(root / "suite", controllers=BASE, episodes=3, suite="offshore",
+                                    trajectories=0, summary=False),
     }
 
 
