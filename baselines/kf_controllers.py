@@ -17,7 +17,7 @@ from . import options
 from .kalman import KalmanDeckPredictor
 from .lqr import tracking_gain
 from .models import Descent
-from .mpc import MPCController
+from .mpc import MPC_OPTIONS, MPCController
 
 __all__ = ["KFLQRController", "KFMPCController"]
 
@@ -25,8 +25,12 @@ _KF_OPTIONS = ("deck_model", "ratios", "damping", "weights", "deck_accel_noise",
                "bias_noise")
 
 
-def _predictor(prefix: str, kf_options: dict) -> KalmanDeckPredictor:
-    options.reject_unknown(prefix, kf_options, _KF_OPTIONS)
+_LQR_OPTIONS = ("q_height", "q_rate", "r_thrust", "accel_feedforward", "reference")
+
+
+def _predictor(prefix: str, kf_options: dict, own_options: tuple[str, ...]) -> KalmanDeckPredictor:
+    options.reject_unknown(prefix, {k: v for k, v in kf_options.items() if k not in _KF_OPTIONS},
+                           sorted({*own_options, *_KF_OPTIONS}))
     return KalmanDeckPredictor(prefix=prefix, **kf_options)
 
 
@@ -57,7 +61,7 @@ class KFLQRController:
             raise ConfigError(f"{p}.q_height and {p}.q_rate must not both be 0, got 0 and 0")
         self.f_a = options.number(f"{p}.accel_feedforward", accel_feedforward, ge=0.0, le=1.0)
         self.reference = options.choice(f"{p}.reference", reference, ("trajectory", "field"))
-        self.predictor = _predictor(p, kf_options)
+        self.predictor = _predictor(p, kf_options, _LQR_OPTIONS)
 
     def reset(self, spec: EpisodeSpec) -> None:
         self._spec = spec
@@ -104,7 +108,7 @@ class KFMPCController(MPCController):
     _forecasts = ("kalman",)
 
     def _make_estimator(self, deck_accel_noise: float, extra: dict):
-        return _predictor(self._prefix, extra)
+        return _predictor(self._prefix, dict(extra, deck_accel_noise=deck_accel_noise), MPC_OPTIONS)
 
     def _state_and_forecast(self, obs: Observation):
         pr = self.estimator

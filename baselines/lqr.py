@@ -38,21 +38,26 @@ from . import options
 from .models import Descent, discrete_model
 from .observers import SteadyStateObserver
 
-__all__ = ["LQRController", "tracking_gain"]
+__all__ = ["LQRController", "tracking_gain", "dlqr_gain"]
+
+
+def dlqr_gain(phi: np.ndarray, gamma: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """K of u = -K x minimising sum x'Qx + u'Ru for x+ = Phi x + Gamma u (``control.dlqr``)."""
+    import control  # ~1.2 s to import: only when a gain is designed
+
+    k, _, _ = control.dlqr(phi, gamma, q, r)
+    return np.asarray(k, dtype=float)
 
 
 @lru_cache(maxsize=32)
 def tracking_gain(plant: PlantParams, dt_s: float, q_h: float, q_v: float, r: float) -> np.ndarray:
     """K (1-D, one entry per error state) of ``control.dlqr`` on the exact ZOH error model."""
-    import control  # ~1.2 s to import: only when a gain is designed
-
     model = discrete_model(plant, dt_s)
     n = model.n - 1  # drop the unknown-acceleration state: it is fed forward, not controlled
     phi, gam = model.phi[:n, :n], model.gamma[:n, :1]
     q = np.zeros((n, n))
     q[0, 0], q[1, 1] = q_h, q_v
-    k, _, _ = control.dlqr(phi, gam, q, np.array([[r]]))
-    k = np.asarray(k, dtype=float).reshape(-1).copy()
+    k = dlqr_gain(phi, gam, q, np.array([[r]])).reshape(-1).copy()
     k.setflags(write=False)
     return k
 

@@ -39,6 +39,10 @@ from .qp import LandingQP, MPCWeights, check_settings
 
 __all__ = ["MPCController"]
 
+MPC_OPTIONS = ("horizon", "q_height", "q_rate", "r_thrust", "r_slew", "w_terminal", "rho_floor",
+               "reference", "deck_forecast", "deck_accel_noise", "solver_settings")
+"""Keyword options every MPC controller takes (the KF variants add the filter's)."""
+
 
 class MPCController:
     """Receding-horizon landing on OSQP; the deck is held still over the horizon."""
@@ -56,7 +60,7 @@ class MPCController:
         rho_floor > 0); ``reference`` "trajectory" or "field"; ``deck_forecast``;
         ``solver_settings``: OSQP settings over ``qp.OSQP_SETTINGS``."""
         p = self._prefix
-        self.horizon = options.integer(f"{p}.horizon", horizon, ge=1, le=400)
+        self.horizon = options.integer(f"{p}.horizon", horizon, ge=1)
         self.weights = MPCWeights(q_height, q_rate, r_thrust, r_slew, w_terminal, rho_floor).checked(p)
         self.reference = options.choice(f"{p}.reference", reference, ("trajectory", "field"))
         self.deck_forecast = options.choice(f"{p}.deck_forecast", deck_forecast or self._forecasts[0],
@@ -66,7 +70,7 @@ class MPCController:
         self._qps: dict[tuple, LandingQP] = {}
 
     def _make_estimator(self, deck_accel_noise: float, extra: dict):
-        options.reject_unknown(self._prefix, extra, ())
+        options.reject_unknown(self._prefix, extra, MPC_OPTIONS)
         q = options.number(f"{self._prefix}.deck_accel_noise", deck_accel_noise, gt=0.0)
         return SteadyStateObserver(deck_accel_noise=q)
 

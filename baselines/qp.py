@@ -41,7 +41,7 @@ from .models import discrete_model
 
 __all__ = ["MPCWeights", "LandingQP", "OSQP_SETTINGS", "check_settings"]
 
-OSQP_SETTINGS = {"eps_abs": 1e-4, "eps_rel": 1e-4, "max_iter": 4000, "polishing": False,
+OSQP_SETTINGS = {"eps_abs": 1e-3, "eps_rel": 1e-3, "max_iter": 4000, "polishing": True,
                  "adaptive_rho_interval": 25, "check_termination": 10, "verbose": False,
                  "warm_starting": True}
 """Defaults. adaptive_rho_interval > 0 keeps rho updates iteration-based (deterministic);
@@ -205,6 +205,24 @@ class LandingQP:
             k_touch: planned touchdown step (1..N inside the horizon; <= 0 or > N: none).
             v_touch: the closing speed target h' at k_touch (negative = closing).
         """
+        q, lo, hi = self.vectors(r0, deck_pos, deck_vel, d, h_ref, v_ref, u_ff, u_prev,
+                                 k_touch, v_touch)
+        self.solver.update(q=q, l=lo, u=hi)
+        res = self.solver.solve(raise_error=False)
+        self.last_status, self.last_iter = res.info.status, res.info.iter
+        if res.info.status_val != self._solved:
+            self.fallbacks += 1
+            return None
+        self.x = res.x
+        return self.thrust(res.x)
+
+    def thrust(self, x: np.ndarray) -> np.ndarray:
+        """The thrust plan U_0..U_(N-1) inside a solution vector."""
+        return x[self.i_u:self.i_u + self.N] + self.u0
+
+    def vectors(self, r0, deck_pos, deck_vel, d, h_ref, v_ref, u_ff, u_prev, k_touch, v_touch
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, l, u) of the step's QP (arguments as :meth:`solve`); P and A are fixed."""
         n, N, w = self.n, self.N, self.w
         q = np.zeros(self.nv)
         ir = self.i_r + n * np.arange(1, N + 1)
@@ -230,14 +248,7 @@ class LandingQP:
         term_lo[:], term_hi[:] = -np.inf, np.inf
         if 1 <= k_touch <= N:
             term_lo[k_touch - 1] = term_hi[k_touch - 1] = v_touch
-        self.solver.update(q=q, l=lo, u=hi)
-        res = self.solver.solve(raise_error=False)
-        self.last_status, self.last_iter = res.info.status, res.info.iter
-        if res.info.status_val != self._solved:
-            self.fallbacks += 1
-            return None
-        self.x = res.x
-        return res.x[self.i_u:self.i_u + N] + self.u0
+        return q, lo, hi
 
     def planned_states(self) -> np.ndarray:
         """The last solution's relative states (N + 1, n): [h, h', (U_a)]."""

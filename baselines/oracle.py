@@ -1,0 +1,315 @@
+"""``oracle-mpc``: the privileged bound -- MPC that knows the exact future deck motion.
+
+Owns: :class:`OracleMPCController`: a free-touchdown-time trajectory optimisation (CasADi
+``Opti`` + ipopt, solved at the first decision and re-planned sparsely) tracked by the same
+landing QP as ``kf-mpc`` (``qp.LandingQP``), solved through CasADi's ``conic`` interface
+with the exact deck over the horizon. Does not own the QP's structure (``qp``) or the deck
+(``dockbench.waves.DeckMotion``, handed over in ``EpisodeSpec.deck_oracle``).
+
+It is a bound on what *deck knowledge* is worth, not on everything: the UAV's own state is
+still estimated from the same noisy, delayed sensors (a filterpy Kalman filter on
+[z, z', (U_a,) d] whose altimeter channel becomes a second altitude measurement,
+y_h + z_w(t_m), because the deck is known), and the nominal model still errs by the hidden
+mass and drag draw. Flagged ``privileged = True``: reports show it as the bound.
+
+Plan (ipopt, nonlinear because the touchdown time T is free). From the current estimate
+x_0 at t_0, over K intervals of length T/K (RK4, the nominal model with d held):
+
+    min  sum_k (T/K) (U_k - U_0)^2 + r_du sum_k (U_k - U_(k-1))^2 + w_time T
+    s.t. U_min <= U_k <= U_max,   z_k - z_w(t_0 + k T/K) >= 0   (k < K),
+         at T: z = z_w,  z' - z_w' = -v_f,  z'' - z_w'' = 0
+
+-- the least thrust effort and time that meets the deck at the suite's closing speed v_f
+with zero relative acceleration (a flat arrival, so a timing error does not become a speed
+error). The UAV flies in inertial space and meets the deck only at T, wherever the
+deck's motion makes that cheapest: this is where "free touchdown time" pays. The plan is
+re-solved every ``replan_s`` seconds while touchdown is more than 1.5 s away (warm-started
+from the last plan); each decision then tracks it with the landing QP (N steps, the exact
+deck forecast, no contact before T, closing speed v_f at T).
+
+Cost (this machine): the QP through ``conic`` (OSQP plugin) ~1 ms per decision; ipopt
+20-100 ms per (re-)plan, a few per episode. The oracle is slower than the real-time
+baselines and says so; it is a bound, not a competitor.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.sparse as sp
+from filterpy.kalman import KalmanFilter
+
+from dockbench.controller import EpisodeSpec, Observation
+from dockbench.errors import ConfigError
+
+from . import options
+from .lqr import tracking_gain
+from .models import CommandHistory, augmented_model, discretize, van_loan
+from .qp import OSQP_SETTINGS, LandingQP, MPCWeights
+
+__all__ = ["OracleMPCController"]
+
+
+def _casadi_matrix(m: sp.spmatrix):
+    import casadi as ca
+
+    m = sp.csc_matrix(m)
+    return ca.DM(ca.Sparsity(m.shape[0], m.shape[1], m.indptr.tolist(), m.indices.tolist()),
+                 m.data.tolist())
+
+
+class _OwnStateFilter:
+    """filterpy KF on [z, z', (U_a,) d]; sensors y_h + z_w(t_m), y_z, y_v (deck known)."""
+
+    def __init__(self, spec: EpisodeSpec):
+        a, b = augmented_model(spec.plant)
+        n = a.shape[0]
+        g = np.zeros((n, 2))
+        g[1, 0], g[n - 1, 1] = 0.05, 0.03  # as the Kalman deck predictor's own-state noise
+        self.f, self.b = discretize(a, b, spec.dt_s)
+        self.kf = KalmanFilter(dim_x=n, dim_z=3, dim_u=2)
+        self.kf.F, self.kf.B, self.kf.Q = self.f, self.b, van_loan(a, g, spec.dt_s)
+        h = np.zeros((3, n))
+        h[0, 0] = h[1, 0] = h[2, 1] = 1.0
+        self.kf.H = h
+        self.kf.R = np.diag([max(s, 1e-3) ** 2 for s in
+                             (spec.height_noise_m, spec.altitude_noise_m, spec.velocity_noise_mps)])
+        self.n, self.latency, self.dt = n, spec.latency_steps, spec.dt_s
+        self.deck, self.u0 = spec.deck_oracle, spec.plant.hover_thrust(0.0)
+        self.history, self.m = CommandHistory(), -1
+        self._u = np.array([[0.0], [1.0]])
+
+    def update(self, obs: Observation) -> np.ndarray:
+        m = max(obs.step - self.latency, 0)
+        y = np.array([obs.height_m + self.deck.position(m * self.dt), obs.altitude_m, obs.velocity_mps])
+        kf = self.kf
+        if self.m < 0:
+            x0 = np.zeros(self.n)
+            x0[0], x0[1] = y[1], y[2]
+            if self.n == 4:
+                x0[2] = self.u0
+            kf.x = x0.reshape(-1, 1)
+            kf.P = np.diag([1.0, 1.0] + ([1e-6] if self.n == 4 else []) + [0.25])
+            self.m = 0
+        while self.m < m:
+            self._u[0, 0] = self.history.u[self.m]
+            kf.predict(u=self._u)
+            self.m += 1
+        kf.update(y)
+        return self.history.replay(kf.x[:, 0], self.f, self.b, m)
+
+
+class OracleMPCController:
+    """Free-time trajectory optimisation (ipopt) tracked by a QP (CasADi conic), exact deck."""
+
+    name = "oracle-mpc"
+    privileged = True
+
+    def __init__(self, *, horizon: int = 30, plan_intervals: int = 40, replan_s: float = 1.0,
+                 w_time: float = 1.0, r_slew: float = 0.05, qp_solver: str = "osqp",
+                 q_height: float = 100.0, q_rate: float = 20.0, w_terminal: float = 100.0):
+        p = "oracle-mpc"
+        self.horizon = options.integer(f"{p}.horizon", horizon, ge=1)
+        self.k_plan = options.integer(f"{p}.plan_intervals", plan_intervals, ge=4, le=400)
+        self.replan_s = options.number(f"{p}.replan_s", replan_s, gt=0.0)
+        self.w_time = options.number(f"{p}.w_time", w_time, ge=0.0)
+        self.r_slew = options.number(f"{p}.r_slew", r_slew, ge=0.0)
+        self.qp_solver = options.choice(f"{p}.qp_solver", qp_solver, ("osqp", "qrqp", "highs"))
+        self.weights = MPCWeights(q_height=q_height, q_rate=q_rate, r_thrust=0.01, r_slew=r_slew,
+                                  w_terminal=w_terminal).checked(p)
+        self._qps: dict[tuple, tuple] = {}
+
+    # -- episode ---------------------------------------------------------------------------
+    def reset(self, spec: EpisodeSpec) -> None:
+        if spec.deck_oracle is None:
+            raise ConfigError("oracle-mpc needs the exact deck motion (EpisodeSpec.deck_oracle is "
+                              "None): run it as a privileged controller (privileged=True)")
+        self._spec, self._deck = spec, spec.deck_oracle
+        key = (spec.plant, spec.dt_s, spec.u_min_mps2, spec.u_max_mps2)
+        if key not in self._qps:
+            self._qps[key] = self._build_tracker(spec)
+        self.qp, self._h, self._a = self._qps[key]
+        self._conic = self._new_conic()  # a fresh solver: its warm start must not cross episodes
+        w = self.weights
+        self._k_fallback = tracking_gain(spec.plant, spec.dt_s, w.q_height, w.q_rate,
+                                         w.r_thrust + w.r_slew)
+        self.filter = _OwnStateFilter(spec)
+        self._u0, self._u_prev = spec.plant.hover_thrust(0.0), spec.plant.hover_thrust(0.0)
+        self._taus = spec.dt_s * np.arange(self.horizon + 1)
+        self._plan = None
+        self._next_plan_s = 0.0
+        self.fallbacks = self.plan_failures = 0
+
+    def episode_info(self) -> dict:
+        return {"solver_fallbacks": self.fallbacks + self.plan_failures,
+                "plan_failures": self.plan_failures}
+
+    def _build_tracker(self, spec: EpisodeSpec):
+        qp = LandingQP(spec.plant, spec.dt_s, self.horizon, self.weights,
+                       (spec.u_min_mps2, spec.u_max_mps2), OSQP_SETTINGS)
+        p_full = qp.P + qp.P.T - sp.diags(qp.P.diagonal())
+        return qp, _casadi_matrix(p_full), _casadi_matrix(qp.A)
+
+    def _new_conic(self):
+        import casadi as ca
+
+        opts = {"error_on_fail": False}
+        if self.qp_solver == "osqp":
+            opts["osqp"] = {"verbose": False, "eps_abs": 1e-3, "eps_rel": 1e-3, "polish": True,
+                            "adaptive_rho_interval": 25}
+        elif self.qp_solver == "qrqp":
+            opts.update(print_iter=False, print_header=False, print_info=False)
+        else:
+            opts["highs"] = {"output_flag": False}
+        return ca.conic("oracle_tracker", self.qp_solver,
+                        {"h": self._h.sparsity(), "a": self._a.sparsity()}, opts)
+
+    # -- decision --------------------------------------------------------------------------
+    def act(self, obs: Observation) -> float:
+        x = self.filter.update(obs)
+        t = obs.t_s
+        d = float(x[-1])
+        if self._plan is None or (t >= self._next_plan_s and self._plan[0] - t > 1.5):
+            self._replan(t, x, d)
+        deck = self._deck
+        tk = t + self._taus
+        pos, vel = deck.position(tk), deck.velocity(tk)
+        h_ref, v_ref, u_ref, k_touch = self._reference(tk, pos, vel)
+        r0 = np.array([x[0] - pos[0], x[1] - vel[0], *x[2:-1]])
+        q, lo, hi = self.qp.vectors(r0, pos, vel, d, h_ref[1:], v_ref[1:], u_ref, self._u_prev,
+                                    k_touch, -self._spec.reference.final_speed_mps)
+        sol = self._conic(h=self._h, g=q, a=self._a, lba=lo, uba=hi)
+        if self._conic.stats()["success"]:
+            u = float(np.asarray(sol["x"]).reshape(-1)[self.qp.i_u]) + self.qp.u0
+        else:
+            self.fallbacks += 1
+            k = self._k_fallback
+            u = u_ref[0] - k[0] * (r0[0] - h_ref[0]) - k[1] * (r0[1] - v_ref[0])
+            if k.size == 3:
+                u -= k[2] * (r0[2] - u_ref[0])
+        u = min(max(float(u), self._spec.u_min_mps2), self._spec.u_max_mps2)
+        self._u_prev = u
+        self.filter.history.append(u)
+        return u
+
+    def _reference(self, tk: np.ndarray, pos: np.ndarray, vel: np.ndarray):
+        """The plan at the horizon's times, relative to the exact deck; after T, -v_f."""
+        t_touch, tp, zp, vp, up = self._plan
+        vf = self._spec.reference.final_speed_mps
+        z = np.interp(tk, tp, zp)
+        v = np.interp(tk, tp, vp)
+        u = np.interp(tk[:-1], tp[:-1], up, right=self._u0)
+        h_ref, v_ref = z - pos, v - vel
+        after = tk > t_touch
+        h_ref[after] = -vf * (tk[after] - t_touch)
+        v_ref[after] = -vf
+        k_touch = int(round((t_touch - tk[0]) / self._spec.dt_s))
+        return h_ref, v_ref, u, k_touch
+
+    def _replan(self, t: float, x: np.ndarray, d: float) -> None:
+        self._next_plan_s = t + self.replan_s
+        try:
+            plan = self._solve_plan(t, x, d)
+        except RuntimeError:
+            plan = None
+        if plan is None:
+            self.plan_failures += 1
+            if self._plan is None:
+                self._plan = self._hover_down_plan(t, x)
+            return
+        self._plan = plan
+
+    def _hover_down_plan(self, t: float, x: np.ndarray):
+        """A last resort when the first ipopt solve fails: the suite's reference timing."""
+        from dockbench.reference import DescentReference
+
+        h0 = x[0] - self._deck.position(t)
+        ref = DescentReference(h0, self._spec.reference)
+        ts = t + np.linspace(0.0, ref.contact_time_s(), 50)
+        zw = self._deck.position(ts)
+        hv = np.array([ref.at(s - t)[:2] for s in ts])
+        return (float(ts[-1]), ts, zw + hv[:, 0], self._deck.velocity(ts) + hv[:, 1],
+                np.full(len(ts) - 1, self._u0))
+
+    def _solve_plan(self, t0: float, x0: np.ndarray, d: float):
+        import casadi as ca
+
+        spec, deck = self._spec, self._deck
+        p, K, vf = spec.plant, self.k_plan, spec.reference.final_speed_mps
+        a_c, b_c = augmented_model(p)
+        n = a_c.shape[0] - 1
+        a_m, b_m = ca.DM(a_c[:n, :n]), ca.DM(b_c[:n])
+        f_d = ca.DM(a_c[:n, n]) * d
+        w, amp, ph = ca.DM(2 * math.pi * deck.freqs_hz), ca.DM(deck.amplitudes_m), ca.DM(deck.phases_rad)
+
+        def zw(tt):
+            return ca.dot(amp, ca.cos(w * tt + ph))
+
+        def vw(tt):
+            return -ca.dot(amp * w, ca.sin(w * tt + ph))
+
+        def aw(tt):
+            return -ca.dot(amp * w * w, ca.cos(w * tt + ph))
+
+        def f(xx, uu):
+            return a_m @ xx + b_m @ ca.vertcat(uu, 1.0) + f_d
+
+        opti = ca.Opti()
+        T = opti.variable()
+        X = opti.variable(n, K + 1)
+        U = opti.variable(K)
+        dt = T / K
+        opti.subject_to(X[:, 0] == x0[:n])
+        for k in range(K):
+            xk = X[:, k]
+            k1 = f(xk, U[k])
+            k2 = f(xk + dt / 2 * k1, U[k])
+            k3 = f(xk + dt / 2 * k2, U[k])
+            k4 = f(xk + dt * k3, U[k])
+            opti.subject_to(X[:, k + 1] == xk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
+            if k > 0:
+                opti.subject_to(X[0, k] - zw(t0 + k * dt) >= 0.0)
+        opti.subject_to(opti.bounded(spec.u_min_mps2, U, spec.u_max_mps2))
+        t_end = t0 + T
+        opti.subject_to(X[0, K] == zw(t_end))
+        opti.subject_to(X[1, K] - vw(t_end) == -vf)
+        opti.subject_to(f(X[:, K], U[K - 1])[1] - aw(t_end) == 0.0)
+        t_left = spec.time_limit_s - t0
+        opti.subject_to(opti.bounded(0.5, T, max(t_left - 0.5, 1.0)))
+        effort = ca.sumsqr(U - self._u0) * dt + self.r_slew * ca.sumsqr(U[1:] - U[:-1])
+        opti.minimize(effort + self.w_time * T)
+        self._initial_guess(opti, T, X, U, t0, x0, n)
+        opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "max_iter": 300, "tol": 1e-6,
+                                                        "sb": "yes"})
+        try:
+            sol = opti.solve()
+        except RuntimeError:
+            return None
+        t_touch = float(sol.value(T))
+        xs = np.asarray(sol.value(X)).reshape(n, K + 1)
+        ts = t0 + np.linspace(0.0, t_touch, K + 1)
+        return (t0 + t_touch, ts, xs[0], xs[1], np.asarray(sol.value(U)).reshape(-1))
+
+    def _initial_guess(self, opti, T, X, U, t0: float, x0: np.ndarray, n: int) -> None:
+        if self._plan is not None:  # warm start: the remaining part of the last plan
+            t_touch, tp, zp, vp, up = self._plan
+            rem = max(t_touch - t0, 0.6)
+            ts = t0 + np.linspace(0.0, rem, self.k_plan + 1)
+            guess = np.vstack([np.interp(ts, tp, zp), np.interp(ts, tp, vp)])
+            opti.set_initial(T, rem)
+            opti.set_initial(X[:2, :], guess)
+            opti.set_initial(U, np.interp(ts[:-1], tp[:-1], up))
+            if n == 3:
+                opti.set_initial(X[2, :], np.interp(ts, tp[:-1], up, right=up[-1]))
+            return
+        h0 = x0[0] - self._deck.position(t0)
+        t_guess = max(2.0, 1.5 * math.sqrt(max(h0, 0.1)))
+        ts = t0 + np.linspace(0.0, t_guess, self.k_plan + 1)
+        zg = self._deck.position(ts) + np.linspace(h0, 0.0, self.k_plan + 1)
+        opti.set_initial(T, t_guess)
+        opti.set_initial(X[0, :], zg)
+        opti.set_initial(X[1, :], np.gradient(zg, ts))
+        opti.set_initial(U, np.full(self.k_plan, self._u0))
+        if n == 3:
+            opti.set_initial(X[2, :], np.full(self.k_plan + 1, self._u0))
