@@ -113,6 +113,12 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
     if opts.resume:
         check_out_dir(out, resume=True, force=False)
         manifest = read_manifest(out)
+        db = out / "results.sqlite"
+        if db.exists():  # readable, and of this run, before anything is written
+            with ResultStore(db, readonly=True) as store:
+                stored = store.get_meta("suite")
+            if stored is not None and stored != suite_fingerprint(manifest["suite"]):
+                raise RunDirectoryError(f"{db} belongs to another suite than {out}/manifest.json")
     suite = _resolve_suite(opts, manifest)
     if out is None:
         out = default_out_dir(suite.name)
@@ -143,7 +149,10 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
 
 
 def _prepare_dir(out: Path, force: bool) -> None:
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunDirectoryError(f"cannot create --out {out}: {exc.strerror or exc}") from None
     if force:
         for name in (*RUN_FILES, "results.sqlite-wal", "results.sqlite-shm", "check.json"):
             p = out / name

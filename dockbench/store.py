@@ -11,6 +11,7 @@ committed; ``dockbench run --resume`` asks :meth:`ResultStore.done_keys` what is
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import sqlite3
@@ -71,6 +72,17 @@ CREATE TABLE IF NOT EXISTS trajectories (
 """
 
 
+@contextlib.contextmanager
+def _writing(path: Path):
+    """Turn a failed write (disk full, read-only, I/O error) into one clear error. SQLite
+    rolls the transaction back, so the store keeps every episode committed before."""
+    try:
+        yield
+    except sqlite3.OperationalError as exc:
+        raise RunDirectoryError(f"cannot write to {path}: {exc}; the episodes stored so far are "
+                                "intact -- free space (or fix permissions) and continue with --resume") from None
+
+
 def _clean(v: Any) -> Any:
     if isinstance(v, float) and not math.isfinite(v):
         return None
@@ -93,7 +105,8 @@ class ResultStore:
                 self.db.execute("PRAGMA synchronous=NORMAL")
             self.db.row_factory = sqlite3.Row
             if create:
-                self.db.executescript(_SCHEMA)
+                with _writing(self.path):
+                    self.db.executescript(_SCHEMA)
                 self.db.execute("INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)",
                                 (str(SCHEMA_VERSION),))
                 self.db.commit()
@@ -120,7 +133,7 @@ class ResultStore:
 
     # -- writing (driver only) ------------------------------------------------------------
     def set_meta(self, key: str, value: str) -> None:
-        with self.db:
+        with _writing(self.path), self.db:
             self.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, value))
 
     def get_meta(self, key: str) -> str | None:
@@ -134,7 +147,7 @@ class ResultStore:
             values[list(EPISODE_COLUMNS).index(name)] = int(bool(row.get(name)))
         cols = ", ".join(EPISODE_COLUMNS)
         marks = ", ".join("?" for _ in EPISODE_COLUMNS)
-        with self.db:
+        with _writing(self.path), self.db:
             cur = self.db.execute(f"INSERT OR IGNORE INTO episodes ({cols}) VALUES ({marks})", values)
             if trajectory is not None and cur.rowcount:
                 data = json.dumps({k: [_clean(x) for x in v] for k, v in trajectory.items()})
@@ -143,7 +156,7 @@ class ResultStore:
         return bool(cur.rowcount)
 
     def add_scenarios(self, rows: Iterable[dict[str, Any]]) -> None:
-        with self.db:
+        with _writing(self.path), self.db:
             self.db.executemany(
                 "INSERT OR IGNORE INTO scenarios VALUES (:condition, :scenario, :split, :hs_m, :tp_s, "
                 ":gamma, :mass_kg, :drag_coeff, :h0_m, :deck_sigma_m, :deck_rate_sigma_mps)",
