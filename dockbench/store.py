@@ -98,7 +98,11 @@ class ResultStore:
             raise RunDirectoryError(f"no results store at {self.path}")
         try:
             if readonly:
-                self.db = sqlite3.connect(f"file:{self.path}?mode=ro", uri=True)
+                # With no write-ahead log beside it the file is complete: open it immutable so
+                # reading (check, report, export, resume validation) creates no -wal/-shm files.
+                wal = self.path.with_name(self.path.name + "-wal")
+                flags = "mode=ro" if wal.exists() else "mode=ro&immutable=1"
+                self.db = sqlite3.connect(f"file:{self.path}?{flags}", uri=True)
             else:
                 self.db = sqlite3.connect(self.path)
                 self.db.execute("PRAGMA journal_mode=WAL")
