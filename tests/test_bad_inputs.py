@@ -208,7 +208,7 @@ def test_read_only_output_directory(tmp_path):
         assert_clean_failure(run(["run", "--suite", "smoke", "--controllers", f"{UC}:SimplePD",
                                   "--out", str(ro / "out")], tmp_path), "is not writable")
     finally:
-        subprocess.run(["umount", str(ro)])
+        subprocess.run(["umount", "-l", str(ro)])
 
 
 def test_disk_full_gives_a_clear_error_and_an_intact_store(tmp_path):
@@ -222,9 +222,12 @@ def test_disk_full_gives_a_clear_error_and_an_intact_store(tmp_path):
         r = run(["run", "--suite", "smoke", "--controllers", f"{UC}:SimplePD", "--episodes", "300",
                  "--workers", "0", "--out", str(out), "--no-report", "--no-progress"], tmp_path)
         assert_clean_failure(r, "database or disk is full; the episodes stored so far are intact")
-        with sqlite3.connect(out / "results.sqlite") as db:
+        db = sqlite3.connect(out / "results.sqlite")
+        try:
             assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
             assert db.execute("SELECT COUNT(*) FROM episodes").fetchone()[0] > 0
+        finally:
+            db.close()
         assert not (out / "summary.json").exists()
     finally:
-        subprocess.run(["umount", str(tiny)])
+        subprocess.run(["umount", "-l", str(tiny)])
