@@ -93,10 +93,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _build_reports(out) -> None:
-    try:
-        from dockbench.reports import build_reports
-    except ImportError:  # the reports layer is optional at this stage of the project
-        return
+    from dockbench.reports import build_reports
+
     for path in build_reports(out, formats=("html", "pdf")):
         print(f"wrote {path}")
 

@@ -122,11 +122,13 @@ def paired_wilcoxon(a: Sequence[float], b: Sequence[float]) -> tuple[float, floa
     x, y = _penalized(np.asarray(a, float), np.asarray(b, float))
     if x.shape != y.shape:
         raise ValueError(f"paired samples need one length, got {x.shape} and {y.shape}")
-    d = x - y
-    n = int(np.count_nonzero(d))
+    keep = (x - y) != 0
+    n = int(np.count_nonzero(keep))
     if n == 0:
         return (0.0, 1.0, 0)
-    res = sps.wilcoxon(x, y, zero_method="wilcox", alternative="two-sided")
+    # drop the zero differences first (Wilcoxon's own rule) so scipy can use the exact
+    # distribution for small n; left in, they force the normal approximation
+    res = sps.wilcoxon(x[keep], y[keep], alternative="two-sided")
     return (float(res.statistic), float(res.pvalue), n)
 
 

@@ -6,7 +6,8 @@ contract that reports and ``dockbench check`` rely on::
 
     {"suite": str, "seed": int, "reference": ID,
      "controllers": {ID: GROUP}, "conditions": {CONDITION: {ID: GROUP}},
-     "paired": {CONDITION|"all": {ID: {"wilcoxon_p", "holm_p", "poi", "poi_ci95", "n"}}}}
+     "paired": {"all": {ID: {"wilcoxon_p", "holm_p", "poi", "poi_ci95", "n", "n_differing",
+                             "median_difference_mps"}}}}
     GROUP = {"privileged": bool, "episodes": int, "success_rate": float,
              "success_ci95": [lo, hi], "landed_rate": float, "failures": {reason: n},
              "impact_velocity": STATS, "time_to_land": STATS, "uav_velocity": STATS,
@@ -15,7 +16,9 @@ contract that reports and ``dockbench check`` rely on::
     STATS = {"n", "median", "mean", "iqm", "p95", "ci95" (of the median), "<stat>_ci95"}
 
 Impact velocity, time to land and touchdown velocities are over *landed* episodes (they do
-not exist otherwise); the success rate and the paired tests count every episode. Bootstrap
+not exist otherwise); the success rate and the paired tests count every episode. Paired comparisons are pooled
+over sea states (probability of improvement averages per-sea-state estimates); reports
+break them down per sea state from the store. Bootstrap
 seeds derive from the suite seed, so rebuilding a summary gives identical intervals. Does
 not own: reading files other than the store and manifest, or presentation.
 """

@@ -70,12 +70,15 @@ def test_paired_differences_match_a_hand_computation(runs):
     assert r["impact_diff"] == pytest.approx(float(np.median(d)))
     lo, hi = r["impact_diff_ci95"]
     assert lo <= r["impact_diff"] <= hi < 0
-    # every landed pair differs in one direction; both-failed pairs (both +inf) tie and drop out
-    # (zero_method "wilcox"); failures rank worst, as a large finite value
+    # every landed pair differs in one direction; both-failed pairs (both +inf) tie and are
+    # dropped before the test (so scipy uses the exact distribution); failures rank worst
     big = 1e9
-    want = sps.wilcoxon([min(b[k], big) for k in sorted(a)], [min(a[k], big) for k in sorted(a)],
-                        zero_method="wilcox").pvalue
+    pairs = [(min(b[k], big), min(a[k], big)) for k in sorted(a)]
+    pairs = [(x, y) for x, y in pairs if x != y]
+    want = sps.wilcoxon([x for x, _ in pairs], [y for _, y in pairs]).pvalue
     assert r["impact_p"] == pytest.approx(want)
+    n = len(pairs)
+    assert want == pytest.approx(2 * 0.5**n)  # all n differences one way: exact two-sided p
     assert r["impact_holm_p"] >= r["impact_p"]
     assert _row(cmp, "lqr", "ss5")["impact_diff"] == 0.0  # lqr is the same in both runs
 
