@@ -24,6 +24,7 @@ __all__ = ["wilson_interval", "iqm", "describe", "STATISTICS", "paired_wilcoxon"
            "probability_of_improvement", "performance_profile", "pareto_front"]
 
 Z95 = 1.959963984540054
+BCA_MIN_N = 20
 
 
 def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -59,7 +60,8 @@ STATISTICS = {
 
 def describe(x: Sequence[float], *, seed: int = 0, n_resamples: int = 2000,
              confidence: float = 0.95) -> dict[str, object]:
-    """median, mean, IQM and p95 of ``x``, each with a seeded bootstrap CI.
+    """median, mean, IQM and p95 of ``x``, each with a seeded bootstrap CI (BCa from
+    ``BCA_MIN_N`` samples, the percentile interval below).
 
     Returns ``{"n", "median", "median_ci95": [lo, hi], "mean", ..., "ci95"}`` where ``ci95``
     repeats the median's interval (the headline statistic). With fewer than two distinct
@@ -81,10 +83,13 @@ def describe(x: Sequence[float], *, seed: int = 0, n_resamples: int = 2000,
         def stat(sample, axis=-1):
             return np.stack([STATISTICS[k](sample, axis=axis) for k in names])
 
+        # BCa corrects bias and skew but extrapolates wildly on tiny samples (a median CI
+        # below the smallest observation at n = 4); below 20 use the percentile interval
+        method = "BCa" if a.size >= BCA_MIN_N else "percentile"
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # BCa on tiny/heavily tied samples warns; we fall back
+            warnings.simplefilter("ignore")  # BCa on heavily tied samples warns; we fall back
             res = sps.bootstrap((a,), stat, n_resamples=n_resamples, confidence_level=confidence,
-                                method="BCa", vectorized=True, rng=np.random.default_rng(seed))
+                                method=method, vectorized=True, rng=np.random.default_rng(seed))
         lows = [float(v) for v in res.confidence_interval.low]
         highs = [float(v) for v in res.confidence_interval.high]
         if not all(math.isfinite(v) for v in lows + highs):

@@ -105,3 +105,10 @@ def test_poi_two_failures_tie():
     out = stats.probability_of_improvement([[math.inf]], [[math.inf]], seed=0, n_resamples=10)
     assert out["poi"] == 0.5
     assert stats.probability_of_improvement([[0.3]], [[math.inf]], seed=0, n_resamples=10)["poi"] == 1.0
+
+
+def test_small_samples_use_percentile_intervals_inside_the_data():
+    x = [0.36, 0.41, 0.355, 0.424]
+    d = stats.describe(x, seed=0)
+    lo, hi = d["median_ci95"]
+    assert min(x) <= lo <= d["median"] <= hi <= max(x)
