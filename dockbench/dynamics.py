@@ -293,8 +293,15 @@ def make_plant(params: PlantParams, dt_s: float, integrator: str = "exact", *,
 
 
 def free_fall_height(z0: float, v0: float, t: float, c_v: float, g: float = 9.81) -> float:
-    """Closed-form z(t) with U = 0 and velocity drag c_v (c_v = 0: z0 + v0 t - g t^2/2)."""
-    if c_v == 0.0:
-        return z0 + v0 * t - 0.5 * g * t * t
-    v_inf = -g / c_v
-    return z0 + v_inf * t + (v0 - v_inf) * (1.0 - math.exp(-c_v * t)) / c_v
+    """Closed-form z(t) with U = 0 and velocity drag c_v (c_v = 0: z0 + v0 t - g t^2/2).
+
+    z = z0 + v0 (1 - e^{-ct})/c - g (ct - 1 + e^{-ct})/c^2, evaluated by its series when
+    ct is small (the direct form cancels catastrophically there)."""
+    ct = c_v * t
+    if ct < 1e-4:
+        f1 = t * (1.0 - ct / 2.0 + ct * ct / 6.0)               # (1 - e^{-ct}) / c
+        f2 = t * t * (0.5 - ct / 6.0 + ct * ct / 24.0)          # (ct - 1 + e^{-ct}) / c^2
+    else:
+        f1 = -math.expm1(-ct) / c_v
+        f2 = (ct + math.expm1(-ct)) / (c_v * c_v)
+    return z0 + v0 * f1 - g * f2
