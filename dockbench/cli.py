@@ -107,6 +107,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from dockbench.export import export_episodes
 
     path = export_episodes(args.run_dir, fmt=args.format, out=args.output)
+    if args.format == "markdown" and args.output is None:
+        print(path.read_text(), end="")
     print(f"wrote {path}")
     return EXIT_OK
 
@@ -168,10 +170,10 @@ def _add_run_parser(sub) -> None:
     p.add_argument("--check", metavar="FILE", help="gate the run on this threshold file (exit 1 on failure)")
     p.set_defaults(func=_cmd_run)
 
-    p = sub.add_parser("export", help="export a run's episode table")
+    p = sub.add_parser("export", help="export a run's episode table (csv, parquet) or leaderboard (markdown)")
     p.add_argument("run_dir", help="run directory")
-    p.add_argument("--format", default="csv", choices=["csv", "parquet"])
-    p.add_argument("--output", help="output file (default DIR/episodes.csv|.parquet)")
+    p.add_argument("--format", default="csv", choices=["csv", "parquet", "markdown"])
+    p.add_argument("--output", help="output file (default DIR/episodes.csv|.parquet, DIR/leaderboard.md)")
     p.set_defaults(func=_cmd_export)
 
 

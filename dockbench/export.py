@@ -1,6 +1,8 @@
-"""``dockbench export``: the episode table of a run as CSV (or Parquet with pyarrow).
+"""``dockbench export``: a run's episode table (CSV, Parquet) or its leaderboard (Markdown).
 
-Owns: writing the ``episodes`` table in an interchange format. Does not own the store.
+Owns: writing the ``episodes`` table in an interchange format, and the leaderboard of
+summary.json as a Markdown table (what the README's results table is made with). Does not
+own the store or the statistics.
 """
 
 from __future__ import annotations
@@ -16,9 +18,50 @@ from dockbench.store import EPISODE_COLUMNS, ResultStore
 __all__ = ["export_episodes"]
 
 
+def _ci(block: dict, stat: str, digits: int) -> str:
+    v, ci = block.get(stat), block.get(f"{stat}_ci95")
+    if v is None:
+        return "-"
+    return f"{v:.{digits}f} [{ci[0]:.{digits}f}, {ci[1]:.{digits}f}]" if ci else f"{v:.{digits}f}"
+
+
+def _us(v: float) -> str:
+    return f"{v:.1f}" if v < 100 else f"{v:.0f}"
+
+
+def leaderboard_markdown(summary: dict) -> str:
+    """The pooled leaderboard as a Markdown table, values with their 95 % CIs."""
+    head = ("| controller | success % | impact median m/s | impact p95 m/s | time to land median s "
+            "| inference p50 / p99 us |\n|---|---|---|---|---|---|")
+    groups = summary["controllers"]
+    order = sorted(groups, key=lambda c: (groups[c]["privileged"], -groups[c]["success_rate"],
+                                          groups[c]["impact_velocity"].get("p95") or 1e9))
+    rows = []
+    for cid in order:
+        g = groups[cid]
+        lo, hi = g["success_ci95"]
+        inf = g["inference_us"]
+        name = f"{cid} *(privileged bound)*" if g["privileged"] else f"`{cid}`"
+        timing = "-" if inf["p50"] is None else f"{_us(inf['p50'])} / {_us(inf['p99'])}"
+        rows.append(f"| {name} | {100 * g['success_rate']:.1f} [{100 * lo:.0f}, {100 * hi:.0f}] "
+                    f"| {_ci(g['impact_velocity'], 'median', 3)} | {_ci(g['impact_velocity'], 'p95', 3)} "
+                    f"| {_ci(g['time_to_land'], 'median', 2)} | {timing} |")
+    return "\n".join([head, *rows]) + "\n"
+
+
 def export_episodes(run_dir: str | Path, *, fmt: str = "csv", out: str | Path | None = None) -> Path:
     run_dir = Path(run_dir)
     read_manifest(run_dir)
+    if fmt == "markdown":
+        import json
+
+        target = Path(out) if out else run_dir / "leaderboard.md"
+        try:
+            summary = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))
+        except (FileNotFoundError, ValueError):
+            raise ConfigError(f"{run_dir} has no readable summary.json; finish the run first") from None
+        atomic_write_text(target, leaderboard_markdown(summary))
+        return target
     target = Path(out) if out else run_dir / f"episodes.{fmt}"
     with ResultStore(run_dir / "results.sqlite", readonly=True) as store:
         rows = store.episodes()
@@ -40,4 +83,4 @@ def export_episodes(run_dir: str | Path, *, fmt: str = "csv", out: str | Path | 
         pq.write_table(table, tmp)
         tmp.replace(target)
         return target
-    raise ConfigError(f"--format must be csv or parquet, got {fmt!r}")
+    raise ConfigError(f"--format must be csv, parquet or markdown, got {fmt!r}")

@@ -193,3 +193,14 @@ def test_export_csv(smoke_run, tmp_path):
 
     rows = list(csv.DictReader(target.open()))
     assert len(rows) == 24 and "impact_velocity_mps" in rows[0]
+
+
+def test_export_markdown_leaderboard(smoke_run, tmp_path):
+    out, _ = smoke_run
+    target = tmp_path / "lb.md"
+    assert main(["export", str(out), "--format", "markdown", "--output", str(target)]) == 0
+    lines = target.read_text().splitlines()
+    assert lines[0].startswith("| controller | success %") and len(lines) == 2 + 3
+    s = json.loads((out / "summary.json").read_text())["controllers"]["simple-pd"]
+    row = next(line for line in lines if "`simple-pd`" in line)
+    assert f"{s['impact_velocity']['median']:.3f}" in row
