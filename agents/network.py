@@ -1,0 +1,118 @@
+"""Numpy forward passes of the exported networks: no torch on the evaluation path.
+
+Owns: evaluating a policy's MLP from plain weight arrays -- the DQN Q-network, the Dueling
+Q-network (Wang 2016; the seed paper's Eq. 35) and PPO's Gaussian-mean actor -- and the
+array naming shared with the exporter (``dockbench.agents.export``). Does not own: reading
+files (``dockbench.agents.policyfile``) or what the outputs mean (``dockbench.agents.policy``).
+
+Array names follow torch's ``nn.Linear`` layout: ``<stream>.<i>.weight`` is (out, in) and
+``<stream>.<i>.bias`` is (out,). Streams: ``mlp`` (DQN, Double DQN and the PPO actor: tanh after
+every layer but the last), or ``trunk`` (tanh after every layer), ``value`` and ``advantage``
+(tanh after every layer but the last) for the dueling network:
+Q(s, a) = V(s) + A(s, a) - mean_a' A(s, a').
+
+Speed: a decision is a handful of tiny matrix products, so the cost is numpy call overhead;
+weights are kept transposed and C-contiguous in float64 and nothing is allocated beyond the
+intermediate vectors (p50 ~ 5-10 us; ``benchmarks/bench_agents.py``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from dockbench.errors import ConfigError
+
+__all__ = ["DenseStack", "NumpyNetwork", "NETWORK_KINDS", "stream_names"]
+
+NETWORK_KINDS = {"mlp": ("mlp",), "dueling": ("trunk", "value", "advantage")}
+
+
+def stream_names(arrays: Mapping[str, np.ndarray], stream: str) -> list[tuple[str, str]]:
+    """(weight key, bias key) of ``stream``'s layers in order, from the array names."""
+    i, out = 0, []
+    while f"{stream}.{i}.weight" in arrays:
+        out.append((f"{stream}.{i}.weight", f"{stream}.{i}.bias"))
+        i += 1
+    return out
+
+
+class DenseStack:
+    """Linear layers with tanh between them (and after the last one if ``final_tanh``)."""
+
+    def __init__(self, layers: list[tuple[np.ndarray, np.ndarray]], final_tanh: bool = False):
+        if not layers:
+            raise ConfigError("a network stream needs at least one layer")
+        self.wt = [np.ascontiguousarray(np.asarray(w, dtype=np.float64).T) for w, _ in layers]
+        self.b = [np.asarray(b, dtype=np.float64).copy() for _, b in layers]
+        for k, (wt, b) in enumerate(zip(self.wt, self.b)):
+            if b.shape != (wt.shape[1],):
+                raise ConfigError(f"layer {k}: bias shape {b.shape} does not match weight "
+                                  f"shape {wt.T.shape} (expected ({wt.shape[1]},))")
+            if k and self.wt[k - 1].shape[1] != wt.shape[0]:
+                raise ConfigError(f"layer {k} expects {wt.shape[0]} inputs but layer {k - 1} "
+                                  f"gives {self.wt[k - 1].shape[1]}")
+        self.final_tanh = final_tanh
+        self.n_in, self.n_out = self.wt[0].shape[0], self.wt[-1].shape[1]
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        last = len(self.wt) - 1
+        for k, (wt, b) in enumerate(zip(self.wt, self.b)):
+            x = x @ wt
+            x += b
+            if k < last or self.final_tanh:
+                np.tanh(x, out=x)
+        return x
+
+    @property
+    def sizes(self) -> list[int]:
+        return [self.n_in] + [wt.shape[1] for wt in self.wt]
+
+
+class NumpyNetwork:
+    """A policy network from its arrays; ``__call__`` maps (n_in,) or (batch, n_in) -> outputs.
+
+    Args:
+        kind: "mlp" or "dueling".
+        arrays: name -> array, as written by the exporter.
+    """
+
+    def __init__(self, kind: str, arrays: Mapping[str, np.ndarray]):
+        if kind not in NETWORK_KINDS:
+            raise ConfigError(f"network kind must be one of {', '.join(NETWORK_KINDS)}, got {kind!r}")
+        self.kind = kind
+        streams = {}
+        for s in NETWORK_KINDS[kind]:
+            keys = stream_names(arrays, s)
+            if not keys:
+                raise ConfigError(f"{kind} network: no arrays named '{s}.0.weight' ...; "
+                                  f"found {', '.join(sorted(arrays)) or 'none'}")
+            streams[s] = DenseStack([(arrays[w], arrays[b]) for w, b in keys], final_tanh=(s == "trunk"))
+        self.streams = streams
+        if kind == "mlp":
+            self._mlp = streams["mlp"]
+            self.n_in, self.n_out = self._mlp.n_in, self._mlp.n_out
+        else:
+            t, v, a = streams["trunk"], streams["value"], streams["advantage"]
+            if v.n_in != t.n_out or a.n_in != t.n_out or v.n_out != 1:
+                raise ConfigError(f"dueling network: trunk gives {t.n_out} features, value stream "
+                                  f"takes {v.n_in} -> {v.n_out} (must be 1), advantage stream takes {a.n_in}")
+            self.n_in, self.n_out = t.n_in, a.n_out
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        if self.kind == "mlp":
+            return self._mlp(x)
+        s = self.streams
+        features = s["trunk"](x)
+        adv = s["advantage"](features)
+        # Eq. 35: Q = V + (A - mean A); the mean keeps V and A identifiable
+        return s["value"](features) + adv - adv.mean(axis=-1, keepdims=True)
+
+    def describe(self) -> dict:
+        return {"kind": self.kind, "activation": "tanh",
+                **{f"{name}_sizes": st.sizes for name, st in self.streams.items()}}
+
+    @property
+    def parameter_count(self) -> int:
+        return int(sum(wt.size + b.size for st in self.streams.values() for wt, b in zip(st.wt, st.b)))

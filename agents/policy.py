@@ -1,0 +1,120 @@
+"""Trained agents as landing controllers: numpy inference behind the Controller protocol.
+
+Owns: :class:`AgentController` (reset -> a fresh ``ObservationEncoder`` of the mode the policy
+was trained with; act -> encode, scale, network, action -> U) and the registry factories
+``dqn``, ``double_dqn``, ``dueling_dqn`` and ``ppo``: called with no argument they load the
+policy shipped in ``dockbench/agents/policies``; with ``policy_path=`` a file ``dockbench
+train`` wrote. Does not own: training (``dockbench.agents.train``) or file formats
+(``dockbench.agents.policyfile``).
+
+Nothing here imports torch: evaluation stays fast to start and ~10 us per decision.
+Decisions are deterministic -- the greedy action for the DQNs, the Gaussian mean for PPO.
+"""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from dockbench.agents.policyfile import AGENTS, PolicyFile, read_policy
+from dockbench.agents.spaces import FeatureStack
+
+from dockbench.controller import EpisodeSpec, Observation
+from dockbench.env import discrete_thrust
+from dockbench.errors import ControllerNotFoundError
+from dockbench.features import ObservationEncoder
+
+__all__ = ["AgentController", "load_controller", "shipped_policy_path",
+           "dqn", "double_dqn", "dueling_dqn", "ppo"]
+
+
+class AgentController:
+    """Run an exported policy: the same encoder, scaling and action mapping as in training.
+
+    Args:
+        policy: a loaded :class:`PolicyFile`.
+        name: the controller id shown in results (default: the agent id).
+    """
+
+    privileged = False
+
+    def __init__(self, policy: PolicyFile, name: str | None = None):
+        self.policy = policy
+        self.name = name or policy.agent
+        self._net = policy.network
+        self._inv_scale = policy.scaling.inverse.astype(np.float32)
+        self._discrete = policy.action.kind == "discrete"
+        self._encoder: ObservationEncoder | None = None
+        n = policy.scaling.inverse.size
+        self._stack = FeatureStack(policy.stack, n) if policy.stack > 1 else None
+        self._fresh = True
+
+    def reset(self, spec: EpisodeSpec) -> None:
+        self._encoder = ObservationEncoder(self.policy.observation_mode, spec.dt_s, self.policy.observation_tf_s)
+        self._plant = spec.plant
+        self._delta_u = spec.delta_u_mps2
+        self._fresh = True
+
+    def act(self, obs: Observation) -> float:
+        out = self._net(self.features(obs))
+        if self._discrete:
+            return discrete_thrust(int(out.argmax()), self._plant.hover_thrust(obs.altitude_m), self._delta_u)
+        return self.policy.action.thrust(float(out[0]))
+
+    def features(self, obs: Observation) -> np.ndarray:
+        """What the network sees for ``obs`` (advances the encoder and history like :meth:`act`)."""
+        if self._encoder is None:
+            raise RuntimeError(f"{self.name}: call reset(spec) before act(obs)")
+        x = self._encoder.encode(obs) * self._inv_scale
+        if self._stack is None:
+            return x
+        x = self._stack.reset(x) if self._fresh else self._stack.push(x)
+        self._fresh = False
+        return x
+
+    def __repr__(self) -> str:
+        m = self.policy.metadata
+        return (f"AgentController({self.name!r}, preset={m.get('preset')!r}, "
+                f"suite={m.get('suite', {}).get('name')!r}, timesteps={m.get('timesteps')!r})")
+
+
+def shipped_policy_path(agent: str) -> Path:
+    """Where the package keeps the shipped policy of ``agent`` (``policies/<agent>.json``)."""
+    return Path(str(resources.files("dockbench.agents") / "policies" / f"{agent}.json"))
+
+
+def load_controller(agent: str, policy_path: str | Path | None = None, *,
+                    trust_model: bool = False) -> AgentController:
+    """The controller for ``agent`` from ``policy_path`` (default: the shipped policy)."""
+    if agent not in AGENTS:
+        raise ControllerNotFoundError(f"unknown agent {agent!r}; agents: {', '.join(AGENTS)}")
+    if policy_path is None:
+        path = shipped_policy_path(agent)
+        if not path.is_file():
+            raise ControllerNotFoundError(
+                f"no shipped policy for {agent!r} ({path.name} missing from the package); train one "
+                f"with `dockbench train {agent} --out DIR` and evaluate {agent}=DIR/policy.npz")
+        return AgentController(read_policy(path, expected_agent=agent), agent)
+    policy = read_policy(policy_path, trust_model=trust_model, expected_agent=agent)
+    return AgentController(policy, agent)
+
+
+def dqn(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
+    """DQN (Mnih et al. 2015) on the paper's three thrust levels."""
+    return load_controller("dqn", policy_path, trust_model=trust_model)
+
+
+def double_dqn(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
+    """Double DQN (van Hasselt et al. 2016)."""
+    return load_controller("double-dqn", policy_path, trust_model=trust_model)
+
+
+def dueling_dqn(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
+    """Dueling DQN (Wang et al. 2016)."""
+    return load_controller("dueling-dqn", policy_path, trust_model=trust_model)
+
+
+def ppo(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
+    """PPO (Schulman et al. 2017), continuous Gaussian policy; deterministic mean at evaluation."""
+    return load_controller("ppo", policy_path, trust_model=trust_model)

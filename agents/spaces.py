@@ -1,0 +1,121 @@
+"""The interface between the landing problem and a network: scaling, stacking, action mapping.
+
+Owns: the small transforms that training (as Gymnasium wrappers, ``dockbench.agents.train``)
+and inference (``dockbench.agents.policy``) must apply identically, and their plain-data form
+for a policy's JSON metadata. Does not own: the observation features themselves -- those are
+``dockbench.features.ObservationEncoder`` on both sides -- nor any network.
+
+- :class:`ObservationScaling`: ``x_net = x / scale`` elementwise (scale 1 = raw, as the
+  authors' released code feeds the network).
+- :class:`FeatureStack`: the network sees the last ``k`` scaled feature vectors, oldest
+  first, concatenated (padded with the first vector of the episode); ``k = 1`` is the plain
+  features. A short history lets the network filter the noisy relative-velocity estimate
+  itself (a policy has no memory otherwise).
+- :class:`ActionMapping`: how a network output becomes thrust U (m/s^2, per nominal mass):
+  ``"discrete"``: index -> ``dockbench.env.discrete_thrust(a, U0(z), dU)`` -- the paper's
+  A_d = [U0 + dU, U0, U0 - dU] with U0 the nominal hover thrust at the measured altitude;
+  ``"affine"``: a in [-1, 1] (clipped) -> ``center + half_range * a``. With center and
+  half-range of the suite's box this is gymnasium's ``RescaleAction`` (the ``paper``
+  presets); the ``tuned`` presets centre it on hover instead.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dockbench.errors import ConfigError
+
+__all__ = ["ObservationScaling", "FeatureStack", "ActionMapping"]
+
+
+@dataclass(frozen=True)
+class ObservationScaling:
+    """Divide each feature by a fixed positive scale (no running statistics to export)."""
+
+    scale: tuple[float, ...]
+    """One positive scale per feature, in the feature's unit (m or m/s)."""
+
+    def __post_init__(self) -> None:
+        if not self.scale or not all(isinstance(s, (int, float)) and math.isfinite(s) and s > 0
+                                     for s in self.scale):
+            raise ConfigError(f"observation scale must be positive finite numbers, got {self.scale!r}")
+
+    @property
+    def inverse(self) -> np.ndarray:
+        return 1.0 / np.asarray(self.scale, dtype=np.float64)
+
+    def apply(self, x: np.ndarray) -> np.ndarray:
+        return np.asarray(x, dtype=np.float32) * self.inverse.astype(np.float32)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"scale": list(self.scale)}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> ObservationScaling:
+        return cls(tuple(float(s) for s in d["scale"]))
+
+
+class FeatureStack:
+    """The last ``k`` feature vectors of ``n`` features each, oldest first, as one (k n,) vector.
+
+    :meth:`reset` starts an episode (the first vector fills the history); :meth:`push` adds
+    one. Both return a view of the internal buffer: copy it to keep it.
+    """
+
+    def __init__(self, k: int, n: int):
+        if not (isinstance(k, int) and 1 <= k <= 64):
+            raise ConfigError(f"observation stack must be an integer in [1, 64], got {k!r}")
+        self.k, self.n = k, n
+        self._buf = np.zeros(k * n, dtype=np.float32)
+
+    def reset(self, x: np.ndarray) -> np.ndarray:
+        self._buf[:] = np.tile(np.asarray(x, dtype=np.float32), self.k)
+        return self._buf
+
+    def push(self, x: np.ndarray) -> np.ndarray:
+        n = self.n
+        self._buf[:-n] = self._buf[n:]
+        self._buf[-n:] = x
+        return self._buf
+
+
+@dataclass(frozen=True)
+class ActionMapping:
+    """Network output -> thrust per nominal mass U (m/s^2)."""
+
+    kind: str
+    """"discrete" (3 actions U0 + dU, U0, U0 - dU) or "affine" (a in [-1, 1])."""
+    center_mps2: float = 0.0
+    """affine: U at a = 0."""
+    half_range_mps2: float = 1.0
+    """affine: U(1) - U(0)."""
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("discrete", "affine"):
+            raise ConfigError(f"action mapping kind must be 'discrete' or 'affine', got {self.kind!r}")
+        if self.kind == "affine" and not (math.isfinite(self.center_mps2) and self.half_range_mps2 > 0
+                                          and math.isfinite(self.half_range_mps2)):
+            raise ConfigError(f"affine action mapping needs a finite center and half_range_mps2 > 0, "
+                              f"got {self.center_mps2!r}, {self.half_range_mps2!r}")
+
+    def thrust(self, a: float) -> float:
+        """affine: U for a network output a (clipped to [-1, 1] as SB3's predict does)."""
+        a = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
+        return self.center_mps2 + self.half_range_mps2 * a
+
+    def to_dict(self) -> dict[str, Any]:
+        if self.kind == "discrete":
+            return {"kind": "discrete", "actions": ["U0 + dU", "U0", "U0 - dU"],
+                    "u0": "nominal hover thrust at the measured altitude", "delta_u": "the suite's dynamics.delta_u_mps2"}
+        return {"kind": "affine", "center_mps2": self.center_mps2, "half_range_mps2": self.half_range_mps2,
+                "formula": "U = center_mps2 + half_range_mps2 * clip(a, -1, 1)"}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> ActionMapping:
+        if d.get("kind") == "discrete":
+            return cls("discrete")
+        return cls(str(d.get("kind")), float(d["center_mps2"]), float(d["half_range_mps2"]))
