@@ -1,0 +1,95 @@
+"""``dockbench train AGENT``: the agents' subcommand, registered into the main CLI.
+
+Owns: the ``train`` parser and its validation -- unknown agent (valid ids listed, closest
+suggested), bad preset, unknown suite or condition, ``--timesteps`` <= 0, an existing
+non-empty ``--out`` without ``--force`` -- all raised as :class:`ConfigError` before anything
+is written or torch is imported. Does not own: training (``dockbench.agents.train``).
+
+Light at import: ``dockbench --help`` builds this parser, so nothing heavy is imported here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+from pathlib import Path
+
+from dockbench.errors import ConfigError
+
+__all__ = ["register", "cmd_train"]
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "train", help="train a DRL agent (dqn, double-dqn, dueling-dqn, ppo) and export its policy",
+        description="Train an agent on a suite's training scenarios (seeds disjoint from evaluation), "
+                    "export the policy as policy.npz + policy.json, and evaluate it on held-out scenarios.")
+    p.add_argument("agent", metavar="AGENT", help="dqn, double-dqn, dueling-dqn or ppo")
+    p.add_argument("--preset", default="tuned",
+                   help="paper (the seed paper's Table 1) or tuned (ours; default)")
+    p.add_argument("--suite", default="offshore", help="shipped suite name or path to a .toml (default offshore)")
+    p.add_argument("--condition", default=None, help="train on this condition only (default: all, drawn per episode)")
+    p.add_argument("--timesteps", type=int, default=None,
+                   help="environment steps (default: the preset's; replaces the paper preset's 500-episode cap)")
+    p.add_argument("--seed", type=int, default=0, help="training seed (default 0)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (must be new or empty)")
+    p.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    p.add_argument("--eval-episodes", type=int, default=None, metavar="N",
+                   help="held-out episodes per condition after training (default: the preset's; 0 = skip)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1: faster on a shared 2-core machine)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar or progress lines")
+    p.set_defaults(func=cmd_train)
+
+
+def _validate(args: argparse.Namespace):
+    from dockbench.agents.presets import get_recipe
+
+    from dockbench.suites import load_suite
+
+    recipe = get_recipe(args.agent, args.preset)
+    suite = load_suite(args.suite)
+    if args.condition is not None:
+        suite.condition(args.condition)
+    if args.timesteps is not None and args.timesteps <= 0:
+        raise ConfigError(f"--timesteps must be a positive number of environment steps, got {args.timesteps}")
+    if args.seed < 0 or args.seed > 2**32 - 1:
+        raise ConfigError(f"--seed must be an integer in [0, 2^32-1], got {args.seed}")
+    if args.eval_episodes is not None and args.eval_episodes < 0:
+        raise ConfigError(f"--eval-episodes must be >= 0, got {args.eval_episodes}")
+    if args.threads < 1:
+        raise ConfigError(f"--threads must be >= 1, got {args.threads}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out} exists and is not a directory")
+    if out.is_dir() and any(out.iterdir()) and not args.force:
+        raise ConfigError(f"--out {out} is not empty; choose a new directory or pass --force to write into it")
+    return recipe, suite, out
+
+
+def _command(args: argparse.Namespace, recipe) -> str:
+    """The canonical command that reproduces this run (every option explicit)."""
+    parts = ["dockbench", "train", args.agent, "--preset", args.preset, "--suite", args.suite]
+    if args.condition is not None:
+        parts += ["--condition", args.condition]
+    if args.timesteps is not None:
+        parts += ["--timesteps", str(args.timesteps)]
+    parts += ["--seed", str(args.seed), "--out", args.out]
+    if args.eval_episodes is not None:
+        parts += ["--eval-episodes", str(args.eval_episodes)]
+    return shlex.join(parts)
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    recipe, suite, out = _validate(args)
+    try:
+        from dockbench.agents.train import train
+    except ModuleNotFoundError as exc:
+        if exc.name in ("torch", "stable_baselines3"):
+            raise ConfigError(f"dockbench train needs {exc.name}: pip install 'dockbench[rl]'") from None
+        raise
+    result = train(recipe, suite, out=out, seed=args.seed, condition=args.condition,
+                   timesteps=args.timesteps, eval_episodes=args.eval_episodes,
+                   command=_command(args, recipe), progress=not args.no_progress, threads=args.threads)
+    print(f"wrote {result.policy} ({result.timesteps} steps, {result.episodes} episodes); "
+          f"evaluate with: dockbench run --controllers {recipe.agent}={result.policy.with_suffix('.npz')}")
+    return 0
