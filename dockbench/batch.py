@@ -5,7 +5,7 @@ sensors with latency, in-step touchdown location, per-episode termination) and
 :func:`run_batch`, the episode runner for controllers that provide the optional batched
 interface ``reset_batch(specs)`` / ``act_batch(obs: BatchObservation) -> array``. Does not
 own the physics' definition: every number comes from the same functions as the one-episode
-path (``dynamics.zoh_step``, ``ExactPlant.needs_search/locate/state_at``,
+path (``dynamics.zoh_step``, ``ExactPlant.contact_guard/locate/state_at``,
 ``simulation.deck_block``), in the same order, so a test can demand identical tables.
 
 Inference time stays honest: ``act_batch`` amortizes work, so its time per row is not a

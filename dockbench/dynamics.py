@@ -153,14 +153,17 @@ class ExactPlant:
         self._gam_rows = self.gamma.tolist()
         self._sub_z = self._powers[1:, 0, :]  # rows giving z(tau_j) from [x, u, 1]: (k, n + 2)
         self._acc0 = params.thrust_gain * u_abs_max + params.g_mps2 + deck_accel_max
+        self._cv, self._cz = params.c_v, params.c_z
         self._n = n
 
-    def contact_guard(self, vz0, z0):
-        """2 x max|h''| dt^2/8 over the coming step, from a bound on |z''| (elementwise)."""
-        p, dt = self.params, self.dt_s
-        a_nodrag = self._acc0 + p.c_z * (np.abs(z0) + 1.0)
-        v_max = np.abs(vz0) + 2.0 * (a_nodrag + p.c_v * np.abs(vz0)) * dt
-        return 2.0 * (a_nodrag + p.c_v * v_max) * dt * dt / 8.0
+    def contact_guard(self, vz0: float, z0: float) -> float:
+        """2 x max|h''| dt^2/8 over the coming step, from a bound on |z''|.
+
+        ``BatchLandingSim._guard`` computes the same, elementwise, in the same order."""
+        cv, dt = self._cv, self.dt_s
+        a_nodrag = self._acc0 + self._cz * (abs(z0) + 1.0)
+        v_max = abs(vz0) + 2.0 * (a_nodrag + cv * abs(vz0)) * dt
+        return 2.0 * (a_nodrag + cv * v_max) * dt * dt / 8.0
 
     def step(self, x, u: float) -> list[float]:
         """State after one control period with U held at ``u`` (a list of floats).
@@ -192,10 +195,10 @@ class ExactPlant:
         powers = s ** np.arange(self._TAYLOR_TERMS)
         return (powers @ coef)[: self._n]
 
-    def needs_search(self, h0, h1, vz0, z0):
+    def needs_search(self, h0: float, h1: float, vz0: float, z0: float) -> bool:
         """Whether a step from relative height h0 to h1 may touch the deck (own speed vz0 and
-        altitude z0 at its start). Elementwise on arrays (the batched core) as on floats."""
-        return np.minimum(h0, h1) <= self.contact_guard(vz0, z0)
+        altitude z0 at its start)."""
+        return min(h0, h1) <= self.contact_guard(vz0, z0)
 
     def advance(self, x, u: float, t0: float, deck: DeckMotion,
                 zw0: float, zw1: float) -> tuple[list[float], float | None]:
