@@ -21,12 +21,21 @@ Ocean Eng. 277, 2023, estimate heave with a bank of harmonic oscillators). Such 
 that the deck's rate and acceleration follow its heave, which a kinematic (constant-velocity)
 model cannot: it is what makes the rate estimate good under 2 cm altimeter noise.
 
-Defaults: 4 oscillators at (0.7, 1, 1.5, 2.2) w_p, zeta = 0.2, equal variance shares (the
-prototype's best under noise, research/landing-prototype.md; robust to +-25 % in w_p). The
-filter is *told* Hs and Tp -- the condition's nominal sea state, what a wave forecast gives
-(EpisodeSpec.hs_m, tp_s) -- it does not estimate them.
+Defaults: 12 oscillators log-spaced over (0.7 .. 4) w_p -- the synthesized records span
+0.5-4 f_p -- with damping zeta = 0.013 (each oscillator's half-power band about a seventh of
+the spacing to its neighbour) and variance shares fitted to the nominal JONSWAP rate
+spectrum (``models.oscillator_bank(weights="fit")``). Chosen on the training split by
+``benchmarks/deck_prediction.py --compare-banks``: against the prototype's 4-oscillator bank
+(0.7, 1, 1.5, 2.2) w_p, zeta 0.2, equal shares, the deck-rate error after 5 s of data falls
+from 0.13-0.14 to 0.07 m/s at Hs 3.25 m -- within ~10 % of the linear-MMSE bound computed from
+the exact autocovariance (0.066 m/s with 5 s of 20 Hz data at 2 cm noise). The filter is
+*told* Hs, Tp and gamma -- the condition's nominal sea state, what a wave forecast gives
+(EpisodeSpec.hs_m, tp_s, gamma) -- it does not estimate them. In this simulator the nominal
+sea state is the true one; a lightly damped bank is less forgiving of a wrong Tp than the
+prototype's zeta = 0.2 (which tolerated +-25 %), so pass ``damping=0.2, weights="band"`` when
+the peak period is uncertain.
 
-Cost: filterpy's predict + update on 12 states and 3 measurements, ~25 us per step.
+Cost: filterpy's predict + update on 28 states and 3 measurements, ~50-60 us per step.
 """
 
 from __future__ import annotations
@@ -63,7 +72,7 @@ class KalmanDeckPredictor:
     """Joint UAV + deck Kalman filter (filterpy) that forecasts the deck over a horizon."""
 
     def __init__(self, *, deck_model: str = "oscillators",
-                 ratios: tuple[float, ...] = DEFAULT_RATIOS, damping: float = 0.02,
+                 ratios: tuple[float, ...] = DEFAULT_RATIOS, damping: float = 0.013,
                  weights: str = "fit", deck_accel_noise: float = 0.3,
                  own_accel_noise: float = 0.05, bias_noise: float = 0.03, prefix: str = "kalman"):
         """Args:

@@ -10,13 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from dockbench.controller import EpisodeSpec, Observation
-from dockbench.errors import ConfigError
+from dockbench.controller import Observation
 
 from . import options
 from .kalman import KalmanDeckPredictor
-from .lqr import tracking_gain
-from .models import Descent
+from .lqr import LQR_OPTIONS, LQRController
 from .mpc import MPC_OPTIONS, MPCController
 
 __all__ = ["KFLQRController", "KFMPCController"]
@@ -25,17 +23,14 @@ _KF_OPTIONS = ("deck_model", "ratios", "damping", "weights", "deck_accel_noise",
                "bias_noise")
 
 
-_LQR_OPTIONS = ("q_height", "q_rate", "r_thrust", "accel_feedforward", "reference")
-
-
 def _predictor(prefix: str, kf_options: dict, own_options: tuple[str, ...]) -> KalmanDeckPredictor:
     options.reject_unknown(prefix, {k: v for k, v in kf_options.items() if k not in _KF_OPTIONS},
                            sorted({*own_options, *_KF_OPTIONS}))
     return KalmanDeckPredictor(prefix=prefix, **kf_options)
 
 
-class KFLQRController:
-    """DLQR tracking the descent relative to the Kalman-estimated deck.
+class KFLQRController(LQRController):
+    """``lqr`` tracking the descent relative to the Kalman-estimated deck.
 
     Law (as ``lqr``, with the filter's estimates)::
 
@@ -48,50 +43,28 @@ class KFLQRController:
     """
 
     name = "kf-lqr"
+    _prefix = "kf-lqr"
 
-    def __init__(self, *, q_height: float = 400.0, q_rate: float = 40.0, r_thrust: float = 1.0,
-                 accel_feedforward: float = 1.0, reference: str = "trajectory", **kf_options):
-        """Args: LQR weights as ``lqr``; ``accel_feedforward`` in [0, 1]; ``reference``
-        "trajectory" or "field"; the rest go to :class:`KalmanDeckPredictor`."""
-        p = "kf-lqr"
-        self.q_h = options.number(f"{p}.q_height", q_height, ge=0.0)
-        self.q_v = options.number(f"{p}.q_rate", q_rate, ge=0.0)
-        self.r = options.number(f"{p}.r_thrust", r_thrust, gt=0.0)
-        if self.q_h == 0.0 and self.q_v == 0.0:
-            raise ConfigError(f"{p}.q_height and {p}.q_rate must not both be 0, got 0 and 0")
-        self.f_a = options.number(f"{p}.accel_feedforward", accel_feedforward, ge=0.0, le=1.0)
-        self.reference = options.choice(f"{p}.reference", reference, ("trajectory", "field"))
-        self.predictor = _predictor(p, kf_options, _LQR_OPTIONS)
+    def __init__(self, *, accel_feedforward: float = 1.0, reference: str = "field",
+                 flare_height_m: float = 0.1, **options_):
+        """Args: ``accel_feedforward`` f_a in [0, 1]; the rest as ``lqr`` and
+        :class:`KalmanDeckPredictor`. Tuned defaults (``benchmarks/tune_baselines.py kf-lqr``,
+        training split): full deck-acceleration feed-forward, the reference re-anchored at the
+        estimated height with a 10 cm flare; the LQR weights as ``lqr``."""
+        self.f_a = options.number(f"{self._prefix}.accel_feedforward", accel_feedforward, ge=0.0, le=1.0)
+        super().__init__(reference=reference, flare_height_m=flare_height_m, **options_)
 
-    def reset(self, spec: EpisodeSpec) -> None:
-        self._spec = spec
-        self.k = tracking_gain(spec.plant, spec.dt_s, self.q_h, self.q_v, self.r)
-        self.predictor.reset(spec)
-        self._descent = Descent(spec.reference)
-        self._u0, self._cv = spec.plant.hover_thrust(0.0), spec.plant.c_v
-        self._started = False
+    def _make_estimator(self, deck_accel_noise: float, extra: dict):
+        return _predictor(self._prefix, dict(extra, deck_accel_noise=deck_accel_noise),
+                          (*LQR_OPTIONS, "accel_feedforward"))
 
-    def act(self, obs: Observation) -> float:
-        if not self._started:
-            self._descent.start(obs.height_m)
-            self._started = True
-        pr = self.predictor
+    def _estimate(self, obs: Observation) -> tuple[float, ...]:
+        pr = self.estimator
         x = pr.update(obs)
         h, v = pr.relative()
-        a_w = pr.deck_now()[2]
-        if self.reference == "trajectory":
-            h_ref, v_ref, a_ref = self._descent.at(obs.t_s)
-        else:
-            h_ref = h
-            v_ref, a_ref = self._descent.field(obs.t_s, h)
-        u_ff = self._u0 + self._cv * x[1] + a_ref + self.f_a * a_w - x[pr.i_zw - 1]
-        k = self.k
-        u = u_ff - k[0] * (h - h_ref) - k[1] * (v - v_ref)
-        if k.size == 3:
-            u -= k[2] * (x[2] - u_ff)
-        u = min(max(float(u), self._spec.u_min_mps2), self._spec.u_max_mps2)
-        pr.record(u)
-        return u
+        i = pr.i_zw
+        u_a = x[2] if i == 4 else 0.0
+        return h, v, x[1], u_a, x[i - 1], self.f_a * pr.deck_now()[2]
 
 
 class KFMPCController(MPCController):
@@ -106,6 +79,13 @@ class KFMPCController(MPCController):
     name = "kf-mpc"
     _prefix = "kf-mpc"
     _forecasts = ("kalman",)
+
+    def __init__(self, *, reference: str = "field", flare_height_m: float = 0.05,
+                 q_rate: float = 60.0, **options_):
+        """Tuned defaults (``benchmarks/tune_baselines.py kf-mpc``, training split): the
+        reference re-anchored at the estimated height, a 5 cm flare, q_v = 60; the rest as
+        ``mpc`` and :class:`KalmanDeckPredictor`."""
+        super().__init__(reference=reference, flare_height_m=flare_height_m, q_rate=q_rate, **options_)
 
     def _make_estimator(self, deck_accel_noise: float, extra: dict):
         return _predictor(self._prefix, dict(extra, deck_accel_noise=deck_accel_noise), MPC_OPTIONS)

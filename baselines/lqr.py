@@ -18,10 +18,14 @@ mass/drag error and the deck's acceleration, as a slow random walk): offset-free
 without an integrator. The observer (``RelativeObserver``) uses the altimeter and the
 commands only -- no deck model -- and bridges the sensor latency with the nominal model.
 
-Tuning (defaults): Q = diag(400, 40), R = 1 -- the prototype's weights, which stay good with
-the lag state added (the actuator pole at e^(-dt/tau) is left where it is: its weight is 0);
-observer intensities accel_noise = 3, bias_noise = 1 from ``benchmarks/tune_baselines.py
-lqr`` on the training scenarios.
+Tuning (defaults): Q = diag(400, 40), R = 1 -- the prototype's weights, kept: the actuator
+state gets weight 0, so the gain acts on the lag rather than fighting it -- and the
+observer's deck-acceleration intensity 3 m/s^2/sqrt(Hz). ``benchmarks/tune_baselines.py lqr``
+on the training scenarios (deck_accel_noise 0.3-12, q_rate 20-100, q_height 100-400, both
+reference modes): lower intensities smooth the deck rate but lag the waves (hard impacts at
+Hs >= 1.9 m), higher ones pass altimeter noise; the time trajectory beats the re-anchored
+field here because the kinematic rate estimate is too noisy to anchor on. Without a wave
+model the deck-rate error stays ~0.15 m/s: expect p95 ~0.5 m/s and a few hard impacts.
 """
 
 from __future__ import annotations
@@ -62,36 +66,47 @@ def tracking_gain(plant: PlantParams, dt_s: float, q_h: float, q_v: float, r: fl
     return k
 
 
+LQR_OPTIONS = ("q_height", "q_rate", "r_thrust", "reference", "flare_height_m", "deck_accel_noise")
+
+
 class LQRController:
     """DLQR on [height error, rate error, (actuator error)] with observer and feed-forward."""
 
     name = "lqr"
+    _prefix = "lqr"
 
     def __init__(self, *, q_height: float = 400.0, q_rate: float = 40.0, r_thrust: float = 1.0,
-                 deck_accel_noise: float = 1.0, reference: str = "trajectory",
-                 _prefix: str = "lqr"):
+                 reference: str = "trajectory", flare_height_m: float = 0.0,
+                 deck_accel_noise: float = 3.0, **estimator_options):
         """Args:
             q_height: weight of (h - h_ref)^2, >= 0.
             q_rate: weight of (h' - h_ref')^2, >= 0.
             r_thrust: weight of (U - U_ff)^2, > 0.
-            deck_accel_noise: the observer's white deck acceleration (sqrt intensity), > 0.
             reference: "trajectory" (h_ref(t) from the start) or "field" (re-anchored at the
                 estimated height every step: only the rate error is fed back).
+            flare_height_m: "field" only -- the profile is shifted up by this much, so the
+                closing speed v_f is reached at that height and held to contact, m.
+            deck_accel_noise: the observer's white deck acceleration (sqrt intensity), > 0.
         """
-        p = _prefix
+        p = self._prefix
         self.q_h = options.number(f"{p}.q_height", q_height, ge=0.0)
         self.q_v = options.number(f"{p}.q_rate", q_rate, ge=0.0)
         self.r = options.number(f"{p}.r_thrust", r_thrust, gt=0.0)
         if self.q_h == 0.0 and self.q_v == 0.0:
             raise ConfigError(f"{p}.q_height and {p}.q_rate must not both be 0, got 0 and 0")
         self.reference = options.choice(f"{p}.reference", reference, ("trajectory", "field"))
-        self.observer = SteadyStateObserver(
-            deck_accel_noise=options.number(f"{p}.deck_accel_noise", deck_accel_noise, gt=0.0))
+        self.flare_m = options.number(f"{p}.flare_height_m", flare_height_m, ge=0.0, le=1.0)
+        self.estimator = self._make_estimator(deck_accel_noise, estimator_options)
+
+    def _make_estimator(self, deck_accel_noise: float, extra: dict):
+        options.reject_unknown(self._prefix, extra, LQR_OPTIONS)
+        q = options.number(f"{self._prefix}.deck_accel_noise", deck_accel_noise, gt=0.0)
+        return SteadyStateObserver(deck_accel_noise=q)
 
     def reset(self, spec: EpisodeSpec) -> None:
         self._spec = spec
         self.k = tracking_gain(spec.plant, spec.dt_s, self.q_h, self.q_v, self.r)
-        self.observer.reset(spec)
+        self.estimator.reset(spec)
         self._descent = Descent(spec.reference)
         self._u0, self._cv = spec.plant.hover_thrust(0.0), spec.plant.c_v
         self._started = False
@@ -100,20 +115,24 @@ class LQRController:
         if not self._started:
             self._descent.start(obs.height_m)
             self._started = True
-        x = self.observer.update(obs)
-        ob = self.observer
-        h, v = x[0] - x[ob.i_zw], x[1] - x[ob.i_vw]
+        h, v, z_rate, u_a, d, a_w = self._estimate(obs)
         if self.reference == "trajectory":
             h_ref, v_ref, a_ref = self._descent.at(obs.t_s)
         else:
             h_ref = h
-            v_ref, a_ref = self._descent.field(obs.t_s, h)
-        d = x[ob.i_zw - 1]
-        u_ff = self._u0 + self._cv * x[1] + a_ref - d
+            v_ref, a_ref = self._descent.field(obs.t_s, h - self.flare_m)
+        u_ff = self._u0 + self._cv * z_rate + a_ref + a_w - d
         k = self.k
         u = u_ff - k[0] * (h - h_ref) - k[1] * (v - v_ref)
         if k.size == 3:
-            u -= k[2] * (x[2] - u_ff)
+            u -= k[2] * (u_a - u_ff)
         u = min(max(float(u), self._spec.u_min_mps2), self._spec.u_max_mps2)
-        self.observer.record(u)
+        self.estimator.record(u)
         return u
+
+    def _estimate(self, obs: Observation) -> tuple[float, ...]:
+        """(h, h', z', U_a, d, deck acceleration fed forward) now."""
+        x = self.estimator.update(obs)
+        i = self.estimator.i_zw
+        u_a = x[2] if i == 4 else 0.0
+        return x[0] - x[i], x[1] - x[i + 1], x[1], u_a, x[i - 1], 0.0

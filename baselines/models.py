@@ -182,13 +182,13 @@ def _band_variances(hs_m: float, tp_s: float, gamma: float, ratios: tuple[float,
     return var * (m0 / var.sum())
 
 
-DEFAULT_RATIOS = tuple(float(r) for r in np.geomspace(0.7, 4.0, 8))
-"""Eight oscillators from 0.7 to 4 w_p (the records' band is 0.5-4 f_p), log-spaced."""
+DEFAULT_RATIOS = tuple(round(float(r), 4) for r in np.geomspace(0.7, 4.0, 12))
+"""Twelve oscillators from 0.7 to 4 w_p (the records' band is 0.5-4 f_p), log-spaced."""
 
 
 @lru_cache(maxsize=64)
 def oscillator_bank(hs_m: float, tp_s: float, gamma: float, ratios: tuple[float, ...] = DEFAULT_RATIOS,
-                    damping: float = 0.02, weights: str = "fit") -> DeckModel:
+                    damping: float = 0.013, weights: str = "fit") -> DeckModel:
     """Damped oscillators at ratios * w_p sharing the nominal heave variance (module doc)."""
     wp = 2.0 * math.pi / tp_s
     var = _band_variances(hs_m, tp_s, gamma, ratios, damping, weights)
@@ -343,8 +343,10 @@ class Descent:
             s_now = t_s - tsoft * (1.0 - math.exp(-t_s / tsoft))
         else:
             s, big_s, s_now = np.ones_like(t), t, t_s
-        c = max(h_m, 0.0) + vf / lam
         ds = big_s - s_now
+        if h_m <= 0.0:  # at or below the deck: the profile's tail, -v_f s(t)
+            return h_m - vf * ds, -s * vf, float(taus[0])
+        c = h_m + vf / lam
         ds_star = math.log(c * lam / vf) / lam  # S-distance to h = 0
         above = ds <= ds_star
         h = np.where(above, c * np.exp(-lam * ds) - vf / lam, -vf * (ds - ds_star))

@@ -17,12 +17,20 @@ Every step: anchor the descent reference (``reference="trajectory"``: h_ref(t) f
 start; ``"field"``: the same profile re-anchored at the estimated height), evaluate it at
 t + k dt, k = 0..N, and the planned touchdown step k_c where it reaches the deck; the QP
 then forbids contact before k_c and asks for the reference's closing speed at k_c.
+``flare_height_m`` shifts the profile up by that height, so the closing speed v_f is reached
+there and held to contact: the field (v_des = -(v_f + lambda h)) would otherwise ask for
+v_f + lambda * (height error) at the moment the UAV actually touches.
 If OSQP does not converge (status other than solved, e.g. the iteration limit), the
 command is the LQR law of the same weights on the current error (``lqr.tracking_gain``)
 and ``episode_info()["solver_fallbacks"]`` counts it.
 
 Tuning (defaults): N = 30 (1.5 s), q_h = 100, q_v = 20, r_u = 0.01, r_du = 0.05 (the
-prototype's weights), w_T = 100, OSQP eps 1e-4 (see ``qp.OSQP_SETTINGS``).
+prototype's weights), w_T = 100, the time trajectory; OSQP at eps 1e-3 *with polishing*
+(``qp.OSQP_SETTINGS``: unpolished ADMM at that tolerance can leave the first input 1 m/s^2
+off the optimum, and the first input is all that is applied). ``benchmarks/tune_baselines.py
+mpc`` (training split: reference mode, flare, observer intensity) changes little: holding
+the deck still is what limits it -- it lands most episodes at Hs 0.3 m and a minority at
+Hs 3.25 m, as the prototype's deck-still MPC did.
 """
 
 from __future__ import annotations
@@ -33,14 +41,14 @@ from dockbench.controller import EpisodeSpec, Observation
 
 from . import options
 from .lqr import tracking_gain
-from .models import Descent
+from .models import Descent, _first_crossing
 from .observers import SteadyStateObserver
 from .qp import LandingQP, MPCWeights, check_settings
 
 __all__ = ["MPCController"]
 
 MPC_OPTIONS = ("horizon", "q_height", "q_rate", "r_thrust", "r_slew", "w_terminal", "rho_floor",
-               "reference", "deck_forecast", "deck_accel_noise", "solver_settings")
+               "reference", "flare_height_m", "deck_forecast", "deck_accel_noise", "solver_settings")
 """Keyword options every MPC controller takes (the KF variants add the filter's)."""
 
 
@@ -53,7 +61,7 @@ class MPCController:
 
     def __init__(self, *, horizon: int = 30, q_height: float = 100.0, q_rate: float = 20.0,
                  r_thrust: float = 0.01, r_slew: float = 0.05, w_terminal: float = 100.0,
-                 rho_floor: float = 1000.0, reference: str = "trajectory",
+                 rho_floor: float = 1000.0, reference: str = "trajectory", flare_height_m: float = 0.0,
                  deck_forecast: str | None = None, deck_accel_noise: float = 1.0,
                  solver_settings: dict | None = None, **estimator_options):
         """Args: ``horizon`` N >= 1 steps; cost weights (see ``qp``) >= 0 (r_thrust,
@@ -63,6 +71,7 @@ class MPCController:
         self.horizon = options.integer(f"{p}.horizon", horizon, ge=1)
         self.weights = MPCWeights(q_height, q_rate, r_thrust, r_slew, w_terminal, rho_floor).checked(p)
         self.reference = options.choice(f"{p}.reference", reference, ("trajectory", "field"))
+        self.flare_m = options.number(f"{p}.flare_height_m", flare_height_m, ge=0.0, le=1.0)
         self.deck_forecast = options.choice(f"{p}.deck_forecast", deck_forecast or self._forecasts[0],
                                             self._forecasts)
         self.settings = check_settings(p, solver_settings or {})
@@ -130,7 +139,10 @@ class MPCController:
     def _reference(self, t_s: float, h_hat: float) -> tuple[np.ndarray, np.ndarray, int]:
         """Reference at k = 0..N and the planned touchdown step."""
         anchor = self._descent.at(t_s)[0] if self.reference == "trajectory" else h_hat
-        h_ref, v_ref, t_zero = self._descent.plan(t_s, anchor, self._taus)
+        # the profile, shifted up by the flare height: v_f is reached that high and held down
+        h_ref, v_ref, _ = self._descent.plan(t_s, anchor - self.flare_m, self._taus)
+        h_ref = h_ref + self.flare_m
+        t_zero = _first_crossing(self._taus, h_ref)
         k_touch = int(round(t_zero / self._spec.dt_s)) if np.isfinite(t_zero) else self.horizon + 1
         return h_ref, v_ref, k_touch
 

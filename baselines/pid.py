@@ -21,11 +21,14 @@ own time*, not with where the reference is now)::
   +-0.5 m/s^2). Anti-windup by conditional integration: I is frozen while the command is
   saturated in the direction e would push it, and clamped to +-``integral_limit``.
 
-Tuning (defaults): kp = 4 1/s^2, kd = 5 1/s, ki = 1 1/s^3, Tf = 0.15 s, chosen by
-``benchmarks/tune_baselines.py pid`` on the offshore suite's *training* scenarios (worst
-condition's p95 |impact|, then success). The prototype's kp 4 / kd 8 (tuned without lag and
-latency) loses phase margin with the 50 ms lag plus one period of latency; kd is therefore
-lower here.
+Tuning (defaults): kp = 6 1/s^2, kd = 6 1/s, ki = 1 1/s^3, Tf = 0.05 s (one control
+period: with the 50 ms actuator lag and one period of latency already in the loop, every
+extra 0.1 s of derivative filtering costs more phase than its noise reduction buys). Chosen
+by ``benchmarks/tune_baselines.py pid`` on the offshore suite's *training* scenarios (grids
+kp 1-8, kd 3-8, Tf 0.05-0.3; worst condition's p95 |impact| with failures counted as 1 m/s,
+then the mean). The prototype's kp 4 / kd 8 / Tf 0.2, tuned without lag or latency, lands
+only 30-55 % of the training episodes here. Expect ~95 % success and p95 ~0.5 m/s at the
+higher sea states: the filtered altimeter rate (noise ~0.3 m/s) is the weak link.
 """
 
 from __future__ import annotations
@@ -43,8 +46,8 @@ class PIDController:
 
     name = "pid"
 
-    def __init__(self, *, kp: float = 4.0, kd: float = 5.0, ki: float = 1.0,
-                 derivative_filter_s: float = 0.15, integral_limit: float = 2.0):
+    def __init__(self, *, kp: float = 6.0, kd: float = 6.0, ki: float = 1.0,
+                 derivative_filter_s: float = 0.05, integral_limit: float = 2.0):
         """Args (all >= 0; units for U in m/s^2 and h in m):
             kp: proportional gain on the height error, 1/s^2.
             kd: gain on the rate error, 1/s.

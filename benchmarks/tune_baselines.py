@@ -1,7 +1,8 @@
 """Grid-search a baseline's options on the suite's TRAINING scenarios (never the eval split).
 
 The objective is the worst condition's p95 |impact velocity| over the training episodes, with
-each failed episode (timeout, hard impact, ...) counted as 1 m/s, so success comes first.
+each failed episode (timeout, hard impact, ...) counted as 1 m/s, so success comes first;
+ties (e.g. every point failing somewhere, worst = 1) are broken by the mean over conditions.
 Prints every grid point sorted by the objective; the defaults in ``baselines/`` were chosen
 from these tables (see each module's docstring).
 
@@ -34,15 +35,14 @@ DEFAULT_GRIDS: dict[str, dict[str, list]] = {
 }
 
 
-def objective(per_condition: dict[str, list]) -> tuple[float, dict[str, tuple[float, float]]]:
-    """(worst condition's p95 |v| with failures as 1 m/s, {cond: (success %, p95)})."""
-    table, worst = {}, 0.0
+def objective(per_condition: dict[str, list]) -> tuple[tuple[float, float], dict]:
+    """((worst, mean) of the conditions' p95 |v| with failures as 1 m/s, {cond: (success %, p95)})."""
+    table = {}
     for cond, results in per_condition.items():
         v = np.array([r.impact_velocity_mps if r.success else 1.0 for r in results])
-        p95 = float(np.percentile(v, 95))
-        table[cond] = (100.0 * np.mean([r.success for r in results]), p95)
-        worst = max(worst, p95)
-    return worst, table
+        table[cond] = (100.0 * np.mean([r.success for r in results]), float(np.percentile(v, 95)))
+    p95s = [p for _, p in table.values()]
+    return (max(p95s), float(np.mean(p95s))), table
 
 
 def _job(args):
@@ -75,9 +75,9 @@ def main(argv: list[str] | None = None) -> int:
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         rows = list(pool.map(_job, [(args.controller, p, args.episodes) for p in points]))
     rows.sort(key=lambda r: r[1][0])
-    for opts, (worst, table) in rows:
+    for opts, ((worst, mean), table) in rows:
         cells = "  ".join(f"{c}:{s:5.1f}% {p:.3f}" for c, (s, p) in table.items())
-        print(f"worst p95 {worst:.3f}  {opts}  |  {cells}")
+        print(f"worst p95 {worst:.3f} mean {mean:.3f}  {opts}  |  {cells}")
     return 0
 
 

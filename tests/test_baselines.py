@@ -139,8 +139,8 @@ def test_oracle_without_the_deck_is_refused(smoke_scenarios):
      "warm_starting (did you mean 'max_iter'?)"),
     (lambda: MPCController(solver_settings=[1]), "mpc.solver_settings must be a table of OSQP settings, got [1]"),
     (lambda: MPCController(ratio=(1.0,)),
-     "unknown key 'ratio' in mpc; valid: deck_accel_noise, deck_forecast, horizon, q_height, q_rate, "
-     "r_slew, r_thrust, reference, rho_floor, solver_settings, w_terminal"),
+     "unknown key 'ratio' in mpc; valid: deck_accel_noise, deck_forecast, flare_height_m, horizon, "
+     "q_height, q_rate, r_slew, r_thrust, reference, rho_floor, solver_settings, w_terminal"),
     (lambda: KFMPCController(horizon=-3), "kf-mpc.horizon must be an integer >= 1, got -3"),
     (lambda: KFMPCController(damping=3.0), "kf-mpc.damping must be <= 2, got 3.0"),
     (lambda: KFMPCController(ratios=()), "kf-mpc.ratios must be a non-empty list of numbers, got ()"),
@@ -149,8 +149,13 @@ def test_oracle_without_the_deck_is_refused(smoke_scenarios):
      "kf-mpc.weights must be one of 'fit', 'band', 'equal', got 'flat'"),
     (lambda: KFMPCController(dampig=0.1),
      "unknown key 'dampig' in kf-mpc; valid: bias_noise, damping, deck_accel_noise, deck_forecast, "
-     "deck_model, horizon, own_accel_noise, q_height, q_rate, r_slew, r_thrust, ratios, reference, "
-     "rho_floor, solver_settings, w_terminal, weights (did you mean 'damping'?)"),
+     "deck_model, flare_height_m, horizon, own_accel_noise, q_height, q_rate, r_slew, r_thrust, "
+     "ratios, reference, rho_floor, solver_settings, w_terminal, weights (did you mean 'damping'?)"),
+    (lambda: KFLQRController(q_heigth=1.0),
+     "unknown key 'q_heigth' in kf-lqr; valid: accel_feedforward, bias_noise, damping, "
+     "deck_accel_noise, deck_model, flare_height_m, own_accel_noise, q_height, q_rate, r_thrust, "
+     "ratios, reference, weights (did you mean 'q_height'?)"),
+    (lambda: LQRController(flare_height_m=2.0), "lqr.flare_height_m must be <= 1, got 2.0"),
     (lambda: KFLQRController(accel_feedforward=1.5), "kf-lqr.accel_feedforward must be <= 1, got 1.5"),
     (lambda: KFLQRController(deck_model="ar"),
      "kf-lqr.deck_model must be one of 'oscillators', 'constant-velocity', got 'ar'"),
