@@ -1,9 +1,29 @@
 """``kf-lqr`` and ``kf-mpc``: the LQR and the MPC on the Kalman deck predictor.
 
-Owns: :class:`KFLQRController` and :class:`KFMPCController`. Both estimate the UAV and the
-deck with :class:`~dockbench.baselines.kalman.KalmanDeckPredictor` (filterpy; the deck as an
-oscillator bank at the nominal sea state's peak frequency -- the filter is told Hs and Tp).
-Does not own the filter, the LQR design (``lqr.tracking_gain``) or the QP (``qp``).
+Owns: :class:`KFLQRController` and :class:`KFMPCController` -- ``lqr`` and ``mpc`` with
+their kinematic observer replaced by :class:`~dockbench.baselines.kalman.KalmanDeckPredictor`
+(filterpy; the deck as a 12-oscillator bank fitted to the nominal JONSWAP spectrum: the
+filter is *told* the condition's Hs, Tp and gamma, as a wave forecast would give them; it is
+not told the wave phases and does not estimate Tp). Does not own the filter, the LQR design
+(``lqr``) or the QP (``qp``).
+
+Nominal information used: the nominal plant (mass, drag, actuator lag), the thrust limits,
+the sensor noise sigmas and latency (as the filter's R and the latency bridge), the nominal
+sea state, and the suite's descent reference. Never the true mass/drag draw or the deck.
+
+What the Kalman deck buys (training split, offshore suite): the deck-rate error at touchdown
+falls from ~0.15 m/s (``lqr``'s constant-velocity observer) to 0.045-0.07 m/s, within ~10 %
+of the linear-MMSE bound for 5 s of 2 cm altimeter data (``benchmarks/deck_prediction.py``);
+success goes from ~90-95 % to 100 % at every sea state and p95 |impact| from ~0.5 to ~0.35
+m/s. That estimation error, not the control law, now sets the spread: kf-lqr and kf-mpc land
+within noise of each other (their training p95s differ by < 0.01 m/s), and the privileged
+oracle, which has no deck error, reaches p95 ~0.25 m/s with the same own-state noise.
+
+Tuning (both): the reference re-anchored at the estimated height every step ("field": the
+UAV follows the reference's velocity field instead of catching up with a schedule) with a
+flare -- the profile shifted up by 5 cm (kf-mpc) / 10 cm (kf-lqr), so v_f is reached there
+and held to contact. Chosen by ``benchmarks/tune_baselines.py`` on training scenarios; the
+weights themselves matter little (all grid points within ~0.02 m/s of p95).
 """
 
 from __future__ import annotations

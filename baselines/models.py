@@ -23,10 +23,11 @@ Deck, x_w, with z_w = c' x_w:
 * ``oscillators``: z_w = sum_i x_i with x_i'' + 2 zeta w_i x_i' + w_i^2 x_i = q_i w_i(t),
   frequencies w_i = r_i w_p around the nominal peak w_p = 2 pi / Tp. A white-noise-driven
   oscillator has variance q^2 / (4 zeta w^3), so q_i = sqrt(4 zeta w_i^3 m0_i) gives it the
-  share m0_i of the nominal heave variance m0 = (Hs/4)^2 (``weights="equal"``: m0/n each;
-  ``"spectrum"``: the JONSWAP variance of the band each oscillator stands for). This is the
-  nominal sea state a wave forecast gives (EpisodeSpec.hs_m, tp_s, gamma): the filters are
-  *told* Tp and Hs; they do not estimate them.
+  share m0_i of the nominal heave variance m0 = (Hs/4)^2 (``weights="fit"``, the default:
+  non-negative least squares of the bank's spectrum to the JONSWAP rate spectrum;
+  ``"band"``: the JONSWAP variance of each oscillator's band; ``"equal"``: m0/n each). This
+  is the nominal sea state a wave forecast gives (EpisodeSpec.hs_m, tp_s, gamma): the
+  filters are *told* Tp and Hs; they do not estimate them.
 
 Sensors (the measured instant m, L periods old): y = [z - z_w, z, z'] + noise with the
 nominal sigmas. Because every model is linear with U held over a step, the joint state

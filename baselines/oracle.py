@@ -27,9 +27,11 @@ re-solved every ``replan_s`` seconds while touchdown is more than 1.5 s away (wa
 from the last plan); each decision then tracks it with the landing QP (N steps, the exact
 deck forecast, no contact before T, closing speed v_f at T).
 
-Cost (this machine): the QP through ``conic`` (OSQP plugin) ~1 ms per decision; ipopt
-20-100 ms per (re-)plan, a few per episode. The oracle is slower than the real-time
-baselines and says so; it is a bound, not a competitor.
+Cost (this machine): the QP through ``conic`` (OSQP plugin, a fresh instance per episode so
+that no warm start crosses episodes) ~1 ms p50 per decision; ipopt tens of ms per
+(re-)plan, a few per episode (~1 s of wall time per episode in all). The oracle is slower
+than the real-time baselines and says so; it is a bound, not a competitor. Its touchdowns
+come ~1.5 s earlier than the reference's (free T trades time against thrust effort).
 """
 
 from __future__ import annotations

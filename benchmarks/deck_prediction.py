@@ -116,8 +116,8 @@ def lmmse_bound(cond, suite, t0_s: float, sigma_m: float) -> tuple[np.ndarray, f
 BANKS = {
     "prototype: 4 osc (0.7,1,1.5,2.2), z 0.2, equal": dict(ratios=(0.7, 1.0, 1.5, 2.2), damping=0.2, weights="equal"),
     "4 osc (0.7,1,1.5,2.2), z 0.1, band": dict(ratios=(0.7, 1.0, 1.5, 2.2), damping=0.1, weights="band"),
-    "default: 8 osc 0.7-4 log, z 0.02, fit": {},
-    "12 osc 0.7-4 log, z 0.013, fit": dict(ratios=tuple(np.geomspace(0.7, 4.0, 12)), damping=0.013),
+    "8 osc 0.7-4 log, z 0.02, fit": dict(ratios=tuple(np.geomspace(0.7, 4.0, 8)), damping=0.02),
+    "default: 12 osc 0.7-4 log, z 0.013, fit": {},
 }
 
 
