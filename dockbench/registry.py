@@ -45,7 +45,7 @@ _BUILTIN = [
     ControllerEntry("pid", "dockbench.baselines.pid:PIDController", "baseline",
                     "PID on relative height tracking the descent reference"),
     ControllerEntry("lqr", "dockbench.baselines.lqr:LQRController", "baseline",
-                    "discrete LQR (python-control dlqr) on height/velocity error, finite-difference deck rate"),
+                    "discrete LQR (python-control dlqr) on height/velocity error, kinematic (alpha-beta) deck-rate observer"),
     ControllerEntry("mpc", "dockbench.baselines.mpc:MPCController", "baseline",
                     "linear MPC on OSQP, deck assumed still over the horizon"),
     ControllerEntry("kf-lqr", "dockbench.baselines.kf_controllers:KFLQRController", "baseline",

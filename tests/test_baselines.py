@@ -12,13 +12,13 @@ from __future__ import annotations
 import math
 
 import pytest
+
 from dockbench.baselines.kalman import KalmanDeckPredictor
 from dockbench.baselines.kf_controllers import KFLQRController, KFMPCController
 from dockbench.baselines.lqr import LQRController
 from dockbench.baselines.mpc import MPCController
 from dockbench.baselines.oracle import OracleMPCController
 from dockbench.baselines.pid import PIDController
-
 from dockbench.episode import run_episode
 from dockbench.errors import ConfigError
 from dockbench.registry import build_controller, resolve_controller

@@ -13,12 +13,12 @@ import math
 import numpy as np
 import pytest
 import scipy.linalg
+
 from dockbench.baselines import models
 from dockbench.baselines.kalman import KalmanDeckPredictor
 from dockbench.baselines.lqr import dlqr_gain, tracking_gain
 from dockbench.baselines.observers import steady_state_gain
 from dockbench.baselines.qp import OSQP_SETTINGS, LandingQP, MPCWeights
-
 from dockbench.controller import Observation
 from dockbench.dynamics import ExactPlant, PlantParams
 from dockbench.reference import DescentReference, ReferenceConfig
