@@ -12,8 +12,8 @@ Inference time stays honest: ``act_batch`` amortizes work, so its time per row i
 per-decision latency. The per-decision columns of batched episodes are measured on single
 ``act()`` calls of a shadow controller that follows the batch's first episode, decision by
 decision; ``wall_time_s`` is the batch's wall time divided among its episodes. A batch whose
-``act_batch`` raises or overruns is re-run episode by episode (the one-episode path), so a
-fault costs time, never a different result.
+``act_batch`` raises or overruns is re-run as batches of one, so a fault costs time, never a
+different result (see :func:`run_batch`).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from dockbench.dynamics import ExactPlant, zoh_step
-from dockbench.episode import EpisodeResult, WallClock, finish_result, run_episode, set_timing
+from dockbench.episode import EpisodeResult, WallClock, finish_result, set_timing
 from dockbench.errors import EpisodeTimeoutError
 from dockbench.scenarios import Scenario
 from dockbench.simulation import DECK_BLOCK, Touchdown, deck_block, initial_state, plant_bounds
@@ -193,18 +193,16 @@ class BatchLandingSim:
         self._hist = [tuple(a[keep] for a in entry) for entry in self._hist]
 
 
-def _fallback(scenarios, controller_factory, controller_id, record) -> list[EpisodeResult]:
-    ctrl = controller_factory()
-    return [run_episode(sc, ctrl, controller_id=controller_id, record_trajectory=rec)
-            for sc, rec in zip(scenarios, record)]
-
-
 def run_batch(scenarios: list[Scenario], controller: Any, *, controller_id: str,
               controller_factory, record_trajectory: list[bool] | None = None) -> list[EpisodeResult]:
-    """Run ``controller`` (with ``act_batch``) on ``scenarios`` at once; rows as run_episode's.
+    """Run ``controller`` (with ``act_batch``) on ``scenarios`` at once.
 
-    ``controller_factory()`` builds fresh instances: the shadow that measures per-decision
-    latency, and the one-episode fallback if the batch fails.
+    Every row of a batched controller comes from ``act_batch``, never from ``act``: a batch
+    that raises or overruns is re-run one scenario at a time (batches of one, with fresh
+    controllers), and a scenario that still fails is that episode's failure. With
+    row-independent ``act_batch`` arithmetic the rows therefore never depend on how episodes
+    were grouped -- worker count, backend, resume or retry. ``controller_factory()`` builds
+    the fresh instances (and the shadow that measures per-decision latency).
     """
     record = record_trajectory or [False] * len(scenarios)
     limit = scenarios[0].suite.success.wall_time_limit_s * len(scenarios)
@@ -212,8 +210,18 @@ def run_batch(scenarios: list[Scenario], controller: Any, *, controller_id: str,
     try:
         with WallClock(limit):
             rows, times_ns = _run_batch(scenarios, controller, controller_id, controller_factory, record)
-    except (EpisodeTimeoutError, Exception):  # noqa: BLE001 - any batch fault: redo one by one
-        return _fallback(scenarios, controller_factory, controller_id, record)
+    except Exception as exc:  # noqa: BLE001 - a batch fault: isolate it scenario by scenario
+        if len(scenarios) > 1:
+            return [row for sc, rec in zip(scenarios, record)
+                    for row in run_batch([sc], controller_factory(), controller_id=controller_id,
+                                         controller_factory=controller_factory, record_trajectory=[rec])]
+        sc = scenarios[0]
+        res = EpisodeResult(controller=controller_id, condition=sc.key.condition, scenario=sc.key.index,
+                            split=sc.key.split)
+        res.failure_reason = "wall_timeout" if isinstance(exc, EpisodeTimeoutError) else "controller_error"
+        res.error = str(exc) if isinstance(exc, EpisodeTimeoutError) else _describe(exc)
+        res.wall_time_s = time.perf_counter() - start
+        return [res]
     share = (time.perf_counter() - start) / len(scenarios)
     timing = EpisodeResult(controller_id, "", 0)
     set_timing(timing, times_ns)
@@ -224,23 +232,35 @@ def run_batch(scenarios: list[Scenario], controller: Any, *, controller_id: str,
     return rows
 
 
+def _describe(exc: BaseException) -> str:
+    text = f"{type(exc).__name__}: {exc}"
+    return text if len(text) <= 300 else text[:297] + "..."
+
+
 def _run_batch(scenarios, controller, controller_id, controller_factory, record):
     sim = BatchLandingSim(scenarios)
     specs = [sc.episode_spec() for sc in scenarios]
     controller.reset_batch(specs)
     shadow = controller_factory()
-    shadow.reset(specs[0])
+    try:
+        shadow.reset(specs[0])
+    except Exception:  # noqa: BLE001 - it only measures time
+        shadow = None
     times_ns: list[int] = []
     errors: dict[int, str] = {}
     trajs = {i: {"t": [], "z": [], "deck": [], "h": [], "u": []} for i, r in enumerate(record) if r}
     obs = sim.reset()
     clock = time.perf_counter_ns
     while obs is not None:
-        if obs.index[0] == 0:  # the shadow follows episode 0 while it runs
+        if shadow is not None and obs.index[0] == 0:  # the shadow follows episode 0 while it runs
             o = obs.row(0)
             t0 = clock()
-            shadow.act(o)
-            times_ns.append(clock() - t0)
+            try:
+                shadow.act(o)
+            except Exception:  # noqa: BLE001 - it only measures time
+                shadow = None
+            else:
+                times_ns.append(clock() - t0)
         u = np.asarray(controller.act_batch(obs), dtype=float).reshape(-1)
         if u.shape != (obs.index.size,):
             raise ValueError(f"act_batch returned shape {u.shape}, expected ({obs.index.size},)")

@@ -102,11 +102,14 @@ class _Runner:
                            record_trajectory=item.record_trajectory)
 
     def try_batch(self, items: list[WorkItem]) -> list[EpisodeResult] | None:
-        """Run items of one controller as one batch if it has ``act_batch``; else None."""
+        """Run items of one controller through ``act_batch`` if it has one; else None.
+
+        Items flagged ``batch=False`` (they were in a batch that killed its worker) run as
+        batches of one: still ``act_batch``, so their rows match any other grouping."""
         from dockbench.batch import run_batch, supports_batch
 
         spec = self.specs[items[0].controller]
-        if len(items) < 2 or spec.privileged or not all(it.batch for it in items):
+        if spec.privileged:
             return None
         try:
             controller = self._controller(items[0].controller)
@@ -115,9 +118,17 @@ class _Runner:
         scenarios = [make_scenario(self.suite, it.key.condition, it.key.index, it.key.split) for it in items]
         if not supports_batch(controller, scenarios):
             return None
-        return run_batch(scenarios, controller, controller_id=spec.id,
-                         controller_factory=lambda: build_controller(spec),
-                         record_trajectory=[it.record_trajectory for it in items])
+
+        def factory():
+            return build_controller(spec)
+
+        groups = [list(range(len(items)))] if all(it.batch for it in items) else [[i] for i in range(len(items))]
+        out: list[EpisodeResult] = []
+        for g in groups:
+            out += run_batch([scenarios[i] for i in g], controller, controller_id=spec.id,
+                             controller_factory=factory,
+                             record_trajectory=[items[i].record_trajectory for i in g])
+        return out
 
 
 def _groups(batch: list[tuple[int, WorkItem]]) -> list[list[tuple[int, WorkItem]]]:

@@ -44,15 +44,39 @@ def test_nonfinite_rows_fail_only_their_episodes(smoke_suite):
     assert "nonfinite_action" in reasons and len(reasons) > 1
 
 
-def test_a_raising_batch_falls_back_to_single_episodes(smoke_suite):
+def test_a_failing_batch_is_isolated_in_batches_of_one(smoke_suite):
     class Breaks(BatchPD):
-        def act_batch(self, obs):
-            raise RuntimeError("batch bug")
+        """act_batch raises whenever the batch holds scenario 1 of ss5."""
 
-    scs = _scenarios(smoke_suite, 2)
+        def reset_batch(self, specs):
+            super().reset_batch(specs)
+            self.seeds = [s.seed for s in specs]
+
+        def act_batch(self, obs):
+            if obs.step == 3 and any(self.seeds[i] == BAD for i in obs.index):
+                raise RuntimeError("batch bug")
+            return super().act_batch(obs)
+
+    scs = _scenarios(smoke_suite, 3)
+    bad = scs[4]
+    global BAD
+    BAD = bad.controller_seed
     rows = run_batch(scs, Breaks(), controller_id="b", controller_factory=Breaks)
-    single = [run_episode(sc, Breaks(), controller_id="b") for sc in scs]
-    assert [r.comparable() for r in rows] == [r.comparable() for r in single]
+    alone = [run_batch([sc], Breaks(), controller_id="b", controller_factory=Breaks)[0] for sc in scs]
+    assert [r.comparable() for r in rows] == [r.comparable() for r in alone]
+    assert rows[4].failure_reason == "controller_error" and "batch bug" in rows[4].error
+    assert all(r.failure_reason != "controller_error" for i, r in enumerate(rows) if i != 4)
+
+
+BAD = None
+
+
+def test_rows_do_not_depend_on_grouping(smoke_suite):
+    scs = _scenarios(smoke_suite, 4)
+    whole = run_batch(scs, BatchPD(), controller_id="pd", controller_factory=BatchPD)
+    halves = (run_batch(scs[:3], BatchPD(), controller_id="pd", controller_factory=BatchPD)
+              + run_batch(scs[3:], BatchPD(), controller_id="pd", controller_factory=BatchPD))
+    assert [r.comparable() for r in whole] == [r.comparable() for r in halves]
 
 
 def test_supports_batch(smoke_suite):
