@@ -1,0 +1,158 @@
+"""Marginal cost per control step: a paper-style loop vs dockbench's harness, side by side.
+
+    python benchmarks/bench_throughput.py [--controllers ppo,lqr] [--small 10] [--large 40]
+
+(a) The paper-style loop, written here: for each scenario, every control step integrates the
+    plant with ``scipy.integrate.solve_ivp(method="LSODA")`` with a terminal touchdown event
+    (as the seed paper and its released code do), and the decision is a torch forward of a
+    32-32-16 tanh MLP (for a learned policy) or a numpy LQR law (for LQR).
+(b) dockbench: ``dockbench run --suite offshore --controllers ID --workers 1`` as a user runs
+    it (one worker, like the loop), reports off.
+
+Both run the offshore suite's scenarios, at two sizes (episodes per condition); the marginal
+cost per step is (T_large - T_small) / (steps_large - steps_small), so start-up (imports,
+process start, scenario building that does not scale) cancels. Their ratio is printed, and
+the steps/s of the batched core alone (BatchLandingSim with a constant command).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sqlite3
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+from dockbench.scenarios import make_scenario, scenario_keys  # noqa: E402
+from dockbench.suites import load_suite  # noqa: E402
+
+
+def _paper_episode(sc, decide) -> int:
+    """One episode the seed paper's way; returns the number of control steps."""
+    d = sc.suite.dynamics
+    p = sc.plant
+    dt, u_lo, u_hi = d.dt_s, d.u_min_mps2, d.u_max_mps2
+    deck = sc.deck
+    x = np.array([sc.z0_m, sc.vz0_mps])
+    t = 0.0
+    for k in range(sc.suite.max_steps):
+        h = x[0] - deck.position(t)
+        u = min(max(decide(h, x[1], t), u_lo), u_hi)
+
+        def rhs(_t, y, u=u):
+            return [y[1], p.thrust_gain * u - p.g_mps2 - p.c_v * y[1] - p.c_z * y[0]]
+
+        def contact(tt, y, t0=t):
+            return y[0] - deck.position(t0 + tt)
+
+        contact.terminal, contact.direction = True, -1
+        sol = solve_ivp(rhs, (0.0, dt), x, method="LSODA", events=contact)
+        x = sol.y[:, -1]
+        t += dt
+        if sol.t_events[0].size:
+            return k + 1
+    return sc.suite.max_steps
+
+
+def _mlp_policy(seed: int = 0):
+    import torch
+
+    torch.set_num_threads(1)
+    torch.manual_seed(seed)
+    net = torch.nn.Sequential(torch.nn.Linear(2, 32), torch.nn.Tanh(), torch.nn.Linear(32, 32), torch.nn.Tanh(),
+                              torch.nn.Linear(32, 16), torch.nn.Tanh(), torch.nn.Linear(16, 3))
+    levels = np.array([10.81, 9.81, 8.81])
+    pd = np.array([-0.8, -1.6])  # a stand-in policy that lands: the torch forward is what is timed
+
+    def decide(h, v, t):
+        with torch.no_grad():
+            net(torch.tensor([[h, v]], dtype=torch.float32))
+        return 9.81 + float(pd @ [h - 0.3, v + 0.3]) if h > 0 else levels[1]
+
+    return decide
+
+
+def _lqr_policy():
+    k = np.array([20.0, 8.9])
+
+    def decide(h, v, t):
+        return 9.81 - float(k @ [h - max(3.0 - 0.5 * t, 0.0), v + 0.5])
+
+    return decide
+
+
+def paper_loop(suite, n: int, kind: str) -> tuple[float, int]:
+    keys = scenario_keys(suite, episodes=n)
+    decide = _mlp_policy() if kind == "mlp" else _lqr_policy()
+    t0 = time.perf_counter()
+    steps = 0
+    for key in keys:
+        steps += _paper_episode(make_scenario(suite, key.condition, key.index), decide)
+    return time.perf_counter() - t0, steps
+
+
+def dockbench_run(cid: str, n: int) -> tuple[float, int]:
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "run"
+        cmd = [sys.executable, "-m", "dockbench.cli", "run", "--suite", "offshore", "--controllers", cid,
+               "--episodes", str(n), "--workers", "1", "--out", str(out), "--no-report", "--no-progress"]
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True)
+        dt = time.perf_counter() - t0
+        with sqlite3.connect(out / "results.sqlite") as db:
+            steps = db.execute("SELECT SUM(steps) FROM episodes").fetchone()[0]
+    return dt, int(steps)
+
+
+def batched_core_rate(suite, n: int = 2000) -> float:
+    from dockbench.batch import BatchLandingSim
+
+    scs = [make_scenario(suite, "ss4", i) for i in range(n)]
+    sim = BatchLandingSim(scs)
+    obs = sim.reset()
+    steps = 0
+    t0 = time.perf_counter()
+    while obs is not None:
+        u = 9.81 - 3.0 * (obs.height_m - 0.3) - 4.0 * (obs.velocity_mps + 0.3)
+        steps += obs.index.size
+        obs = sim.step(u)
+    return steps / (time.perf_counter() - t0)
+
+
+def marginal(a: tuple[float, int], b: tuple[float, int]) -> float:
+    return (b[0] - a[0]) / max(1, b[1] - a[1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--controllers", default="ppo,lqr", help="dockbench ids to time (learned policy, LQR)")
+    ap.add_argument("--small", type=int, default=10, help="episodes per condition, small run")
+    ap.add_argument("--large", type=int, default=40, help="episodes per condition, large run")
+    args = ap.parse_args()
+    suite = load_suite("offshore")
+    print(f"offshore suite, {len(suite.conditions)} sea states; runs of {args.small} and {args.large} "
+          "episodes per sea state; 1 process each")
+    print(f"{'':34}{'marginal us/step':>18}")
+    for cid in [c.strip() for c in args.controllers.split(",") if c.strip()]:
+        kind = "lqr" if "lqr" in cid else "mlp"
+        small, large = paper_loop(suite, args.small, kind), paper_loop(suite, args.large, kind)
+        m_paper = marginal(small, large)
+        d_small, d_large = dockbench_run(cid, args.small), dockbench_run(cid, args.large)
+        m_db = marginal(d_small, d_large)
+        label = "LSODA + torch MLP" if kind == "mlp" else "LSODA + numpy LQR"
+        print(f"paper-style loop ({label:17s}){1e6 * m_paper:18.1f}")
+        print(f"dockbench run --controllers {cid:6s}{1e6 * m_db:18.2f}   ratio {m_paper / m_db:6.0f}x")
+    rate = batched_core_rate(suite)
+    print(f"batched core alone (2000 episodes, PD law inline): {rate / 1e6:.2f} M episode-steps/s")
+
+
+if __name__ == "__main__":
+    main()
