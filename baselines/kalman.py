@@ -2,7 +2,9 @@
 
 Owns: a filterpy ``KalmanFilter`` on the joint UAV + deck model of ``models`` (by default
 the deck as a bank of damped oscillators around the nominal spectral peak), its start-up
-prior, the latency bridge, and forecasts of the deck's heave and heave rate over a horizon.
+prior, the latency bridge, and forecasts of the deck's heave and heave rate over a horizon;
+and the batched counterparts for ``act_batch``: :class:`BatchKalmanFilter` (many filters of
+one model in numpy, checked against filterpy) and :class:`BatchKalmanDeckPredictor`.
 Does not own the models (``models``) or what a controller does with the forecast
 (``kf_controllers``). Its forecast skill against persistence and constant-velocity
 forecasts is measured by ``benchmarks/deck_prediction.py``.
@@ -35,7 +37,9 @@ sea state is the true one; a lightly damped bank is less forgiving of a wrong Tp
 prototype's zeta = 0.2 (which tolerated +-25 %), so pass ``damping=0.2, weights="band"`` when
 the peak period is uncertain.
 
-Cost: filterpy's predict + update on 28 states and 3 measurements, ~50-60 us per step.
+Cost: filterpy's predict + update on 28 states and 3 measurements, ~50-60 us per step. The
+batched filter shares the covariance work among the episodes of a sea state and costs a few
+us per episode-step (``benchmarks/bench_batch_controllers.py``).
 """
 
 from __future__ import annotations
@@ -69,7 +73,10 @@ class DeckForecast:
 
 
 class KalmanDeckPredictor:
-    """Joint UAV + deck Kalman filter (filterpy) that forecasts the deck over a horizon."""
+    """Joint UAV + deck Kalman filter (filterpy) that forecasts the deck over a horizon.
+
+    For many episodes at once see :class:`BatchKalmanDeckPredictor` (the same model, prior
+    and call sequence; the filter in numpy)."""
 
     def __init__(self, *, deck_model: str = "oscillators",
                  ratios: tuple[float, ...] = DEFAULT_RATIOS, damping: float = 0.013,
@@ -97,6 +104,7 @@ class KalmanDeckPredictor:
         self.history = CommandHistory()
         self._models: dict[tuple, JointModel] = {}
         self._forecasters: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._tracks: dict[tuple, _CovarianceTrack] = {}  # the batched path's memoized gains
 
     # -- model -----------------------------------------------------------------------------
     def _deck(self, spec: EpisodeSpec) -> DeckModel:
@@ -185,3 +193,215 @@ class KalmanDeckPredictor:
                 power = fw @ power
             self._forecasters[key] = (np.array(rows_p), np.array(rows_v), np.array(rows_a))
         return self._forecasters[key]
+
+
+# -- the batched path ------------------------------------------------------------------------
+class _CovarianceTrack:
+    """The data-independent half of a Kalman filter: the gain after each call, memoized.
+
+    P and K never depend on the measurements -- only on (F, Q, H, R), P0 and the sequence of
+    predict/update calls -- so filters that start from the same P0 and take the same calls
+    share them. The track keeps each call's kind and, for updates, the gain; ``p_end`` is P
+    after the last call recorded. The arithmetic is filterpy's, operation for operation, on
+    one (n, n) matrix: its result depends on the model and the call number only, never on how
+    many filters (episodes) follow the track.
+    """
+
+    def __init__(self, f, q, h, r, p0):
+        self.f, self.q, self.h, self.r = f, q, h, r
+        self.p0 = p0
+        self.ops: list[str] = []
+        self.gains: list[np.ndarray | None] = []
+        self.p_end = p0
+        self._eye = np.eye(f.shape[0])
+
+    def predict(self, p: np.ndarray) -> np.ndarray:
+        """filterpy ``KalmanFilter.predict``: P = F P F' + Q (alpha = 1)."""
+        return 1.0 * np.dot(np.dot(self.f, p), self.f.T) + self.q
+
+    def update(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """filterpy ``KalmanFilter.update``: K = P H' inv(H P H' + R), Joseph-form P."""
+        h, r = self.h, self.r
+        pht = np.dot(p, h.T)
+        s = np.dot(h, pht) + r
+        k = np.dot(pht, np.linalg.inv(s))
+        i_kh = self._eye - np.dot(k, h)
+        return np.dot(np.dot(i_kh, p), i_kh.T) + np.dot(np.dot(k, r), k.T), k
+
+    def step(self, i: int, op: str, p: np.ndarray | None):
+        """Call number ``i`` of kind ``op`` ("predict"/"update") from covariance ``p`` (None while
+        following the track). Returns (gain or None, own P or None)."""
+        if p is None and i < len(self.ops):
+            if self.ops[i] == op:
+                return self.gains[i], None
+            p = self.replay(i)  # a different call sequence: leave the track
+        if p is None:  # at the track's end: extend it
+            p_new, k = self.update(self.p_end) if op == "update" else (self.predict(self.p_end), None)
+            self.ops.append(op)
+            self.gains.append(k)
+            self.p_end = p_new
+            return k, None
+        p_new, k = self.update(p) if op == "update" else (self.predict(p), None)
+        return k, p_new
+
+    def replay(self, i: int) -> np.ndarray:
+        """P after the first ``i`` recorded calls, recomputed from P0 (same arithmetic)."""
+        p = self.p0
+        for op in self.ops[:i]:
+            p = self.update(p)[0] if op == "update" else self.predict(p)
+        return p
+
+
+class BatchKalmanFilter:
+    """Many independent linear Kalman filters with one model, stepped together (numpy).
+
+    Hand-written because filterpy has no batch API: its ``KalmanFilter`` is one filter with
+    an (n, 1) state, and a loop of them costs filterpy's ~50 us per filter per step. Here the
+    filters of one model (F, B, Q, H, R) that start from one P0 and take the same sequence of
+    ``predict``/``update`` calls -- the episodes of one sea state in a batch do: every decision
+    folds in one measurement at the same step index -- share their covariance and gain,
+    because P and K do not depend on the data. They are computed once per call on one
+    (n, n) matrix with filterpy's own formulas (Joseph-form update, ``np.linalg.inv`` of S),
+    so the gain is filterpy's, and memoized across batches (:class:`_CovarianceTrack`). Only
+    the states are per row, stored as ``x`` (filters, n):
+
+        predict:  x = F x + (b0 u + b1)          (B [u, 1], u per row)
+        update:   x = x + K (y - H x)
+
+    with the products in a fixed order that does not depend on the number of rows
+    (``batched.OrderedMatrix`` for F and H, ``batched.dense_apply`` for K), so a filter's
+    state is bit-for-bit the same in a batch of one or of thousands. Against filterpy on the
+    same measurements the states agree to ~1e-12 relative (a different summation order than
+    BLAS gemv); ``tests/test_baselines_batch.py`` checks both.
+
+    ``rows`` (positions in ``x``) lets a subset step -- the filters that are still running;
+    all rows that step must be in the same place of the call sequence (lockstep).
+    """
+
+    def __init__(self, f: np.ndarray, b: np.ndarray, q: np.ndarray, h: np.ndarray, r: np.ndarray,
+                 track: _CovarianceTrack | None = None):
+        from .batched import OrderedMatrix
+
+        self.f, self.b, self.q, self.h, self.r = f, np.asarray(b), q, h, r
+        self._f, self._h = OrderedMatrix(f), OrderedMatrix(h)
+        self._track = track
+        self.x = np.zeros((0, f.shape[0]))
+
+    def reset(self, x0: np.ndarray, p0: np.ndarray) -> None:
+        """States x0 (filters, n) and the shared prior covariance P0."""
+        self.x = np.array(x0, dtype=float)
+        t = self._track
+        if t is None or t.p0.shape != p0.shape or not np.array_equal(t.p0, p0):
+            t = self._track = _CovarianceTrack(self.f, self.q, self.h, self.r, np.array(p0, dtype=float))
+        self._i, self._p, self.K = 0, None, None
+
+    @property
+    def P(self) -> np.ndarray:
+        """The covariance every filter shares now."""
+        return self._p if self._p is not None else (
+            self._track.p_end if self._i == len(self._track.ops) else self._track.replay(self._i))
+
+    def _call(self, op: str):
+        k, p = self._track.step(self._i, op, self._p)
+        self._p = p
+        self._i += 1
+        return k
+
+    def predict(self, u: np.ndarray, rows=None) -> None:
+        """x = F x + B [u, 1] for the rows (u: one command per row)."""
+        rows = slice(None) if rows is None else rows
+        self._call("predict")
+        b = self.b
+        self.x[rows] = self._f(self.x[rows]) + (b[:, 0] * np.asarray(u, dtype=float)[:, None] + b[:, 1])
+
+    def update(self, y: np.ndarray, rows=None) -> None:
+        """x = x + K (y - H x) for the rows (y: (rows, measurements))."""
+        from .batched import dense_apply
+
+        rows = slice(None) if rows is None else rows
+        self.K = k = self._call("update")
+        x = self.x[rows]
+        self.x[rows] = x + dense_apply(k, np.asarray(y, dtype=float) - self._h(x))
+
+
+class BatchKalmanDeckPredictor:
+    """:class:`KalmanDeckPredictor`'s ``update``/``relative``/``deck_now`` for a batch.
+
+    Episodes are grouped by their joint model (one per condition: the bank depends on the
+    nominal Hs, Tp, gamma); each group is one :class:`BatchKalmanFilter` with the scalar
+    predictor's model and prior, its covariance track kept on the scalar predictor so later
+    batches reuse it. Per decision, as ``KalmanDeckPredictor.update``: the prior at the first
+    measurement, a predict per instant the sensors moved on (with that instant's command),
+    one update, and the latency bridge to now; then the deck's heave, rate and expected
+    acceleration rows applied in a fixed order (``batched.OrderedMatrix``).
+    """
+
+    def __init__(self, predictor: KalmanDeckPredictor, specs):
+        from .batched import BatchCommands, Groups, OrderedMatrix, shared
+
+        tracks = predictor._tracks
+        keys, models = [], {}
+        for spec in specs:
+            m = predictor._model(spec)
+            keys.append(id(m))
+            models[id(m)] = m
+        self.groups = Groups(keys)
+        self.latency = shared(specs, "latency_steps")
+        self.u0 = np.array([s.plant.hover_thrust(0.0) for s in specs])
+        self.models = [models[k] for k in self.groups.keys]
+        if len({(m.n, m.n_own) for m in self.models}) != 1:
+            raise ValueError("a batch needs one Kalman state dimension for all episodes")
+        m0 = self.models[0]
+        self.n, self.i_zw = m0.n, m0.n_own
+        self.filters, self.f, self.deck_rows = [], [], []
+        for m, members in zip(self.models, self.groups.members):
+            key = (id(m), self.latency)
+            kf = BatchKalmanFilter(m.f, m.b, m.q, m.h, m.r, tracks.get(key))
+            _, p0 = m.prior(np.zeros(3), 0.0)
+            kf.reset(np.zeros((members.size, m.n)), p0)
+            tracks[key] = kf._track
+            self.filters.append(kf)
+            self.f.append(kf._f)
+            self.deck_rows.append(OrderedMatrix(np.array([m.deck.pos, m.deck.vel, m.deck.acc])))
+        self.history = BatchCommands(len(specs))
+        self.m = -1
+
+    def update(self, step: int, index: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Fold in y (rows, 3) of episodes ``index``; return the joint states carried to now
+        and remember them for :meth:`relative` / :meth:`deck_now`."""
+        first = self.m < 0
+        m = max(step - self.latency, 0)
+        now = np.empty((index.size, self.n))
+        for g, rows, loc in self.groups.rows(index):
+            kf, mdl = self.filters[g], self.models[g]
+            if first:
+                x0 = np.zeros((len(loc), self.n))
+                x0[:, 0], x0[:, 1] = y[rows, 1], y[rows, 2]
+                if mdl.n_own == 4:
+                    x0[:, 2] = self.u0[index[rows]]
+                kf.x[loc] = x0
+            e = index[rows]
+            for j in range(max(self.m, 0), m):
+                kf.predict(self.history.u[j][e], loc)
+            kf.update(y[rows], loc)
+            now[rows] = self.history.replay(kf.x[loc], self.f[g], mdl.b, m, e)
+        self.m = m
+        self.history.forget_before(m)
+        self.now, self._index = now, index
+        return now
+
+    def record(self, index: np.ndarray, u: np.ndarray) -> None:
+        self.history.append(index, u)
+
+    def deck_now(self) -> np.ndarray:
+        """(rows, 3): the deck's heave, rate and expected acceleration now."""
+        xw = self.now[:, self.i_zw:]
+        out = np.empty((xw.shape[0], 3))
+        for g, rows, _ in self.groups.rows(self._index):
+            out[rows] = self.deck_rows[g](xw[rows])
+        return out
+
+    def relative(self) -> tuple[np.ndarray, np.ndarray]:
+        """(h, h') now per row: height above the deck and closing rate."""
+        w = self.deck_now()
+        return self.now[:, 0] - w[:, 0], self.now[:, 1] - w[:, 1]

@@ -1,0 +1,330 @@
+"""Row-independent numpy arithmetic for the baselines' batched paths (``act_batch``).
+
+Owns: what ``pid``, ``lqr`` and ``kf-lqr`` share when they step many episodes at once --
+:class:`OrderedMatrix` (a matrix-vector product over a batch with a fixed summation order),
+:func:`dense_apply` and :func:`tree_sum`, :class:`BatchDescent` (the descent reference of
+``models.Descent`` for many episodes), :class:`BatchCommands` (the latency bridge's command
+history), :class:`Groups` (episodes grouped by the model they estimate on) and
+:class:`BatchSteadyStateObserver` (``observers.SteadyStateObserver`` for a batch). Does not
+own the control laws (``pid``, ``lqr``, ``kf_controllers``) or the Kalman filter
+(``kalman.BatchKalmanFilter``).
+
+Why this arithmetic. ``dockbench.batch.run_batch`` takes every row of a batched controller
+from ``act_batch`` and promises rows that never depend on how episodes were grouped. That
+holds only if a row's output is bit-for-bit the same in a batch of 1, 7 or 500, whatever the
+other rows are. Elementwise IEEE operations (+ - * /, sqrt, min/max, where) on arrays over
+rows give each element the same correctly rounded result in any batch; a BLAS product or a
+numpy reduction *with the batch as a dimension* may not (blocking, FMA and the summation
+order can depend on the shapes). So every sum over a small state dimension here is written
+out: either term by term in a fixed order (:func:`dense_apply`) or as a fixed pairwise tree
+over the state axis (:func:`tree_sum`), whose order depends on the state dimension only.
+Transcendental functions are evaluated on scalars (``math.exp`` of the shared time) or once
+per episode at the start (``DescentReference`` itself), never as array functions whose SIMD
+kernels could differ between a vector lane and the scalar tail.
+
+The one-episode ``act()`` uses BLAS ``@`` and Python floats; the batched path's different
+(but fixed) summation order changes results only at the 1e-16 level per operation, so the
+two agree to ~1e-12 over whole episodes (``tests/test_baselines_batch.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Hashable, Sequence
+
+import numpy as np
+
+from dockbench.controller import EpisodeSpec
+from dockbench.reference import ReferenceConfig
+
+__all__ = ["OrderedMatrix", "dense_apply", "tree_sum", "BatchDescent", "BatchCommands", "Groups",
+           "BatchSteadyStateObserver", "shared"]
+
+
+def shared(specs: Sequence[EpisodeSpec], field: str):
+    """The value of ``field`` that every spec of a batch must share (else ValueError, so
+    ``run_batch`` re-runs the episodes as batches of one)."""
+    first = getattr(specs[0], field)
+    for s in specs[1:]:
+        if getattr(s, field) != first:
+            raise ValueError(f"a batch needs one {field} for all episodes, got {first!r} and "
+                             f"{getattr(s, field)!r}")
+    return first
+
+
+# -- ordered arithmetic ---------------------------------------------------------------------
+def tree_sum(p: np.ndarray) -> np.ndarray:
+    """Sum over the last axis in a fixed pairwise order that depends on its length only.
+
+    Each level adds the first half of the columns to the second half elementwise (an odd
+    column is carried to the next level), so every output element sees the same additions in
+    the same order whatever the leading (batch) dimensions are.
+    """
+    while p.shape[-1] > 1:
+        k = p.shape[-1]
+        h = k // 2
+        s = p[..., :h] + p[..., h:2 * h]
+        p = np.concatenate([s, p[..., 2 * h:]], axis=-1) if k % 2 else s
+    return p[..., 0]
+
+
+class OrderedMatrix:
+    """y = A x for every row x of a batch (A fixed), in a fixed summation order.
+
+    Only the structural non-zeros of A are used: row i of A keeps its non-zero columns
+    c_i1 < c_i2 < ..., padded to a common width J with zero coefficients, and
+    y_i = tree_sum(A_i,c_i1 x_c_i1, ..., A_i,c_iJ x_c_iJ). One gather, one multiply and
+    log2(J) additions per product: the joint UAV + deck transition (28 x 28, block diagonal)
+    has J = 4. Leaving out exact zeros changes nothing but the sign of an exact zero.
+    """
+
+    def __init__(self, a: np.ndarray):
+        a = np.asarray(a, dtype=float)
+        if a.ndim != 2:
+            raise ValueError(f"OrderedMatrix needs a 2-D matrix, got shape {a.shape}")
+        self.shape = a.shape
+        nz = [np.flatnonzero(row) for row in a]
+        width = max(1, max(c.size for c in nz))
+        cols = np.zeros((a.shape[0], width), dtype=np.intp)
+        coef = np.zeros((a.shape[0], width))
+        for i, c in enumerate(nz):
+            cols[i, :c.size] = c
+            cols[i, c.size:] = c[0] if c.size else 0
+            coef[i, :c.size] = a[i, c]
+        self.cols, self.coef = cols, coef
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """(R, n_out) from x of shape (R, n_in)."""
+        return tree_sum(x[:, self.cols] * self.coef)
+
+
+def dense_apply(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """y = A x for every row of x (R, n_in) with a dense small A (n_out, n_in): the terms
+    A_ij x_j added left to right, j = 0, 1, ... (for the Kalman gain, n_in = 3)."""
+    y = a[:, 0] * x[:, 0:1]
+    for j in range(1, a.shape[1]):
+        y = y + a[:, j] * x[:, j:j + 1]
+    return y
+
+
+# -- grouping ---------------------------------------------------------------------------------
+class Groups:
+    """Episodes of a batch grouped by a key (e.g. the estimator's model).
+
+    ``members[g]`` are the episodes (positions in the ``reset_batch`` list) of group g and
+    ``local[e]`` is episode e's position inside its group, so per-group state can be kept in
+    arrays over the group's episodes and indexed with ``obs.index``.
+    """
+
+    def __init__(self, keys: Sequence[Hashable]):
+        order: dict[Hashable, int] = {}
+        self.of = np.array([order.setdefault(k, len(order)) for k in keys], dtype=np.intp)
+        self.keys = list(order)
+        self.members = [np.flatnonzero(self.of == g) for g in range(len(order))]
+        self.local = np.zeros(len(keys), dtype=np.intp)
+        for m in self.members:
+            self.local[m] = np.arange(m.size)
+
+    def __len__(self) -> int:
+        return len(self.keys)
+
+    def rows(self, index: np.ndarray):
+        """(g, rows of the observation in group g, their local positions) for each group
+        present; ``rows`` is a slice when one group holds every row."""
+        if len(self.keys) == 1:
+            yield 0, slice(None), self.local[index]
+            return
+        of = self.of[index]
+        for g in range(len(self.keys)):
+            r = np.flatnonzero(of == g)
+            if r.size:
+                yield g, r, self.local[index[r]]
+
+
+# -- the descent reference ------------------------------------------------------------------
+class BatchDescent:
+    """``models.Descent`` for many episodes: ``at(t)`` and ``field(t, h)`` over rows.
+
+    Each episode's reference is built once, at its first measured height, by
+    ``dockbench.reference.DescentReference`` itself (the logarithm and square roots of its
+    constants are computed there, per episode); the per-step formulas below are that class's
+    and ``Descent.field``'s, term for term, with the shared time as a Python float, so rows
+    equal the one-episode values exactly.
+    """
+
+    def __init__(self, config: ReferenceConfig, n: int):
+        self.cfg = config
+        self.n = n
+        self.started = False
+
+    def start(self, h0: np.ndarray) -> None:
+        """Anchor every episode at its first measured height (an array over all episodes)."""
+        from dockbench.reference import DescentReference
+
+        refs = [DescentReference(max(float(h), 0.0), self.cfg) for h in h0]
+        self.h0 = np.array([r.h0 for r in refs])
+        if self.cfg.shape == "exponential":
+            self._s_star = np.array([r._s_star for r in refs])
+        else:
+            self._t1, self._v1, self._h1, self._tc, self._t2 = (
+                np.array([getattr(r, a) for r in refs]) for a in ("_t1", "_v1", "_h1", "_tc", "_t2"))
+        self.started = True
+
+    def at(self, t_s: float, e: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(h_ref, h_ref', h_ref'') at t for episodes ``e`` (``DescentReference.at``)."""
+        t = max(t_s, 0.0)
+        cfg = self.cfg
+        vf = cfg.final_speed_mps
+        h0 = self.h0[e]
+        if cfg.shape == "exponential":
+            lam = cfg.decay_rate_1ps
+            if cfg.soft_start_s <= 0.0:
+                s, ds, big_s = 1.0, 0.0, t
+            else:
+                ex = math.exp(-t / cfg.soft_start_s)
+                s, ds, big_s = 1.0 - ex, ex / cfg.soft_start_s, t - cfg.soft_start_s * (1.0 - ex)
+            s_star = self._s_star[e]
+            above = big_s <= s_star
+            c = (h0 + vf / lam) * math.exp(-lam * big_s)
+            h = np.where(above, c - vf / lam, -vf * (big_s - s_star))
+            v = np.where(above, -s * lam * c, -s * vf)
+            a = np.where(above, -ds * lam * c + (s * lam) ** 2 * c, -ds * vf)
+            return h, v, a
+        a_ = cfg.accel_mps2
+        t1, v1, h1, tc, t2 = self._t1[e], self._v1[e], self._h1[e], self._tc[e], self._t2[e]
+        tb = t - t1 - tc
+        hb = h1 - v1 * tc
+        c1, c2, c3 = t <= t1, t <= t1 + tc, t <= t2
+        h = np.select([c1, c2, c3], [h0 - 0.5 * a_ * t * t, h1 - v1 * (t - t1),
+                                     hb - v1 * tb + 0.5 * a_ * tb * tb], -vf * (t - t2))
+        v = np.select([c1, c2, c3], [np.full_like(h0, -a_ * t), -v1, -(v1 - a_ * tb)],
+                      np.full_like(h0, -vf))
+        acc = np.select([c1, c2, c3], [np.full_like(h0, -a_), np.zeros_like(h0), np.full_like(h0, a_)],
+                        np.zeros_like(h0))
+        return h, v, acc
+
+    def field(self, t_s: float, h_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(v_des, dv_des/dt along the field) at (t, h) per row (``Descent.field``)."""
+        cfg = self.cfg
+        if cfg.shape != "exponential":
+            dt = 1e-3
+            v0 = self.desired_velocity(t_s, h_m)
+            return v0, (self.desired_velocity(t_s + dt, h_m + dt * v0) - v0) / dt
+        lam, vf, tsoft = cfg.decay_rate_1ps, cfg.final_speed_mps, cfg.soft_start_s
+        if tsoft > 0:
+            ex = math.exp(-max(t_s, 0.0) / tsoft)
+            s, ds = 1.0 - ex, ex / tsoft
+        else:
+            s, ds = 1.0, 0.0
+        c = vf + lam * np.maximum(h_m, 0.0)
+        v = -s * c
+        return v, -ds * c + np.where(h_m > 0.0, s * s * lam * c, 0.0)
+
+    def desired_velocity(self, t_s: float, h_m: np.ndarray) -> np.ndarray:
+        """``ReferenceConfig.desired_velocity`` per row."""
+        cfg = self.cfg
+        h = np.maximum(h_m, 0.0)
+        t = max(t_s, 0.0)
+        if cfg.shape == "braking":
+            a = cfg.accel_mps2
+            return -np.minimum(np.minimum(max(a * t, 1e-9), cfg.max_speed_mps),
+                               np.sqrt(cfg.final_speed_mps**2 + 2 * a * h))
+        s = 1.0 - math.exp(-t / cfg.soft_start_s) if cfg.soft_start_s > 0 else 1.0
+        return -s * (cfg.final_speed_mps + cfg.decay_rate_1ps * h)
+
+
+# -- the latency bridge ---------------------------------------------------------------------------
+class BatchCommands:
+    """``models.CommandHistory`` for a batch: the clipped command of every episode at every
+    step still needed (older steps are forgotten once the filters have passed them)."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self.u: dict[int, np.ndarray] = {}
+        self.steps = 0
+
+    def append(self, index: np.ndarray, u: np.ndarray) -> None:
+        col = np.full(self.n, np.nan)
+        col[index] = u
+        self.u[self.steps] = col
+        self.steps += 1
+
+    def forget_before(self, step: int) -> None:
+        for k in [k for k in self.u if k < step]:
+            del self.u[k]
+
+    def replay(self, x: np.ndarray, f: OrderedMatrix, b: np.ndarray, start: int, e: np.ndarray) -> np.ndarray:
+        """Rows x (episodes ``e``) carried from ``start`` to now: x = F x + b0 u + b1 per step."""
+        for k in range(start, self.steps):
+            x = f(x) + b[:, 0] * self.u[k][e][:, None] + b[:, 1]
+        return x
+
+
+# -- the steady-state observer -------------------------------------------------------------------
+class BatchSteadyStateObserver:
+    """``observers.SteadyStateObserver`` for a batch: the same fixed-gain filter per row.
+
+    The design (model and steady-state gain) comes from the scalar observer's ``reset`` for
+    each distinct spec key, so it is the one-episode path's, cached alike. Per row:
+    predict x = F x + b0 u + b1 for the instants the sensors moved on, update
+    x = x + K (y - H x), then carry to now with the commands since (latency bridge). The
+    products are :class:`OrderedMatrix` / :func:`dense_apply` (row-independent).
+    """
+
+    def __init__(self, template, specs: Sequence[EpisodeSpec]):
+        from .observers import SteadyStateObserver
+
+        deck_q, own_q, bias_q = template.noise
+        designs: dict[tuple, tuple] = {}
+        keys = []
+        for spec in specs:
+            sigmas = (spec.height_noise_m, spec.altitude_noise_m, spec.velocity_noise_mps)
+            key = (spec.plant, spec.dt_s, sigmas)
+            if key not in designs:
+                scalar = SteadyStateObserver(deck_accel_noise=deck_q, own_accel_noise=own_q, bias_noise=bias_q)
+                scalar.reset(spec)
+                m = scalar.model
+                designs[key] = (m, OrderedMatrix(m.f), np.array(m.b), OrderedMatrix(m.h), np.array(scalar.k))
+            keys.append(key)
+        self.groups = Groups(keys)
+        self.designs = [designs[k] for k in self.groups.keys]
+        ns = {d[0].n for d in self.designs}
+        nown = {d[0].n_own for d in self.designs}
+        if len(ns) != 1 or len(nown) != 1:
+            raise ValueError("a batch needs one observer state dimension for all episodes")
+        self.n = ns.pop()
+        self.i_zw = self.n_own = nown.pop()
+        self.latency = shared(specs, "latency_steps")
+        self.u0 = np.array([s.plant.hover_thrust(0.0) for s in specs])
+        self.x = np.zeros((len(specs), self.n))
+        self.history = BatchCommands(len(specs))
+        self.m = -1
+
+    def update(self, step: int, index: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Fold in the measurements y (rows, 3) of episodes ``index``; the estimates now."""
+        x = self.x[index]
+        if self.m < 0:
+            x[:] = 0.0
+            x[:, 0], x[:, 1] = y[:, 1], y[:, 2]
+            if self.n_own == 4:
+                x[:, 2] = self.u0[index]
+            x[:, self.i_zw] = y[:, 1] - y[:, 0]
+            self.m = 0
+        m = max(step - self.latency, 0)
+        now = np.empty_like(x)
+        m_start = self.m
+        for g, rows, _ in self.groups.rows(index):
+            _, f, b, h, k = self.designs[g]
+            xg, e = x[rows], index[rows]
+            for j in range(m_start, m):
+                xg = f(xg) + b[:, 0] * self.history.u[j][e][:, None] + b[:, 1]
+            xg = xg + dense_apply(k, y[rows] - h(xg))
+            x[rows] = xg
+            now[rows] = self.history.replay(xg, f, b, m, e)
+        self.m = m
+        self.history.forget_before(m)
+        self.x[index] = x
+        return now
+
+    def record(self, index: np.ndarray, u: np.ndarray) -> None:
+        self.history.append(index, u)
