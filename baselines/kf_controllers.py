@@ -60,6 +60,14 @@ class KFLQRController(LQRController):
     h, h' = z - z_w, z' - z_w' from the joint filter, z_w'' its expected deck acceleration
     (fed forward with weight f_a, ``accel_feedforward``), d its estimate of the unknown
     acceleration (mass/drag error). K from ``control.dlqr`` on the exact ZOH error model.
+
+    Batched path: ``lqr``'s ``reset_batch`` / ``act_batch`` with the filter replaced by
+    ``kalman.BatchKalmanDeckPredictor`` -- a hand-written numpy Kalman filter over the batch
+    (filterpy has no batch API). Episodes of one sea state share the covariance and gain,
+    computed once per step with filterpy's formulas (so the gain is filterpy's, bit for bit);
+    the 28 states per episode are propagated and updated with fixed-order sums
+    (``batched.OrderedMatrix``), so a row is bit-for-bit the same in any batch and agrees
+    with ``act()`` (filterpy, BLAS) to ~1e-12 relative over whole episodes.
     """
 
     name = "kf-lqr"
@@ -85,6 +93,22 @@ class KFLQRController(LQRController):
         i = pr.i_zw
         u_a = x[2] if i == 4 else 0.0
         return h, v, x[1], u_a, x[i - 1], self.f_a * pr.deck_now()[2]
+
+    # -- batched path (LQRController.reset_batch / act_batch) ---------------------------------
+    def _make_batch_estimator(self, specs):
+        from .kalman import BatchKalmanDeckPredictor
+
+        return BatchKalmanDeckPredictor(self.estimator, specs)
+
+    def _estimate_batch(self, obs) -> tuple[np.ndarray, ...]:
+        """:meth:`_estimate` per row, from the batched Kalman filter."""
+        pr = self._bestimator
+        y = np.stack([obs.height_m, obs.altitude_m, obs.velocity_mps], axis=1)
+        x = pr.update(obs.step, obs.index, y)
+        w = pr.deck_now()
+        i = pr.i_zw
+        u_a = x[:, 2] if i == 4 else 0.0
+        return x[:, 0] - w[:, 0], x[:, 1] - w[:, 1], x[:, 1], u_a, x[:, i - 1], self.f_a * w[:, 2]
 
 
 class KFMPCController(MPCController):

@@ -1,8 +1,9 @@
 """``lqr``: discrete LQR tracking the descent reference, with a model-free relative observer.
 
-Owns: :class:`LQRController` and :func:`tracking_gain`, the LQR design both LQR baselines
-use (``kf-lqr`` reuses it). Does not own the estimate of the relative state
-(``observers.RelativeObserver``) or the reference (``models.Descent``).
+Owns: :class:`LQRController` (one-episode ``act`` and the batched ``act_batch``) and
+:func:`tracking_gain`, the LQR design both LQR baselines use (``kf-lqr`` reuses it). Does
+not own the estimate of the relative state (``observers.SteadyStateObserver``) or the
+reference (``models.Descent``).
 
 Design. The error state e = [h - h_ref, h' - h_ref', U_a - U_ff] (the actuator term only
 when the nominal plant has lag) obeys the nominal model exactly discretized at the control
@@ -70,7 +71,20 @@ LQR_OPTIONS = ("q_height", "q_rate", "r_thrust", "reference", "flare_height_m", 
 
 
 class LQRController:
-    """DLQR on [height error, rate error, (actuator error)] with observer and feed-forward."""
+    """DLQR on [height error, rate error, (actuator error)] with observer and feed-forward.
+
+    Batched path: ``reset_batch(specs)`` / ``act_batch(obs)`` (used by
+    ``dockbench.batch.run_batch``) run the same law for many episodes at once: the gain is
+    the same cached ``tracking_gain`` per episode, the observer is
+    ``batched.BatchSteadyStateObserver`` (the scalar observer's design; per row the same
+    predict / fixed-gain update / latency bridge) and the reference is
+    ``batched.BatchDescent``. Everything is elementwise numpy over rows, and each product
+    over the (6-dimensional) observer state is a sum in a fixed order
+    (``batched.OrderedMatrix``), never a BLAS call over the batch, so a row's command is
+    bit-for-bit the same in any batch. Against ``act()`` (BLAS ``@``) only the summation
+    order differs: whole episodes agree to ~1e-13 relative. Subclasses supply
+    ``_make_batch_estimator`` / ``_estimate_batch`` as they supply ``_estimate``.
+    """
 
     name = "lqr"
     _prefix = "lqr"
@@ -136,3 +150,54 @@ class LQRController:
         i = self.estimator.i_zw
         u_a = x[2] if i == 4 else 0.0
         return x[0] - x[i], x[1] - x[i + 1], x[1], u_a, x[i - 1], 0.0
+
+    # -- batched path (dockbench.batch.run_batch) ------------------------------------------
+    def reset_batch(self, specs: list[EpisodeSpec]) -> None:
+        """Forget every episode; ``specs[e]`` is episode e of the coming ``act_batch`` calls."""
+        from .batched import BatchDescent, shared
+
+        n = len(specs)
+        gains = [tracking_gain(s.plant, s.dt_s, self.q_h, self.q_v, self.r) for s in specs]
+        if len({k.size for k in gains}) != 1:
+            raise ValueError("a batch needs one error-state dimension for all episodes")
+        self._bk = np.array(gains).T.copy()  # (error states, episodes)
+        self._blim = (shared(specs, "u_min_mps2"), shared(specs, "u_max_mps2"))
+        self._bdescent = BatchDescent(shared(specs, "reference"), n)
+        self._bu0 = np.array([s.plant.hover_thrust(0.0) for s in specs])
+        self._bcv = np.array([s.plant.c_v for s in specs])
+        self._bestimator = self._make_batch_estimator(specs)
+
+    def _make_batch_estimator(self, specs):
+        from .batched import BatchSteadyStateObserver
+
+        return BatchSteadyStateObserver(self.estimator, specs)
+
+    def act_batch(self, obs) -> np.ndarray:
+        """:meth:`act` for every row of a ``BatchObservation`` (elementwise, row-independent)."""
+        e = obs.index
+        if not self._bdescent.started:
+            h0 = np.zeros(self._bu0.size)
+            h0[e] = obs.height_m
+            self._bdescent.start(h0)
+        h, v, z_rate, u_a, d, a_w = self._estimate_batch(obs)
+        if self.reference == "trajectory":
+            h_ref, v_ref, a_ref = self._bdescent.at(obs.t_s, e)
+        else:
+            h_ref = h
+            v_ref, a_ref = self._bdescent.field(obs.t_s, h - self.flare_m)
+        u_ff = self._bu0[e] + self._bcv[e] * z_rate + a_ref + a_w - d
+        k = self._bk
+        u = u_ff - k[0][e] * (h - h_ref) - k[1][e] * (v - v_ref)
+        if k.shape[0] == 3:
+            u -= k[2][e] * (u_a - u_ff)
+        u = np.minimum(np.maximum(u, self._blim[0]), self._blim[1])
+        self._bestimator.record(e, u)
+        return u
+
+    def _estimate_batch(self, obs) -> tuple[np.ndarray, ...]:
+        """:meth:`_estimate` per row: (h, h', z', U_a, d, deck acceleration fed forward)."""
+        y = np.stack([obs.height_m, obs.altitude_m, obs.velocity_mps], axis=1)
+        x = self._bestimator.update(obs.step, obs.index, y)
+        i = self._bestimator.i_zw
+        u_a = x[:, 2] if i == 4 else 0.0
+        return x[:, 0] - x[:, i], x[:, 1] - x[:, i + 1], x[:, 1], u_a, x[:, i - 1], 0.0

@@ -1,9 +1,10 @@
 """``pid``: PID on the relative height, tracking the suite's descent reference.
 
-Owns: :class:`PIDController`, the classical baseline. It uses only the altimeter (relative
-height h = z - z_w) and, for the drag feed-forward, the own-velocity sensor; it has no model
-of the deck. Does not own the reference (``dockbench.reference``) or latency handling
-beyond comparing like with like (below).
+Owns: :class:`PIDController`, the classical baseline (one-episode ``act`` and the batched
+``act_batch``). It uses only the altimeter (relative height h = z - z_w) and, for the drag
+feed-forward, the own-velocity sensor; it has no model of the deck. Does not own the
+reference (``dockbench.reference``) or latency handling beyond comparing like with like
+(below).
 
 Control law, with e = h_ref(t_m) - h_m the error at the measured instant t_m = t - L dt
 (the sensors are L periods old, so the measurement is compared with the reference *of its
@@ -42,7 +43,16 @@ __all__ = ["PIDController"]
 
 
 class PIDController:
-    """PID with gravity/drag feed-forward, filtered derivative and conditional anti-windup."""
+    """PID with gravity/drag feed-forward, filtered derivative and conditional anti-windup.
+
+    Batched path: ``reset_batch(specs)`` / ``act_batch(obs)`` (used by
+    ``dockbench.batch.run_batch``) run this law for many episodes at once. The per-episode
+    state -- last measured instant and height, filtered rate, integral, the descent anchored
+    at the first height (``batched.BatchDescent``) -- is kept in arrays over episodes and
+    selected with ``obs.index``; the law, the filter and the anti-windup are the same
+    expressions as :meth:`act` evaluated elementwise in the same order (no sums over rows).
+    A row's command is therefore bit-for-bit the same in any batch, and equal to ``act()``'s.
+    """
 
     name = "pid"
 
@@ -104,3 +114,58 @@ class PIDController:
         dt = steps * self._spec.dt_s
         self._rate = (self.tf * self._rate + (h - self._h_last)) / (self.tf + dt)
         self._h_last, self._m_last = h, m
+
+    # -- batched path (dockbench.batch.run_batch) ------------------------------------------
+    def reset_batch(self, specs: list[EpisodeSpec]) -> None:
+        """Forget every episode; ``specs[e]`` is episode e of the coming ``act_batch`` calls."""
+        import numpy as np
+
+        from .batched import BatchDescent, shared
+
+        n = len(specs)
+        self._bspec = dict(dt=shared(specs, "dt_s"), latency=shared(specs, "latency_steps"),
+                           lo=shared(specs, "u_min_mps2"), hi=shared(specs, "u_max_mps2"))
+        self._bdescent = BatchDescent(shared(specs, "reference"), n)
+        self._bu0 = np.array([s.plant.hover_thrust(0.0) for s in specs])
+        self._bcv = np.array([s.plant.c_v for s in specs])
+        self._blag = self._bspec["latency"] * self._bspec["dt"]
+        self._bm_last = np.full(n, -1)
+        self._bh_last = np.zeros(n)
+        self._brate = np.zeros(n)
+        self._bintegral = np.zeros(n)
+
+    def act_batch(self, obs):
+        """:meth:`act` for every row of a ``BatchObservation`` (elementwise, row-independent)."""
+        import numpy as np
+
+        sp, e, h = self._bspec, obs.index, obs.height_m
+        if not self._bdescent.started:
+            h0 = np.zeros(self._bu0.size)
+            h0[e] = h
+            self._bdescent.start(h0)
+        m = max(obs.step - sp["latency"], 0)
+        m_last = self._bm_last[e]
+        first = m_last < 0
+        steps = m - m_last
+        advance = ~first & (steps > 0)
+        rate = self._brate[e]
+        h_last = self._bh_last[e]
+        dt = steps * sp["dt"]
+        rate = np.where(advance, (self.tf * rate + (h - h_last)) / (self.tf + dt), rate)
+        moved = first | advance
+        self._brate[e] = rate
+        self._bh_last[e] = np.where(moved, h, h_last)
+        self._bm_last[e] = np.where(moved, m, m_last)
+        t_m = max(obs.t_s - self._blag, 0.0)
+        h_ref, v_ref, _ = self._bdescent.at(t_m, e)
+        a_ref = self._bdescent.at(obs.t_s, e)[2]
+        err = h_ref - h
+        u_pd = (self._bu0[e] + self._bcv[e] * obs.velocity_mps + a_ref
+                + self.kp * err + self.kd * (v_ref - rate))
+        integral = self._bintegral[e]
+        u = u_pd + integral
+        lo, hi = sp["lo"], sp["hi"]
+        pushing_out = ((u >= hi) & (err > 0.0)) | ((u <= lo) & (err < 0.0))
+        i_new = np.minimum(np.maximum(integral + self.ki * err * sp["dt"], -self.i_max), self.i_max)
+        self._bintegral[e] = np.where(pushing_out, integral, i_new)
+        return np.minimum(np.maximum(u, lo), hi)
