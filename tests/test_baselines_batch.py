@@ -1,0 +1,216 @@
+"""The batched paths of ``pid``, ``lqr`` and ``kf-lqr``: the one-episode law, row by row.
+
+* ``run_batch`` rows equal ``run_episode`` rows (the same law; floats to 1e-6 relative,
+  success, failure reason and steps exactly);
+* rows are row-independent: a scenario's row is bit-identical whether it runs with eleven
+  others, alone, or in another order;
+* through the harness, in-process and with two workers (different groupings), the rows are
+  identical;
+* the hand-written vectorized Kalman filter equals filterpy's on the same measurements.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from filterpy.kalman import KalmanFilter
+
+from dockbench.baselines.batched import OrderedMatrix, tree_sum
+from dockbench.baselines.kalman import BatchKalmanFilter, KalmanDeckPredictor
+from dockbench.batch import run_batch, supports_batch
+from dockbench.episode import run_episode
+from dockbench.registry import build_controller, resolve_controller
+from dockbench.scenarios import make_scenario
+
+IDS = ("pid", "lqr", "kf-lqr")
+EXACT = ("controller", "condition", "scenario", "split", "success", "failure_reason", "steps", "error")
+
+
+@pytest.fixture(scope="module")
+def scenarios(smoke_suite):
+    return [make_scenario(smoke_suite, c.name, i) for c in smoke_suite.conditions for i in range(6)]
+
+
+def _factory(cid):
+    spec = resolve_controller(cid)
+    return lambda: build_controller(spec)
+
+
+@pytest.fixture(scope="module")
+def runs(scenarios):
+    """Per id: (one-episode rows, one batch of all, each scenario alone, reversed batch)."""
+    out = {}
+    for cid in IDS:
+        make = _factory(cid)
+        assert supports_batch(make(), scenarios)
+        single = [run_episode(sc, make(), controller_id=cid) for sc in scenarios]
+        controller = make()  # one instance across batches, as the harness keeps it
+        whole = run_batch(scenarios, controller, controller_id=cid, controller_factory=make)
+        alone = [run_batch([sc], controller, controller_id=cid, controller_factory=make)[0] for sc in scenarios]
+        rev = run_batch(scenarios[::-1], make(), controller_id=cid, controller_factory=make)[::-1]
+        out[cid] = single, whole, alone, rev
+    return out
+
+
+def _assert_same_law(batched, single):
+    """Success, failure reason, steps (and every non-float) exactly; floats to 1e-6 relative."""
+    assert len(batched) == len(single)
+    for a, b in zip(batched, single):
+        da, db = a.comparable(), b.comparable()
+        assert da.keys() == db.keys()
+        for k in da:
+            if k in EXACT or not isinstance(db[k], float):
+                assert da[k] == db[k], (k, da, db)
+            elif math.isnan(db[k]):
+                assert math.isnan(da[k]), k
+            else:
+                assert da[k] == pytest.approx(db[k], rel=1e-6, abs=1e-12), k
+
+
+@pytest.mark.parametrize("cid", IDS)
+def test_batched_rows_equal_one_episode_rows(cid, runs):
+    single, whole, _, _ = runs[cid]
+    assert sum(r.success for r in single) >= len(single) // 2  # the episodes mean something
+    _assert_same_law(whole, single)
+
+
+@pytest.mark.parametrize("cid", IDS)
+def test_batched_rows_do_not_depend_on_the_other_rows(cid, runs):
+    _, whole, alone, rev = runs[cid]
+    rows = [r.comparable() for r in whole]
+    assert rows == [r.comparable() for r in alone]
+    assert rows == [r.comparable() for r in rev]
+
+
+def test_harness_rows_are_identical_in_process_and_with_two_workers(smoke_suite):
+    from dockbench.harness import WorkItem, run_items
+    from dockbench.scenarios import scenario_keys
+
+    keys = scenario_keys(smoke_suite, episodes=3)
+    specs = [resolve_controller(cid) for cid in IDS]
+    items = [WorkItem(c, k, k.index < 1) for c in range(len(specs)) for k in keys]
+    tables = []
+    for workers, batch_size in ((0, 6), (2, 4)):
+        out = []
+        run_items(smoke_suite, specs, items, out.append, workers=workers, batch_size=batch_size)
+        assert len(out) == len(items)
+        tables.append(sorted((r.comparable() for r in out),
+                             key=lambda d: (d["controller"], d["condition"], d["scenario"])))
+    assert tables[0] == tables[1]
+    assert {d["controller"] for d in tables[0]} == set(IDS)
+
+
+# -- the vectorized Kalman filter ---------------------------------------------------------------
+def _joint_model(suite, condition="ss5"):
+    spec = make_scenario(suite, condition, 0).episode_spec()
+    return KalmanDeckPredictor()._model(spec)
+
+
+def _measurements(model, steps, seed):
+    """A measurement sequence from the model itself (noisy sinusoidal commands)."""
+    rng = np.random.default_rng(seed)
+    x = np.zeros(model.n)
+    x[0], x[2] = 3.0, 9.81
+    chol_q = np.linalg.cholesky(model.q + 1e-15 * np.eye(model.n))
+    us, ys = [], []
+    for k in range(steps):
+        u = 9.81 + 0.5 * math.sin(0.3 * k) + 0.1 * rng.standard_normal()
+        ys.append(model.h @ x + np.sqrt(np.diag(model.r)) * rng.standard_normal(3))
+        us.append(u)
+        x = model.f @ x + model.b[:, 0] * u + model.b[:, 1] + chol_q @ rng.standard_normal(model.n)
+    return np.array(us), np.array(ys)
+
+
+def test_vectorized_kalman_filter_equals_filterpy(smoke_suite):
+    model = _joint_model(smoke_suite)
+    n_rows, steps = 5, 150
+    seqs = [_measurements(model, steps, seed) for seed in range(n_rows)]
+    x0 = np.zeros((n_rows, model.n))
+    for r, (_, ys) in enumerate(seqs):
+        x0[r], p0 = model.prior(ys[0], 9.81)
+    bkf = BatchKalmanFilter(model.f, model.b, model.q, model.h, model.r)
+    bkf.reset(x0, p0)
+    filters = []
+    for r in range(n_rows):
+        kf = KalmanFilter(dim_x=model.n, dim_z=3, dim_u=2)
+        kf.F, kf.B, kf.Q, kf.H, kf.R = model.f, model.b, model.q, model.h, model.r
+        kf.x, kf.P = x0[r].reshape(-1, 1).copy(), p0.copy()
+        filters.append(kf)
+    worst = 0.0
+    for k in range(steps):
+        if k > 0:
+            u = np.array([s[0][k - 1] for s in seqs])
+            bkf.predict(u)
+            for kf, uk in zip(filters, u):
+                kf.predict(u=np.array([[uk], [1.0]]))
+        bkf.update(np.array([s[1][k] for s in seqs]))
+        for kf, (_, ys) in zip(filters, seqs):
+            kf.update(ys[k])
+        ref = np.array([kf.x[:, 0] for kf in filters])
+        worst = max(worst, float(np.max(np.abs(bkf.x - ref) / (np.abs(ref) + 1e-3))))
+        np.testing.assert_allclose(bkf.K, filters[0].K, rtol=1e-12, atol=0.0)
+    assert worst < 1e-9
+    np.testing.assert_allclose(bkf.P, filters[0].P, rtol=1e-12, atol=1e-15)
+
+
+def test_vectorized_kalman_filter_rows_are_independent_and_the_memo_is_exact(smoke_suite):
+    model = _joint_model(smoke_suite, "ss3")
+    seqs = [_measurements(model, 60, seed) for seed in range(7)]
+
+    def run(rows, track=None, ops="pu"):
+        kf = BatchKalmanFilter(model.f, model.b, model.q, model.h, model.r, track)
+        x0 = np.array([model.prior(seqs[r][1][0], 9.81)[0] for r in rows])
+        kf.reset(x0, model.prior(seqs[0][1][0], 9.81)[1])
+        for k in range(60):
+            if "p" in ops and k > 0:
+                kf.predict(np.array([seqs[r][0][k - 1] for r in rows]))
+            kf.update(np.array([seqs[r][1][k] for r in rows]))
+        return kf
+
+    big = run(range(7))
+    for r in (0, 3, 6):
+        np.testing.assert_array_equal(run([r]).x[0], big.x[r])  # bit-identical
+    again = run([2, 5], big._track)  # following the memoized gains
+    np.testing.assert_array_equal(again.x, big.x[[2, 5]])
+    other = run([1], big._track, ops="u")  # another call sequence leaves the track
+    np.testing.assert_array_equal(other.x, run([1], ops="u").x)
+
+
+def test_ordered_products_match_blas_and_ignore_the_batch_shape():
+    rng = np.random.default_rng(0)
+    a = rng.standard_normal((9, 11)) * (rng.random((9, 11)) < 0.4)
+    x = rng.standard_normal((37, 11))
+    y = OrderedMatrix(a)(x)
+    np.testing.assert_allclose(y, x @ a.T, rtol=1e-12, atol=1e-14)
+    for r in (0, 5, 36):
+        np.testing.assert_array_equal(OrderedMatrix(a)(x[r:r + 1])[0], y[r])
+    p = rng.standard_normal((4, 3, 13))
+    np.testing.assert_allclose(tree_sum(p), p.sum(axis=-1), rtol=1e-12, atol=1e-14)
+    np.testing.assert_array_equal(tree_sum(p[2:3])[0], tree_sum(p)[2])
+
+
+@pytest.mark.parametrize("latency,tau,shape", [(0, 0.05, "exponential"), (2, 0.0, "exponential"),
+                                               (3, 0.05, "braking")])
+def test_other_latencies_lags_and_references(write_suite, latency, tau, shape):
+    """No latency / two periods without actuator lag / a braking reference: same law."""
+    from importlib.resources import files
+
+    from dockbench.suites import load_suite
+
+    text = (files("dockbench") / "data" / "suites" / "smoke.toml").read_text()
+    for old, new in (("latency_steps = 1", f"latency_steps = {latency}"),
+                     ("actuator_tau_s = 0.05", f"actuator_tau_s = {tau}"),
+                     ('shape = "exponential"', f'shape = "{shape}"')):
+        assert old in text
+        text = text.replace(old, new)
+    suite = load_suite(str(write_suite(text)))
+    scs = [make_scenario(suite, c.name, i) for c in suite.conditions for i in range(2)]
+    for cid in IDS:
+        make = _factory(cid)
+        single = [run_episode(sc, make(), controller_id=cid) for sc in scs]
+        whole = run_batch(scs, make(), controller_id=cid, controller_factory=make)
+        alone = [run_batch([sc], make(), controller_id=cid, controller_factory=make)[0] for sc in scs]
+        assert [r.comparable() for r in whole] == [r.comparable() for r in alone]
+        _assert_same_law(whole, single)
