@@ -63,8 +63,10 @@ def tree_sum(p: np.ndarray) -> np.ndarray:
     while p.shape[-1] > 1:
         k = p.shape[-1]
         h = k // 2
-        s = p[..., :h] + p[..., h:2 * h]
-        p = np.concatenate([s, p[..., 2 * h:]], axis=-1) if k % 2 else s
+        if k % 2:
+            p = np.concatenate([p[..., :h] + p[..., h:2 * h], p[..., 2 * h:]], axis=-1)
+        else:
+            p = p[..., :h] + p[..., h:]
     return p[..., 0]
 
 
@@ -72,10 +74,11 @@ class OrderedMatrix:
     """y = A x for every row x of a batch (A fixed), in a fixed summation order.
 
     Only the structural non-zeros of A are used: row i of A keeps its non-zero columns
-    c_i1 < c_i2 < ..., padded to a common width J with zero coefficients, and
-    y_i = tree_sum(A_i,c_i1 x_c_i1, ..., A_i,c_iJ x_c_iJ). One gather, one multiply and
-    log2(J) additions per product: the joint UAV + deck transition (28 x 28, block diagonal)
-    has J = 4. Leaving out exact zeros changes nothing but the sign of an exact zero.
+    c_i1 < c_i2 < ..., padded with zero coefficients to a common width J (a power of two, so
+    the tree has no odd levels), and y_i = tree_sum(A_i,c_i1 x_c_i1, ..., A_i,c_iJ x_c_iJ).
+    One gather, one multiply and log2(J) additions per product: the joint UAV + deck
+    transition (28 x 28, block diagonal) has J = 4. Leaving out exact zeros (and adding the
+    padding's 0 x_j) changes nothing but the sign of an exact zero.
     """
 
     def __init__(self, a: np.ndarray):
@@ -84,7 +87,7 @@ class OrderedMatrix:
             raise ValueError(f"OrderedMatrix needs a 2-D matrix, got shape {a.shape}")
         self.shape = a.shape
         nz = [np.flatnonzero(row) for row in a]
-        width = max(1, max(c.size for c in nz))
+        width = 1 << (max(1, max(c.size for c in nz)) - 1).bit_length()
         cols = np.zeros((a.shape[0], width), dtype=np.intp)
         coef = np.zeros((a.shape[0], width))
         for i, c in enumerate(nz):
@@ -128,17 +131,18 @@ class Groups:
     def __len__(self) -> int:
         return len(self.keys)
 
-    def rows(self, index: np.ndarray):
-        """(g, rows of the observation in group g, their local positions) for each group
+    def rows(self, index: np.ndarray) -> list[tuple[int, slice | np.ndarray, np.ndarray]]:
+        """[(g, rows of the observation in group g, their local positions)] for each group
         present; ``rows`` is a slice when one group holds every row."""
         if len(self.keys) == 1:
-            yield 0, slice(None), self.local[index]
-            return
+            return [(0, slice(None), self.local[index])]
         of = self.of[index]
+        out = []
         for g in range(len(self.keys)):
             r = np.flatnonzero(of == g)
             if r.size:
-                yield g, r, self.local[index[r]]
+                out.append((g, r, self.local[index[r]]))
+        return out
 
 
 # -- the descent reference ------------------------------------------------------------------

@@ -372,7 +372,8 @@ class BatchKalmanDeckPredictor:
         first = self.m < 0
         m = max(step - self.latency, 0)
         now = np.empty((index.size, self.n))
-        for g, rows, loc in self.groups.rows(index):
+        self._rows = self.groups.rows(index)
+        for g, rows, loc in self._rows:
             kf, mdl = self.filters[g], self.models[g]
             if first:
                 x0 = np.zeros((len(loc), self.n))
@@ -387,7 +388,7 @@ class BatchKalmanDeckPredictor:
             now[rows] = self.history.replay(kf.x[loc], self.f[g], mdl.b, m, e)
         self.m = m
         self.history.forget_before(m)
-        self.now, self._index = now, index
+        self.now = now
         return now
 
     def record(self, index: np.ndarray, u: np.ndarray) -> None:
@@ -397,7 +398,7 @@ class BatchKalmanDeckPredictor:
         """(rows, 3): the deck's heave, rate and expected acceleration now."""
         xw = self.now[:, self.i_zw:]
         out = np.empty((xw.shape[0], 3))
-        for g, rows, _ in self.groups.rows(self._index):
+        for g, rows, _ in self._rows:
             out[rows] = self.deck_rows[g](xw[rows])
         return out
 
