@@ -5,7 +5,7 @@ sensors with latency, in-step touchdown location, per-episode termination) and
 :func:`run_batch`, the episode runner for controllers that provide the optional batched
 interface ``reset_batch(specs)`` / ``act_batch(obs: BatchObservation) -> array``. Does not
 own the physics' definition: every number comes from the same functions as the one-episode
-path (``dynamics.zoh_step``, ``ExactPlant.contact_guard/locate/state_at``,
+path (``dynamics.zoh_step``, ``ExactPlant.locate/state_at``,
 ``simulation.deck_block``), in the same order, so a test can demand identical tables.
 
 Inference time stays honest: ``act_batch`` amortizes work, so its time per row is not a
@@ -76,7 +76,9 @@ class BatchLandingSim:
         self.max_steps, self.max_height = s.max_steps, s.success.max_height_m
         self.latency = s.sensors.latency_steps
         self.plants = [ExactPlant(sc.plant, self.dt, **plant_bounds(sc)) for sc in scenarios]
-        self._acc0 = np.array([p._acc0 for p in self.plants])
+        self._jerk_dt2 = np.array([p._jerk_dt2 for p in self.plants])
+        self._b = np.array([sc.plant.thrust_gain for sc in scenarios])
+        self._g = np.array([sc.plant.g_mps2 for sc in scenarios])
         self._cz = np.array([sc.plant.c_z for sc in scenarios])
         self._cv = np.array([sc.plant.c_v for sc in scenarios])
         ns = self.plants[0].phi.shape[0]
@@ -100,6 +102,7 @@ class BatchLandingSim:
         self.last_done_ids = np.zeros(0, dtype=int)
         self._load_deck_block(0)
         self.zw = self._zblk[:, 0].copy()
+        self.aw = self._ablk[:, 0].copy()
         self.h = self.x[0] - self.zw
         self._hist = [(self.x[0].copy(), self.x[1].copy(), self.h.copy())]
         return self._observe()
@@ -110,7 +113,8 @@ class BatchLandingSim:
 
     def _load_deck_block(self, b: int) -> None:
         blocks = [deck_block(self.scenarios[i].deck, b, self.dt) for i in self.ids]
-        self._zblk = np.array(blocks).reshape(len(blocks), DECK_BLOCK)
+        self._zblk = np.array([z for z, _, _ in blocks]).reshape(len(blocks), DECK_BLOCK)
+        self._ablk = np.array([a for _, _, a in blocks]).reshape(len(blocks), DECK_BLOCK)
 
     def _observe(self) -> BatchObservation:
         z, vz, h = self._hist[max(len(self._hist) - 1 - self.latency, 0)]
@@ -133,12 +137,12 @@ class BatchLandingSim:
         t1 = k1 * self.dt
         if k1 % DECK_BLOCK == 0:
             self._load_deck_block(k1 // DECK_BLOCK)
-        zw1 = self._zblk[:, k1 % DECK_BLOCK]
+        zw1, aw1 = self._zblk[:, k1 % DECK_BLOCK], self._ablk[:, k1 % DECK_BLOCK]
         phi = [[self._phi[self.ids, i, j] for j in range(self.ns)] for i in range(self.ns)]
         gam = [[self._gam[self.ids, i, j] for j in range(2)] for i in range(self.ns)]
         xn = zoh_step(phi, gam, self.x, u)
         h0 = self.x[0] - self.zw
-        search = np.minimum(h0, xn[0] - zw1) <= self._guard(self.x[1], self.x[0])
+        search = np.minimum(h0, xn[0] - zw1) <= self._guard(self.x, u, self.aw, aw1)
         landed = np.zeros(self.ids.size, dtype=bool)
         for r in np.flatnonzero(search):
             e = int(self.ids[r])
@@ -152,7 +156,7 @@ class BatchLandingSim:
                                               deck_position_m=zc)
                 landed[r] = True
         self.k, self.t = k1, t1
-        self.x, self.zw = xn, zw1
+        self.x, self.zw, self.aw = xn, zw1, aw1
         self.h = xn[0] - zw1
         self.steps[self.ids] = k1
         oob = ~landed & ~(np.isfinite(self.h) & (self.h <= self.max_height))
@@ -170,12 +174,16 @@ class BatchLandingSim:
             self._keep(~done)
         return self._observe() if self.ids.size else None
 
-    def _guard(self, vz0: np.ndarray, z0: np.ndarray) -> np.ndarray:
-        """ExactPlant.contact_guard per episode, in the same arithmetic order."""
+    def _guard(self, x, u, aw0, aw1) -> np.ndarray:
+        """ExactPlant.contact_guard per episode, elementwise."""
         i, dt = self.ids, self.dt
-        a_nodrag = self._acc0[i] + self._cz[i] * (np.abs(z0) + 1.0)
-        v_max = np.abs(vz0) + 2.0 * (a_nodrag + self._cv[i] * np.abs(vz0)) * dt
-        return 2.0 * (a_nodrag + self._cv[i] * v_max) * dt * dt / 8.0
+        b, g, cv = self._b[i], self._g[i], self._cv[i]
+        ua = x[2] if len(x) == 3 else u
+        a_thrust = np.maximum(np.abs(b * u - g), np.abs(b * ua - g))
+        a_pos = self._cz[i] * (np.abs(x[0]) + np.abs(x[1]) * dt + 1.0)
+        v_max = np.abs(x[1]) + 2.0 * (a_thrust + a_pos + cv * np.abs(x[1])) * dt
+        a_deck = np.maximum(np.abs(aw0), np.abs(aw1)) + self._jerk_dt2[i]
+        return 2.0 * (a_thrust + a_pos + cv * v_max + a_deck) * dt * dt / 8.0
 
     def drop(self, rows: np.ndarray) -> None:
         """Remove rows (positions in the current active order) from the active set."""
@@ -188,8 +196,8 @@ class BatchLandingSim:
     def _keep(self, keep: np.ndarray) -> None:
         self.ids = self.ids[keep]
         self.x = [c[keep] for c in self.x]
-        self.zw, self.h = self.zw[keep], self.h[keep]
-        self._zblk = self._zblk[keep]
+        self.zw, self.aw, self.h = self.zw[keep], self.aw[keep], self.h[keep]
+        self._zblk, self._ablk = self._zblk[keep], self._ablk[keep]
         self._hist = [tuple(a[keep] for a in entry) for entry in self._hist]
 
 

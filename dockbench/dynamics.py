@@ -15,8 +15,9 @@ Because the plant is linear and U is held over a step, the exact step is
 x+ = Phi x + Gamma [U, 1], from the matrix exponential of the augmented matrix (gravity
 enters as a constant input). Touchdown: a step is searched only when it can touch the deck. With h = z - z_w twice
 differentiable, h stays above its chord minus max|h''| dt^2/8 (the linear-interpolation
-error bound), so a step whose ends are both higher than that bound (x2 for safety) cannot
-cross. A searched step samples h at ``TOUCHDOWN_SUBSAMPLES`` instants (between samples the
+error bound), so a step whose ends are both higher than that bound (x2 for safety; the bound
+on |h''| comes from the command, the actuator state and the deck's acceleration and jerk)
+cannot cross. A searched step samples h at ``TOUCHDOWN_SUBSAMPLES`` instants (between samples the
 same bound is below a millimetre) and the first sign change is refined with Brent's method
 to 1e-9 s (the contract is 1 ms).
 """
@@ -128,10 +129,9 @@ class ExactPlant:
 
     _TAYLOR_TERMS = 12
 
-    def __init__(self, params: PlantParams, dt_s: float, *, u_abs_max: float = 200.0,
-                 deck_accel_max: float = 0.0):
-        """``u_abs_max`` bounds |U| and ``deck_accel_max`` the deck's |acceleration|; both only
-        size the contact-search guard (see the module docstring)."""
+    def __init__(self, params: PlantParams, dt_s: float, *, deck_jerk_max: float = 0.0):
+        """``deck_jerk_max`` bounds the deck's |d3z/dt3| (``DeckMotion.jerk_bound``); it only
+        sizes the contact-search guard (see the module docstring)."""
         self.params, self.dt_s = params, float(dt_s)
         self._a, self._b = params.continuous()
         n = self._a.shape[0]
@@ -152,18 +152,26 @@ class ExactPlant:
         self._phi_rows = self.phi.tolist()
         self._gam_rows = self.gamma.tolist()
         self._sub_z = self._powers[1:, 0, :]  # rows giving z(tau_j) from [x, u, 1]: (k, n + 2)
-        self._acc0 = params.thrust_gain * u_abs_max + params.g_mps2 + deck_accel_max
+        self._jerk_dt2 = deck_jerk_max * self.dt_s / 2.0
+        self._b, self._g = params.thrust_gain, params.g_mps2
         self._cv, self._cz = params.c_v, params.c_z
         self._n = n
 
-    def contact_guard(self, vz0: float, z0: float) -> float:
-        """2 x max|h''| dt^2/8 over the coming step, from a bound on |z''|.
+    def contact_guard(self, x, u: float, aw0: float, aw1: float) -> float:
+        """2 x max|h''| dt^2/8 over the coming step from state ``x``, command ``u`` and the
+        deck's acceleration at the step's ends.
 
-        ``BatchLandingSim._guard`` computes the same, elementwise, in the same order."""
-        cv, dt = self._cv, self.dt_s
-        a_nodrag = self._acc0 + self._cz * (abs(z0) + 1.0)
-        v_max = abs(vz0) + 2.0 * (a_nodrag + cv * abs(vz0)) * dt
-        return 2.0 * (a_nodrag + cv * v_max) * dt * dt / 8.0
+        |z''| <= |b U - g| (U between the actuator's state and the command) + drag terms;
+        |z_w''| <= max(|z_w''| at the ends) + jerk_max dt/2 (mean value theorem). The batched
+        core evaluates the same bound elementwise (``BatchLandingSim._guard``)."""
+        dt, cv = self.dt_s, self._cv
+        b, g = self._b, self._g
+        ua = x[2] if len(x) == 3 else u
+        a_thrust = max(abs(b * u - g), abs(b * ua - g))
+        a_pos = self._cz * (abs(x[0]) + abs(x[1]) * dt + 1.0)
+        v_max = abs(x[1]) + 2.0 * (a_thrust + a_pos + cv * abs(x[1])) * dt
+        a_deck = max(abs(aw0), abs(aw1)) + self._jerk_dt2
+        return 2.0 * (a_thrust + a_pos + cv * v_max + a_deck) * dt * dt / 8.0
 
     def step(self, x, u: float) -> list[float]:
         """State after one control period with U held at ``u`` (a list of floats).
@@ -195,20 +203,17 @@ class ExactPlant:
         powers = s ** np.arange(self._TAYLOR_TERMS)
         return (powers @ coef)[: self._n]
 
-    def needs_search(self, h0: float, h1: float, vz0: float, z0: float) -> bool:
-        """Whether a step from relative height h0 to h1 may touch the deck (own speed vz0 and
-        altitude z0 at its start)."""
-        return min(h0, h1) <= self.contact_guard(vz0, z0)
-
-    def advance(self, x, u: float, t0: float, deck: DeckMotion,
-                zw0: float, zw1: float) -> tuple[list[float], float | None]:
+    def advance(self, x, u: float, t0: float, deck: DeckMotion, zw0: float, zw1: float,
+                aw0: float = math.inf, aw1: float = math.inf) -> tuple[list[float], float | None]:
         """Step once; return (state at step end, touchdown offset tau in the step or None).
 
-        ``zw0``/``zw1`` are the deck heave at the step's start and end (the caller has them).
+        ``zw0``/``zw1`` (``aw0``/``aw1``) are the deck's heave (acceleration) at the step's
+        start and end, which the caller has; without the accelerations every step is searched
+        (an infinite bound).
         """
         x_next = self.step(x, u)
         h0 = x[0] - zw0
-        if not self.needs_search(h0, x_next[0] - zw1, x[1], x[0]):
+        if min(h0, x_next[0] - zw1) > self.contact_guard(x, u, aw0, aw1):
             return x_next, None
         return x_next, self.locate(x, u, t0, deck, h0)
 
@@ -257,7 +262,7 @@ class LsodaPlant:
         return sol.y[:, -1]
 
     def advance(self, x: np.ndarray, u: float, t0: float, deck: DeckMotion,
-                zw0: float, zw1: float) -> tuple[np.ndarray, float | None]:
+                zw0: float, zw1: float, aw0: float = 0.0, aw1: float = 0.0) -> tuple[np.ndarray, float | None]:
         a, b = self._a, self._b
 
         def rhs(_t, y):
@@ -286,10 +291,10 @@ class LsodaPlant:
 
 
 def make_plant(params: PlantParams, dt_s: float, integrator: str = "exact", *,
-               u_abs_max: float = 200.0, deck_accel_max: float = 0.0):
+               deck_jerk_max: float = 0.0):
     """The plant stepping object for ``integrator`` ("exact" or "lsoda")."""
     if integrator == "exact":
-        return ExactPlant(params, dt_s, u_abs_max=u_abs_max, deck_accel_max=deck_accel_max)
+        return ExactPlant(params, dt_s, deck_jerk_max=deck_jerk_max)
     if integrator == "lsoda":
         return LsodaPlant(params, dt_s)
     raise ValueError(f"integrator must be 'exact' or 'lsoda', got {integrator!r}")

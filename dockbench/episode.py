@@ -122,7 +122,7 @@ def run_episode(scenario: Scenario, controller: Controller, *, controller_id: st
     key = scenario.key
     res = EpisodeResult(controller=controller_id or getattr(controller, "name", "controller"),
                         condition=key.condition, scenario=key.index, split=key.split)
-    sim = LandingSim(scenario, deck_velocity=False)
+    sim = LandingSim(scenario)
     spec = scenario.episode_spec(privileged=privileged)
     u0 = spec.plant.hover_thrust(0.0)
     limit = wall_time_limit_s if wall_time_limit_s is not None else scenario.suite.success.wall_time_limit_s

@@ -62,11 +62,8 @@ class StepOutcome:
 class LandingSim:
     """A scenario's episode, advanced one control period at a time."""
 
-    def __init__(self, scenario: Scenario, *, deck_velocity: bool = True):
-        """``deck_velocity=False`` skips the deck's velocity at step times (the harness does
-        not need the relative velocity between decisions; ``rel_velocity_mps`` is then NaN)."""
+    def __init__(self, scenario: Scenario):
         self.scenario = scenario
-        self._with_velocity = deck_velocity
         s = scenario.suite
         self.dt = s.dynamics.dt_s
         self.u_min, self.u_max = s.dynamics.u_min_mps2, s.dynamics.u_max_mps2
@@ -75,7 +72,7 @@ class LandingSim:
         self.latency = s.sensors.latency_steps
         self.plant = make_plant(scenario.plant, self.dt, s.dynamics.integrator, **plant_bounds(scenario))
         self._noise = scenario.noise.tolist()
-        self._deck_blocks: dict[int, tuple[list, list]] = {}
+        self._deck_blocks: dict[int, tuple[list, list, list]] = {}
         self.reset()
 
     def reset(self) -> Observation:
@@ -85,8 +82,8 @@ class LandingSim:
         self.x = initial_state(sc)
         self.done = False
         self.touchdown: Touchdown | None = None
-        zw, vw = self._deck_at_step(0)
-        self._zw = zw
+        zw, vw, aw = self._deck_at_step(0)
+        self._zw, self._aw = zw, aw
         # true (z, dz/dt, h) at each step, for delayed measurements
         self._hist = [(float(self.x[0]), float(self.x[1]), float(self.x[0]) - zw)]
         self.rel_velocity = float(self.x[1]) - vw
@@ -113,8 +110,8 @@ class LandingSim:
         saturated = u != u_cmd
         deck = self.scenario.deck
         t_next = (self.k + 1) * self.dt
-        zw, vw = self._deck_at_step(self.k + 1)
-        x_next, tau = self.plant.advance(self.x, u, self.t, deck, self._zw, zw)
+        zw, vw, aw = self._deck_at_step(self.k + 1)
+        x_next, tau = self.plant.advance(self.x, u, self.t, deck, self._zw, zw, self._aw, aw)
         reason = None
         if tau is not None:
             xs = self.plant.state_at(self.x, u, tau)
@@ -127,7 +124,7 @@ class LandingSim:
         self.k += 1
         self.t = t_next
         self.x = [float(v) for v in x_next]
-        self._zw = zw
+        self._zw, self._aw = zw, aw
         h = float(x_next[0]) - zw
         self.rel_velocity = float(x_next[1]) - vw
         self._hist.append((float(x_next[0]), float(x_next[1]), h))
@@ -141,16 +138,13 @@ class LandingSim:
                            reason=reason, touchdown=self.touchdown, height_m=h,
                            rel_velocity_mps=self.rel_velocity)
 
-    def _deck_at_step(self, k: int) -> tuple[float, float]:
-        """Deck (position, velocity) at t = k dt, evaluated in vectorized blocks of steps."""
+    def _deck_at_step(self, k: int) -> tuple[float, float, float]:
+        """Deck (position, velocity, acceleration) at t = k dt, from vectorized blocks."""
         b, i = divmod(k, DECK_BLOCK)
         block = self._deck_blocks.get(b)
         if block is None:
-            z = deck_block(self.scenario.deck, b, self.dt).tolist()
-            v = (deck_block(self.scenario.deck, b, self.dt, velocity=True).tolist()
-                 if self._with_velocity else [math.nan] * DECK_BLOCK)
-            block = self._deck_blocks[b] = (z, v)
-        return block[0][i], block[1][i]
+            block = self._deck_blocks[b] = tuple(a.tolist() for a in deck_block(self.scenario.deck, b, self.dt))
+        return block[0][i], block[1][i], block[2][i]
 
     def true_state(self) -> np.ndarray:
         """The plant state (hidden from controllers): [z, dz/dt(, U_a)]."""
@@ -159,9 +153,7 @@ class LandingSim:
 
 def plant_bounds(sc: Scenario) -> dict[str, float]:
     """What sizes the plant's contact-search guard for this scenario."""
-    d = sc.suite.dynamics
-    return {"u_abs_max": max(abs(d.u_min_mps2), abs(d.u_max_mps2)),
-            "deck_accel_max": sc.deck.acceleration_bound()}
+    return {"deck_jerk_max": sc.deck.jerk_bound()}
 
 
 def initial_state(sc: Scenario) -> list[float]:
@@ -169,8 +161,8 @@ def initial_state(sc: Scenario) -> list[float]:
     return [float(v) for v in sc.plant.initial_state(sc.z0_m, sc.vz0_mps, sc.plant.hover_thrust(sc.z0_m))]
 
 
-def deck_block(deck, block: int, dt: float, *, velocity: bool = False) -> np.ndarray:
-    """Deck position (or velocity) at steps [block*B, (block+1)*B), B = DECK_BLOCK.
+def deck_block(deck, block: int, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Deck position, velocity and acceleration at steps [block*B, (block+1)*B), B = DECK_BLOCK.
 
     The one place step-time deck values come from, for the single and the batched core."""
-    return deck.on_grid(block * DECK_BLOCK * dt, dt, DECK_BLOCK, velocity=velocity)
+    return deck.on_grid(block * DECK_BLOCK * dt, dt, DECK_BLOCK)

@@ -222,7 +222,9 @@ class Suite:
 
     @property
     def max_steps(self) -> int:
-        return int(math.ceil(self.success.time_limit_s / self.dynamics.dt_s - 1e-9))
+        """Control periods in an episode: as many as fit in the time limit (so every
+        touchdown happens within it)."""
+        return int(math.floor(self.success.time_limit_s / self.dynamics.dt_s + 1e-9))
 
     def condition(self, name: str) -> Condition:
         for c in self.conditions:

@@ -289,12 +289,12 @@ class DeckMotion:
         arg = self._w * t + self.phases_rad
         return float(np.dot(self.amplitudes_m, np.cos(arg))), float(-np.dot(self._aw, np.sin(arg)))
 
-    def on_grid(self, t0: float, dt: float, n: int, *, velocity: bool = False) -> np.ndarray:
-        """Position (or velocity) at t0 + k dt, k = 0..n-1, by phasor rotation.
+    def on_grid(self, t0: float, dt: float, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(position, velocity, acceleration) at t0 + k dt, k = 0..n-1, by phasor rotation.
 
         exp(i(w t_k + phi)) = exp(i(w t0 + phi)) exp(i w dt)^k: a cumulative product instead
         of n x K cosines (4x cheaper); the start is exact, the rotation adds ~k x 1e-16
-        relative error (1e-14 m over a 64-step block).
+        relative error (1e-14 m over a 64-step block). One product serves all three.
         """
         start = np.exp(1j * (self._w * t0 + self.phases_rad))
         steps = np.empty((n, self._w.size), dtype=complex)
@@ -302,9 +302,12 @@ class DeckMotion:
         if n > 1:
             steps[1:] = np.exp(1j * self._w * dt)
         ph = np.cumprod(steps, axis=0)
-        if velocity:
-            return -(ph.imag @ self._aw)
-        return ph.real @ self.amplitudes_m
+        re = np.ascontiguousarray(ph.real)
+        return re @ self.amplitudes_m, -(np.ascontiguousarray(ph.imag) @ self._aw), -(re @ self._aw2)
+
+    def jerk_bound(self) -> float:
+        """An upper bound on |d3 z_w / dt3| at any time: sum a_k (2 pi f_k)^3, m/s^3."""
+        return float(np.sum(np.abs(self._aw2 * self._w)))
 
     def acceleration_bound(self) -> float:
         """An upper bound on |acceleration| at any time: sum a_k (2 pi f_k)^2, m/s^2."""

@@ -127,3 +127,22 @@ def test_state_inside_a_step_is_continuous_and_ends_at_the_step(mass, drag, gain
     a = plant.state_at(x, 12.0, frac * dt)
     b = plant.state_at(x, 12.0, min(dt, frac * dt + 1e-7))
     assert np.all(np.abs(a - b) < 1e-4)
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 10**6), hs=st.floats(0.2, 6.0, **finite), tp=st.floats(2.0, 14.0, **finite),
+       h=st.floats(-0.01, 0.5, **finite), v=st.floats(-3.0, 3.0, **finite), u=st.floats(0.0, 30.0, **finite),
+       ua=st.floats(0.0, 30.0, **finite), t0=st.floats(0.0, 25.0, **finite), lag=st.booleans())
+def test_the_contact_guard_never_skips_a_crossing(seed, hs, tp, h, v, u, ua, t0, lag):
+    from dockbench.waves import DeckMotion
+
+    deck = DeckMotion.from_jonswap(hs, tp, duration_s=30, seed=seed)
+    p = PlantParams(mass_kg=1.5, drag_coeff=0.2, thrust_gain=1.04, actuator_tau_s=0.05 if lag else 0.0)
+    dt = 0.05
+    plant = ExactPlant(p, dt, deck_jerk_max=deck.jerk_bound())
+    zw0 = deck.position(t0)
+    x = [zw0 + h, v, ua] if lag else [zw0 + h, v]
+    _, guarded = plant.advance(x, u, t0, deck, zw0, deck.position(t0 + dt),
+                               deck.acceleration(t0), deck.acceleration(t0 + dt))
+    always = plant.locate(x, u, t0, deck, x[0] - zw0)  # search every step, no guard
+    assert guarded == always

@@ -162,5 +162,9 @@ def test_grid_sampling_by_rotation_matches_the_analytic_record():
     deck = DeckMotion.from_jonswap(3.25, 9.5, duration_s=40, seed=5)
     t0, dt, n = 12.8, 0.05, 64
     t = t0 + dt * np.arange(n)
-    np.testing.assert_allclose(deck.on_grid(t0, dt, n), deck.position(t), atol=1e-12, rtol=0)
-    np.testing.assert_allclose(deck.on_grid(t0, dt, n, velocity=True), deck.velocity(t), atol=1e-12, rtol=0)
+    z, v, a = deck.on_grid(t0, dt, n)
+    np.testing.assert_allclose(z, deck.position(t), atol=1e-12, rtol=0)
+    np.testing.assert_allclose(v, deck.velocity(t), atol=1e-12, rtol=0)
+    np.testing.assert_allclose(a, deck.acceleration(t), atol=1e-12, rtol=0)
+    jerk = np.abs(np.gradient(deck.acceleration(np.linspace(0, 40, 40001)), 0.001))
+    assert jerk.max() <= deck.jerk_bound()
