@@ -17,9 +17,9 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+
 from dockbench.agents.policyfile import AGENTS, PolicyFile, read_policy
 from dockbench.agents.spaces import FeatureStack
-
 from dockbench.controller import EpisodeSpec, Observation
 from dockbench.env import discrete_thrust
 from dockbench.errors import ControllerNotFoundError

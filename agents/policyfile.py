@@ -22,9 +22,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
 from dockbench.agents.network import NumpyNetwork
 from dockbench.agents.spaces import ActionMapping, ObservationScaling
-
 from dockbench.errors import ConfigError, ControllerNotFoundError, UnsafeFileError
 from dockbench.features import OBSERVATION_MODES
 
