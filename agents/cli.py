@@ -43,7 +43,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _validate(args: argparse.Namespace):
     from dockbench.agents.presets import get_recipe
-
     from dockbench.suites import load_suite
 
     recipe = get_recipe(args.agent, args.preset)

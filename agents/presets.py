@@ -82,6 +82,8 @@ class PPOConfig:
 
     learning_rate: float = 3e-4
     """Adam step size (actor and critic share it, as in Table 1)."""
+    lr_schedule: Literal["constant", "linear"] = "constant"
+    """"linear" anneals the step size to 0 over the budget (steadies late training)."""
     n_steps: int = 20
     """Environment steps per environment between updates (Table 1: learning frequency)."""
     batch_size: int = 5
@@ -100,6 +102,10 @@ class PPOConfig:
     """Value-loss weight."""
     max_grad_norm: float = 0.5
     """Gradient-norm clip (SB3's default; Table 1 clips only the DQNs)."""
+    target_kl: float | None = None
+    """Stop an update's epochs early when the approximate KL exceeds this (None = never)."""
+    normalize_reward: bool = False
+    """Scale rewards by a running std of the discounted return (SB3 VecNormalize; no effect on inference)."""
     log_std_init: float = 0.0
     """Initial log standard deviation of the Gaussian, in units of the [-1, 1] action."""
     n_envs: int = 1
@@ -163,8 +169,11 @@ PAPER_GAPS = {
 }
 
 _PAPER_NOTE = "Table 1/2 of the seed paper; gaps filled with SB3 defaults: "
-# The terminal terms of the offshore suite's [reward]: Eq. 33 alone rewards ending early.
-_TUNED_REWARD = (("scale", 0.1), ("landing_bonus", 20.0), ("impact_penalty", 20.0), ("failure_penalty", 20.0))
+# Eq. 33 alone pays an agent to end the episode early, soft or hard: add terminal terms (a
+# bonus for a success, a penalty growing with the impact velocity, one for a timeout), and
+# weaken the per-step terms so the touchdown dominates (k1 0.5 -> 0.1, k2 1.5 -> 0.5).
+_TUNED_REWARD = (("k1", 0.1), ("k2", 0.5), ("scale", 0.1), ("landing_bonus", 20.0),
+                 ("impact_penalty", 60.0), ("failure_penalty", 40.0))
 
 _PAPER_DQN = DQNConfig()
 _TUNED_DQN = DQNConfig(learning_rate=3e-4, batch_size=128, gamma=0.99, buffer_size=100_000,
@@ -173,8 +182,8 @@ _TUNED_DQN = DQNConfig(learning_rate=3e-4, batch_size=128, gamma=0.99, buffer_si
                        exploration_final_eps=0.02, exploration_episodes=0, exploration_fraction=0.1,
                        td_loss="huber")
 _PAPER_PPO = PPOConfig()
-_TUNED_PPO = PPOConfig(learning_rate=3e-4, n_steps=256, batch_size=256, n_epochs=10, gamma=0.99,
-                       gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, log_std_init=-1.0, n_envs=8)
+_TUNED_PPO = PPOConfig(learning_rate=3e-4, lr_schedule="linear", n_steps=256, batch_size=256, n_epochs=10,
+                       gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, log_std_init=-1.0, n_envs=8)
 
 
 def _paper(agent: str) -> Recipe:
@@ -188,7 +197,7 @@ def _tuned(agent: str) -> Recipe:
     if agent == "ppo":
         return Recipe(agent, "tuned", _TUNED_PPO, observation="extended", observation_scale="suite",
                       observation_stack=4, action_center="hover", action_half_range_mps2=0.0,
-                      reward=_TUNED_REWARD, timesteps=1_000_000,
+                      reward=_TUNED_REWARD, timesteps=2_000_000,
                       notes="extended observation (relative-velocity estimate), scaled; action centred on "
                             "hover; offshore terminal reward terms; 8 envs x 256 steps, 10 epochs.")
     return Recipe(agent, "tuned", _TUNED_DQN, observation="extended", observation_scale="suite",

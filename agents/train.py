@@ -35,6 +35,15 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.utils import LinearSchedule
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+from torch import nn
+
+import dockbench
 from dockbench.agents.algorithms import DoubleDQN, DuelingDQNPolicy, LandingDQN
 from dockbench.agents.evaluation import evaluate, format_summary, summarize
 from dockbench.agents.export import policy_arrays
@@ -42,14 +51,6 @@ from dockbench.agents.policy import load_controller
 from dockbench.agents.policyfile import write_policy
 from dockbench.agents.presets import DQNConfig, PPOConfig, Recipe
 from dockbench.agents.spaces import ActionMapping, FeatureStack, ObservationScaling
-from stable_baselines3 import PPO
-from stable_baselines3.common.callbacks import BaseCallback, CallbackList
-from stable_baselines3.common.logger import configure
-from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv
-from torch import nn
-
-import dockbench
 from dockbench.env import DeckLandingEnv
 from dockbench.suites import Suite
 
@@ -159,8 +160,9 @@ def make_env(suite: Suite, recipe: Recipe, condition: str | None) -> gym.Env:
 def make_model(recipe: Recipe, env, seed: int):
     a = recipe.algo
     if isinstance(a, PPOConfig):
+        lr = LinearSchedule(a.learning_rate, 0.0, 1.0) if a.lr_schedule == "linear" else a.learning_rate
         return PPO("MlpPolicy", env, seed=seed, device="cpu", verbose=0,
-                   learning_rate=a.learning_rate, n_steps=a.n_steps, batch_size=a.batch_size,
+                   learning_rate=lr, n_steps=a.n_steps, target_kl=a.target_kl, batch_size=a.batch_size,
                    n_epochs=a.n_epochs, gamma=a.gamma, gae_lambda=a.gae_lambda, clip_range=a.clip_range,
                    ent_coef=a.ent_coef, vf_coef=a.vf_coef, max_grad_norm=a.max_grad_norm,
                    policy_kwargs={"net_arch": {"pi": list(a.net_arch), "vf": list(a.net_arch)},
@@ -335,6 +337,8 @@ def train(recipe: Recipe, suite: Suite, *, out: Path, seed: int = 0, condition: 
     n_envs = recipe.algo.n_envs if isinstance(recipe.algo, PPOConfig) else 1
     env = DummyVecEnv([lambda: make_env(train_suite, recipe, condition) for _ in range(n_envs)])
     tf_s = env.envs[0].unwrapped.encoder.tf
+    if isinstance(recipe.algo, PPOConfig) and recipe.algo.normalize_reward:
+        env = VecNormalize(env, norm_obs=False, norm_reward=True, gamma=recipe.algo.gamma)
 
     # 2. the model, logging to CSV
     model = make_model(recipe, env, seed)
