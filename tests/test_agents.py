@@ -13,12 +13,12 @@ import zipfile
 
 import numpy as np
 import pytest
+
 from dockbench.agents.network import NumpyNetwork
 from dockbench.agents.policy import AgentController, load_controller
 from dockbench.agents.policyfile import AGENTS, read_policy, write_policy
 from dockbench.agents.presets import PRESETS, get_recipe
 from dockbench.agents.spaces import ActionMapping, ObservationScaling
-
 from dockbench.cli import main
 from dockbench.episode import run_episode
 from dockbench.errors import ConfigError, ControllerNotFoundError, UnsafeFileError

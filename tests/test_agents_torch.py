@@ -14,6 +14,10 @@ import pytest
 torch = pytest.importorskip("torch")
 pytest.importorskip("stable_baselines3")
 
+from stable_baselines3.common.type_aliases import ReplayBufferSamples  # noqa: E402
+from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
+from torch import nn  # noqa: E402
+
 from dockbench.agents.algorithms import DoubleDQN, DuelingQNetwork, LandingDQN  # noqa: E402
 from dockbench.agents.export import policy_arrays  # noqa: E402
 from dockbench.agents.network import NumpyNetwork  # noqa: E402
@@ -21,10 +25,6 @@ from dockbench.agents.policy import load_controller  # noqa: E402
 from dockbench.agents.policyfile import read_policy  # noqa: E402
 from dockbench.agents.presets import get_recipe  # noqa: E402
 from dockbench.agents.train import make_env, make_model  # noqa: E402
-from stable_baselines3.common.type_aliases import ReplayBufferSamples  # noqa: E402
-from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
-from torch import nn  # noqa: E402
-
 from dockbench.cli import main  # noqa: E402
 from dockbench.errors import UnsafeFileError  # noqa: E402
 
@@ -85,7 +85,7 @@ def test_dueling_head_combines_value_and_advantage(smoke_suite):
     _, model = _model("dueling-dqn", smoke_suite)
     q = model.q_net
     assert isinstance(q, DuelingQNetwork) and isinstance(model.q_net_target, DuelingQNetwork)
-    obs = torch.randn(7, 3)
+    obs = torch.randn(7, model.observation_space.shape[0])
     with torch.no_grad():
         f = q.trunk(obs)
         v, a = q.value(f), q.advantage(f)
@@ -101,7 +101,8 @@ def test_numpy_inference_equals_torch(smoke_suite, agent):
     _, model = _model(agent, smoke_suite)
     kind, arrays = policy_arrays(model, agent)
     net = NumpyNetwork(kind, arrays)
-    obs = np.random.default_rng(1).normal(0.0, 2.0, (256, 3)).astype(np.float32)
+    n_in = model.observation_space.shape[0]  # 3 features x the tuned preset's stack
+    obs = np.random.default_rng(1).normal(0.0, 2.0, (256, n_in)).astype(np.float32)
     with torch.no_grad():
         t_obs = torch.as_tensor(obs)
         if agent == "ppo":
@@ -122,7 +123,6 @@ def test_exported_controller_reproduces_the_training_env(tmp_path, smoke_suite, 
     """Same encoder, scaling and action mapping on both sides: thrusts agree step by step."""
     from dockbench.agents.policyfile import write_policy
     from dockbench.agents.train import action_mapping, observation_scaling
-
     from dockbench.simulation import LandingSim
 
     recipe, model = _model(agent, smoke_suite, stack=stack)
