@@ -15,9 +15,9 @@ import argparse
 import time
 
 import numpy as np
+
 from dockbench.agents.policy import load_controller
 from dockbench.agents.policyfile import AGENTS
-
 from dockbench.scenarios import make_scenario
 from dockbench.simulation import LandingSim
 from dockbench.suites import load_suite
@@ -59,9 +59,10 @@ def _row(label: str, us: np.ndarray) -> str:
 
 def _sb3_rows(agent, suite, feats):
     import torch
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
     from dockbench.agents.presets import get_recipe
     from dockbench.agents.train import make_env, make_model
-    from stable_baselines3.common.vec_env import DummyVecEnv
 
     torch.set_num_threads(1)
     recipe = get_recipe(agent, "tuned")

@@ -20,7 +20,6 @@ from pathlib import Path
 from dockbench.agents.evaluation import evaluate, summarize
 from dockbench.agents.policy import load_controller
 from dockbench.agents.policyfile import AGENTS
-
 from dockbench.suites import load_suite
 
 PAPER_TABLE_3 = {  # impact velocity m/s, time to land s, inference ms (reported, not reproduced)

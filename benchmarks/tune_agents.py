@@ -23,7 +23,6 @@ from pathlib import Path
 from dockbench.agents.evaluation import evaluate, format_summary, summarize
 from dockbench.agents.policy import load_controller
 from dockbench.agents.presets import get_recipe
-
 from dockbench.suites import load_suite
 
 TUNING_START = 2**31
