@@ -99,13 +99,16 @@ class Scenario:
 
     def metadata(self) -> dict:
         """Scenario facts for the store (hidden draws included, for analysis after the run)."""
-        t = np.arange(0.0, self.suite.success.time_limit_s, self.dt_s)
-        z = self.deck.position(t)
+        # the realized deck over the episode window (short windows are not sea states),
+        # sampled every second: a rough standard deviation, but the driver computes it for
+        # every scenario of a run and 200 sines cost ~3 us per sample
+        n = max(8, int(self.suite.success.time_limit_s))
+        t = np.linspace(0.0, self.suite.success.time_limit_s, n)
+        z, v = self.deck.position(t), self.deck.velocity(t)
         return {
             "hs_m": self.condition.hs_m, "tp_s": self.condition.tp_s, "gamma": self.condition.gamma,
             "mass_kg": self.plant.mass_kg, "drag_coeff": self.plant.drag_coeff,
-            "h0_m": self.h0_m, "deck_sigma_m": float(np.std(z)),
-            "deck_rate_sigma_mps": float(np.std(self.deck.velocity(t))),
+            "h0_m": self.h0_m, "deck_sigma_m": float(np.std(z)), "deck_rate_sigma_mps": float(np.std(v)),
         }
 
 
