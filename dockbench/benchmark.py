@@ -56,6 +56,7 @@ class RunOptions:
     trajectories: int = 3
     argv: list[str] | None = None
     _configs: dict[str, Any] = field(default_factory=dict, repr=False)
+    _batchable: set[int] = field(default_factory=set, repr=False)
 
 
 def _spec_dict(spec: ControllerSpec) -> dict[str, Any]:
@@ -132,16 +133,19 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
             raise RunDirectoryError(
                 f"--resume: {out} was run with controllers {', '.join(c['id'] for c in manifest['controllers'])}; "
                 "leave out --controllers to resume it, or start a new --out")
-    configs = {}
-    for spec in specs:  # fail now, not in a worker, if a controller cannot be built
+    configs, batchable = {}, set()
+    for i, spec in enumerate(specs):  # fail now, not in a worker, if a controller cannot be built
         try:
-            configs[spec.id] = controller_config(build_controller(spec))
+            controller = build_controller(spec)
+            configs[spec.id] = controller_config(controller)
+            if callable(getattr(controller, "act_batch", None)) and not spec.privileged:
+                batchable.add(i)
         except ConfigError:
             raise
         except Exception as exc:  # noqa: BLE001
             raise ConfigError(f"controller {spec.id!r} ({spec.target}) cannot be built: "
                               f"{type(exc).__name__}: {exc}") from None
-    opts._configs = configs
+    opts._configs, opts._batchable = configs, batchable
     from dockbench.harness import default_workers
 
     workers = default_workers() if opts.workers is None else opts.workers
@@ -229,6 +233,7 @@ def _run(store: ResultStore, suite: Suite, specs: list[ControllerSpec], workers:
         if opts.backend == "ray":
             from dockbench.raybackend import run_items_ray
 
-            run_items_ray(suite, specs, items, sink, workers=workers, address=opts.ray_address)
+            run_items_ray(suite, specs, items, sink, workers=workers, address=opts.ray_address,
+                          batchable=opts._batchable)
         else:
-            run_items(suite, specs, items, sink, workers=workers)
+            run_items(suite, specs, items, sink, workers=workers, batchable=opts._batchable)

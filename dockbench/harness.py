@@ -234,31 +234,51 @@ class _Pool:
             w.conn.close()
 
 
+MAX_BATCH = 256
+
+
+def make_tasks(items: list[WorkItem], *, workers: int, batchable: set[int] | frozenset[int] = frozenset(),
+               batch_size: int | None = None) -> list[list[tuple[int, WorkItem]]]:
+    """Cut the items into tasks of one controller each: (index, item) lists.
+
+    A controller with ``act_batch`` (its index in ``batchable``) gets big tasks -- its
+    per-step cost is shared by every episode of a batch -- up to ``MAX_BATCH`` and at most
+    an even share per worker; the others get small tasks (<= 16), which balance the load.
+    """
+    tasks: list[list[tuple[int, WorkItem]]] = []
+    for group in _groups(list(enumerate(items))):
+        n = len(group)
+        if batch_size is not None:
+            size = batch_size
+        elif group[0][1].controller in batchable:
+            size = min(MAX_BATCH, -(-n // max(workers, 1)))
+        else:
+            size = max(1, min(16, n // (max(workers, 1) * 4) or 1))
+        tasks += [group[i:i + size] for i in range(0, n, size)]
+    return tasks
+
+
 def run_items(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem], sink: ResultSink,
-              *, workers: int = 1, batch_size: int | None = None) -> None:
+              *, workers: int = 1, batch_size: int | None = None,
+              batchable: set[int] | frozenset[int] = frozenset()) -> None:
     """Run ``items`` and pass every :class:`EpisodeResult` to ``sink`` (in the calling process).
 
     ``workers = 0`` runs in this process (no crash isolation; the in-episode alarm still
-    guards hangs). Otherwise ``workers`` processes share the items in batches.
+    guards hangs). Otherwise ``workers`` processes share the items in tasks
+    (:func:`make_tasks`; ``batchable`` names the controllers with ``act_batch``).
     """
-    if batch_size is None:
-        # big enough for batched controllers to amortize, small enough to balance the load
-        batch_size = max(1, min(64, len(items) // (max(workers, 1) * 6) or 1))
+    tasks = make_tasks(items, workers=workers, batchable=batchable, batch_size=batch_size)
     if workers <= 0:
         runner = _Runner(suite, specs)
-        for start in range(0, len(items), batch_size):
-            for group in _groups(list(enumerate(items[start:start + batch_size]))):
-                chunk = [item for _, item in group]
-                results = runner.try_batch(chunk)
-                for res in results if results is not None else map(runner.run, chunk):
-                    sink(res)
+        for task in tasks:
+            chunk = [item for _, item in task]
+            results = runner.try_batch(chunk)
+            for res in results if results is not None else map(runner.run, chunk):
+                sink(res)
         return
     if not items:
         return
-    queue: deque[deque[tuple[int, WorkItem]]] = deque()
-    indexed = list(enumerate(items))
-    for start in range(0, len(indexed), batch_size):
-        queue.append(deque(indexed[start:start + batch_size]))
+    queue: deque[deque[tuple[int, WorkItem]]] = deque(deque(t) for t in tasks)
     retries: dict[int, int] = {}
     hard_limit = suite.success.wall_time_limit_s * 1.5 + 5.0
     pool = _Pool(min(workers, len(queue)), suite, specs)

@@ -24,13 +24,11 @@ from collections.abc import Callable
 from typing import Any
 
 from dockbench.errors import ConfigError
-from dockbench.harness import WORKER_CRASH_ERROR, WorkItem, _failure, _groups, _Runner
+from dockbench.harness import WORKER_CRASH_ERROR, WorkItem, _failure, _groups, _Runner, make_tasks
 from dockbench.registry import ControllerSpec
 from dockbench.suites import Suite
 
-__all__ = ["run_items_ray", "DEFAULT_BATCH"]
-
-DEFAULT_BATCH = 16
+__all__ = ["run_items_ray"]
 _RUNNERS: dict[int, _Runner] = {}  # per Ray worker process: controllers built once per run
 
 
@@ -60,7 +58,8 @@ def _import_ray():
 
 def run_items_ray(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem],
                   sink: Callable[[Any], None], *, workers: int = 2, address: str | None = None,
-                  batch_size: int = DEFAULT_BATCH, max_retries: int = 2) -> None:
+                  batch_size: int | None = None, max_retries: int = 2,
+                  batchable: set[int] | frozenset[int] = frozenset()) -> None:
     """Run ``items`` on Ray and pass every record to ``sink`` as its task completes."""
     ray = _import_ray()
     started = False
@@ -80,8 +79,10 @@ def run_items_ray(suite: Suite, specs: list[ControllerSpec], items: list[WorkIte
         remote = ray.remote(num_cpus=1, max_retries=max_retries)(_run_batch)
         token = hash((id(items), len(items), os.getpid()))
         suite_ref, specs_ref = ray.put(suite), ray.put(specs)
-        batches = [items[i:i + batch_size] for i in range(0, len(items), batch_size)]
-        window = max(2, 2 * int(ray.cluster_resources().get("CPU", workers)))
+        cpus = int(ray.cluster_resources().get("CPU", workers))
+        batches = [[item for _, item in task] for task in
+                   make_tasks(items, workers=cpus, batchable=batchable, batch_size=batch_size)]
+        window = max(2, 2 * cpus)
         pending: list[Any] = []
         submitted: dict[Any, list[WorkItem]] = {}
         nxt = 0
