@@ -6,8 +6,12 @@
     plant with ``scipy.integrate.solve_ivp(method="LSODA")`` with a terminal touchdown event
     (as the seed paper and its released code do), and the decision is a torch forward of a
     32-32-16 tanh MLP (for a learned policy) or a numpy LQR law (for LQR).
-(b) dockbench: ``dockbench run --suite offshore --controllers ID --workers 1`` as a user runs
-    it (one worker, like the loop), reports off.
+(b) dockbench's harness: ``dockbench.harness.run_items`` with one worker process (like the
+    loop: one process computing), the controller batched when it has ``act_batch`` -- what
+    ``dockbench run`` does between validating the input and writing the summary;
+(c) the whole ``dockbench run --suite offshore --controllers ID --workers 1`` as a user runs
+    it, reports off: (b) plus the SQLite store and the bootstrap statistics of summary.json,
+    which grow with the number of episodes and so do not cancel.
 
 Both run the offshore suite's scenarios, at two sizes (episodes per condition); the marginal
 cost per step is (T_large - T_small) / (steps_large - steps_small), so start-up (imports,
@@ -112,6 +116,20 @@ def dockbench_run(cid: str, n: int) -> tuple[float, int]:
     return dt, int(steps)
 
 
+def dockbench_harness(cid: str, n: int) -> tuple[float, int]:
+    from dockbench.harness import plan_work, run_items
+    from dockbench.registry import build_controller, resolve_controller
+
+    suite = load_suite("offshore")
+    spec = resolve_controller(cid)
+    batchable = {0} if callable(getattr(build_controller(spec), "act_batch", None)) else set()
+    items = plan_work(suite, [spec], set(), episodes=n)
+    rows: list = []
+    t0 = time.perf_counter()
+    run_items(suite, [spec], items, rows.append, workers=1, batchable=batchable)
+    return time.perf_counter() - t0, sum(r.steps for r in rows)
+
+
 def batched_core_rate(suite, n: int = 2000) -> float:
     from dockbench.batch import BatchLandingSim
 
@@ -134,8 +152,9 @@ def marginal(a: tuple[float, int], b: tuple[float, int]) -> float:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--controllers", default="ppo,lqr", help="dockbench ids to time (learned policy, LQR)")
-    ap.add_argument("--small", type=int, default=10, help="episodes per condition, small run")
-    ap.add_argument("--large", type=int, default=40, help="episodes per condition, large run")
+    ap.add_argument("--small", type=int, default=20, help="episodes per condition, small run")
+    ap.add_argument("--large", type=int, default=200, help="episodes per condition, large run")
+    ap.add_argument("--repeat", type=int, default=2, help="repetitions of each dockbench run (min taken)")
     args = ap.parse_args()
     suite = load_suite("offshore")
     print(f"offshore suite, {len(suite.conditions)} sea states; runs of {args.small} and {args.large} "
@@ -145,11 +164,17 @@ def main() -> None:
         kind = "lqr" if "lqr" in cid else "mlp"
         small, large = paper_loop(suite, args.small, kind), paper_loop(suite, args.large, kind)
         m_paper = marginal(small, large)
-        d_small, d_large = dockbench_run(cid, args.small), dockbench_run(cid, args.large)
-        m_db = marginal(d_small, d_large)
+
+        def best(fn, n, cid=cid):
+            return min((fn(cid, n) for _ in range(args.repeat)), key=lambda r: r[0])
+
+        m_h = marginal(best(dockbench_harness, args.small), best(dockbench_harness, args.large))
+        m_db = marginal(best(dockbench_run, args.small), best(dockbench_run, args.large))
         label = "LSODA + torch MLP" if kind == "mlp" else "LSODA + numpy LQR"
         print(f"paper-style loop ({label:17s}){1e6 * m_paper:18.1f}")
-        print(f"dockbench run --controllers {cid:6s}{1e6 * m_db:18.2f}   ratio {m_paper / m_db:6.0f}x")
+        print(f"dockbench harness, {cid:14s}{1e6 * m_h:18.2f}   ratio {m_paper / m_h:6.0f}x")
+        print(f"dockbench run --controllers {cid:6s}{1e6 * m_db:18.2f}   ratio {m_paper / m_db:6.0f}x"
+              "  (with store and statistics)")
     rate = batched_core_rate(suite)
     print(f"batched core alone (2000 episodes, PD law inline): {rate / 1e6:.2f} M episode-steps/s")
 

@@ -25,8 +25,8 @@ import sys
 import time
 
 import numpy as np
-from dockbench.baselines.kalman import KalmanDeckPredictor
 
+from dockbench.baselines.kalman import KalmanDeckPredictor
 from dockbench.controller import Observation
 from dockbench.scenarios import make_scenario
 from dockbench.suites import load_suite

@@ -257,6 +257,7 @@ def _run_batch(scenarios, controller, controller_id, controller_factory, record)
     times_ns: list[int] = []
     errors: dict[int, str] = {}
     trajs = {i: {"t": [], "z": [], "deck": [], "h": [], "u": []} for i, r in enumerate(record) if r}
+    recorded = np.array(record, dtype=bool)
     obs = sim.reset()
     clock = time.perf_counter_ns
     while obs is not None:
@@ -284,9 +285,10 @@ def _run_batch(scenarios, controller, controller_id, controller_factory, record)
                 break
             obs = BatchObservation(obs.t_s, obs.index[~bad], obs.height_m[~bad], obs.altitude_m[~bad],
                                    obs.velocity_mps[~bad], obs.step)
-        for r, e in enumerate(obs.index):
-            if int(e) in trajs:
-                tr = trajs[int(e)]
+        for r in (np.flatnonzero(recorded[obs.index]) if trajs else ()):
+            e = int(obs.index[r])
+            if e in trajs:
+                tr = trajs[e]
                 z, h = float(sim.x[0][r]), float(sim.h[r])
                 tr["t"].append(sim.t)
                 tr["z"].append(z)

@@ -101,10 +101,9 @@ class Scenario:
         """Scenario facts for the store (hidden draws included, for analysis after the run)."""
         # the realized deck over the episode window (short windows are not sea states),
         # sampled every second: a rough standard deviation, but the driver computes it for
-        # every scenario of a run and 200 sines cost ~3 us per sample
-        n = max(8, int(self.suite.success.time_limit_s))
-        t = np.linspace(0.0, self.suite.success.time_limit_s, n)
-        z, v = self.deck.position(t), self.deck.velocity(t)
+        # every scenario of a run, so it must be cheap (phasor rotation, not 200 cosines each)
+        n = max(8, int(self.suite.success.time_limit_s) + 1)
+        z, v, _ = self.deck.on_grid(0.0, self.suite.success.time_limit_s / (n - 1), n)
         return {
             "hs_m": self.condition.hs_m, "tp_s": self.condition.tp_s, "gamma": self.condition.gamma,
             "mass_kg": self.plant.mass_kg, "drag_coeff": self.plant.drag_coeff,

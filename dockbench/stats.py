@@ -58,6 +58,24 @@ STATISTICS = {
 }
 
 
+def _all_statistics(sample: np.ndarray, axis: int = -1) -> np.ndarray:
+    """median, mean, IQM, p95 along ``axis`` from one sort (the bootstrap's hot path).
+
+    Equal to ``np.median``, ``np.mean``, ``scipy.stats.trim_mean(., 0.25)`` and
+    ``np.percentile(., 95)`` (linear interpolation); a test pins them together."""
+    s = np.sort(np.moveaxis(np.asarray(sample, dtype=float), axis, -1), axis=-1)
+    n = s.shape[-1]
+    lo, hi = (n - 1) // 2, n // 2
+    median = 0.5 * (s[..., lo] + s[..., hi])
+    cut = int(0.25 * n)
+    iqm_ = s[..., cut:n - cut].mean(axis=-1)
+    pos = 0.95 * (n - 1)
+    j = int(np.floor(pos))
+    frac = pos - j
+    p95 = s[..., j] if j + 1 >= n else s[..., j] + frac * (s[..., j + 1] - s[..., j])
+    return np.stack([median, s.mean(axis=-1), iqm_, p95])
+
+
 def describe(x: Sequence[float], *, seed: int = 0, n_resamples: int = 2000,
              confidence: float = 0.95) -> dict[str, object]:
     """median, mean, IQM and p95 of ``x``, each with a seeded bootstrap CI (BCa from
@@ -80,8 +98,7 @@ def describe(x: Sequence[float], *, seed: int = 0, n_resamples: int = 2000,
     if a.size < 2 or np.ptp(a) == 0:
         lows, highs = points, points
     else:
-        def stat(sample, axis=-1):
-            return np.stack([STATISTICS[k](sample, axis=axis) for k in names])
+        stat = _all_statistics
 
         # BCa corrects bias and skew but extrapolates wildly on tiny samples (a median CI
         # below the smallest observation at n = 4); below 20 use the percentile interval

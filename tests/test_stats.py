@@ -112,3 +112,13 @@ def test_small_samples_use_percentile_intervals_inside_the_data():
     d = stats.describe(x, seed=0)
     lo, hi = d["median_ci95"]
     assert min(x) <= lo <= d["median"] <= hi <= max(x)
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 7, 20, 101])
+def test_one_sort_statistics_equal_numpy_and_scipy(n):
+    rng = np.random.default_rng(n)
+    x = rng.gamma(2.0, 0.1, (5, n))
+    got = stats._all_statistics(x, axis=-1)
+    want = np.stack([np.median(x, axis=-1), x.mean(axis=-1), sps.trim_mean(x, 0.25, axis=-1),
+                     np.percentile(x, 95, axis=-1)])
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=0)
