@@ -80,9 +80,22 @@ def _failure(spec: ControllerSpec, key: ScenarioKey, reason: str, error: str) ->
 class _Runner:
     """Builds controllers lazily (one instance per process) and runs work items."""
 
+    _SCENARIO_CACHE = 1024  # ~25 kB each: scenarios are shared by every controller of a run
+
     def __init__(self, suite: Suite, specs: list[ControllerSpec]):
         self.suite, self.specs = suite, specs
         self._controllers: dict[int, Any] = {}
+        self._scenarios: dict[ScenarioKey, Any] = {}
+
+    def scenario(self, key: ScenarioKey):
+        """The scenario of ``key`` (pure, so a process keeps the recent ones for the next controller)."""
+        sc = self._scenarios.get(key)
+        if sc is None:
+            sc = make_scenario(self.suite, key.condition, key.index, key.split)
+            if len(self._scenarios) >= self._SCENARIO_CACHE:
+                self._scenarios.pop(next(iter(self._scenarios)))
+            self._scenarios[key] = sc
+        return sc
 
     def _controller(self, ci: int) -> Any:
         controller = self._controllers.get(ci)
@@ -97,7 +110,7 @@ class _Runner:
         except Exception as exc:  # noqa: BLE001 - a broken controller fails its episodes
             return _failure(spec, item.key, "controller_error", f"building the controller failed: "
                                                                 f"{type(exc).__name__}: {exc}")
-        scenario = make_scenario(self.suite, item.key.condition, item.key.index, item.key.split)
+        scenario = self.scenario(item.key)
         return run_episode(scenario, controller, controller_id=spec.id, privileged=spec.privileged,
                            record_trajectory=item.record_trajectory)
 
@@ -115,7 +128,7 @@ class _Runner:
             controller = self._controller(items[0].controller)
         except Exception:  # noqa: BLE001 - reported per episode by run()
             return None
-        scenarios = [make_scenario(self.suite, it.key.condition, it.key.index, it.key.split) for it in items]
+        scenarios = [self.scenario(it.key) for it in items]
         if not supports_batch(controller, scenarios):
             return None
 
