@@ -125,11 +125,20 @@ class KFMPCController(MPCController):
     _forecasts = ("kalman",)
 
     def __init__(self, *, reference: str = "field", flare_height_m: float = 0.05,
-                 q_rate: float = 60.0, **options_):
+                 q_rate: float = 60.0, closing_speed_mps: float | None = 0.13, **options_):
         """Tuned defaults (``benchmarks/tune_baselines.py kf-mpc``, training split): the
         reference re-anchored at the estimated height, a 5 cm flare, q_v = 60; the rest as
-        ``mpc`` and :class:`KalmanDeckPredictor`."""
-        super().__init__(reference=reference, flare_height_m=flare_height_m, q_rate=q_rate, **options_)
+        ``mpc`` and :class:`KalmanDeckPredictor`.
+
+        ``closing_speed_mps = 0.13``: aim for 0.13 m/s at contact instead of the suite's
+        0.2. The deck-rate estimation error (~0.06 m/s sigma) and a bias towards contact while
+        closing faster than estimated put the p95 of |impact| ~0.14 m/s above the aim; on
+        training scenarios 100-159 of every offshore sea state (never the evaluation split)
+        the worst sea state's p95 went 0.340 -> 0.347 -> 0.337 -> 0.303 m/s for an aim of
+        0.20 / 0.17 / 0.15 / 0.13 m/s, with the median time to land 5.6 -> 6.6 s (the issue's
+        bound is 7 s). ``closing_speed_mps=None`` restores the suite's v_f."""
+        super().__init__(reference=reference, flare_height_m=flare_height_m, q_rate=q_rate,
+                         closing_speed_mps=closing_speed_mps, **options_)
 
     def _make_estimator(self, deck_accel_noise: float, extra: dict):
         return _predictor(self._prefix, dict(extra, deck_accel_noise=deck_accel_noise), MPC_OPTIONS)

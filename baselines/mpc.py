@@ -35,6 +35,8 @@ Hs 3.25 m, as the prototype's deck-still MPC did.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from dockbench.controller import EpisodeSpec, Observation
@@ -48,7 +50,8 @@ from .qp import LandingQP, MPCWeights, check_settings
 __all__ = ["MPCController"]
 
 MPC_OPTIONS = ("horizon", "q_height", "q_rate", "r_thrust", "r_slew", "w_terminal", "rho_floor",
-               "reference", "flare_height_m", "deck_forecast", "deck_accel_noise", "solver_settings")
+               "reference", "flare_height_m", "closing_speed_mps", "deck_forecast", "deck_accel_noise",
+               "solver_settings")
 """Keyword options every MPC controller takes (the KF variants add the filter's)."""
 
 
@@ -62,16 +65,20 @@ class MPCController:
     def __init__(self, *, horizon: int = 30, q_height: float = 100.0, q_rate: float = 20.0,
                  r_thrust: float = 0.01, r_slew: float = 0.05, w_terminal: float = 100.0,
                  rho_floor: float = 1000.0, reference: str = "trajectory", flare_height_m: float = 0.0,
+                 closing_speed_mps: float | None = None,
                  deck_forecast: str | None = None, deck_accel_noise: float = 1.0,
                  solver_settings: dict | None = None, **estimator_options):
         """Args: ``horizon`` N >= 1 steps; cost weights (see ``qp``) >= 0 (r_thrust,
-        rho_floor > 0); ``reference`` "trajectory" or "field"; ``deck_forecast``;
-        ``solver_settings``: OSQP settings over ``qp.OSQP_SETTINGS``."""
+        rho_floor > 0); ``reference`` "trajectory" or "field"; ``closing_speed_mps``: the
+        closing speed the controller aims for at contact (None: the suite's reference v_f);
+        ``deck_forecast``; ``solver_settings``: OSQP settings over ``qp.OSQP_SETTINGS``."""
         p = self._prefix
         self.horizon = options.integer(f"{p}.horizon", horizon, ge=1)
         self.weights = MPCWeights(q_height, q_rate, r_thrust, r_slew, w_terminal, rho_floor).checked(p)
         self.reference = options.choice(f"{p}.reference", reference, ("trajectory", "field"))
         self.flare_m = options.number(f"{p}.flare_height_m", flare_height_m, ge=0.0, le=1.0)
+        self.closing_speed = (None if closing_speed_mps is None else
+                              options.number(f"{p}.closing_speed_mps", closing_speed_mps, gt=0.0, le=5.0))
         self.deck_forecast = options.choice(f"{p}.deck_forecast", deck_forecast or self._forecasts[0],
                                             self._forecasts)
         self.settings = check_settings(p, solver_settings or {})
@@ -97,7 +104,10 @@ class MPCController:
         self._k_fallback = tracking_gain(spec.plant, spec.dt_s, w.q_height, w.q_rate,
                                          w.r_thrust + w.r_slew)
         self.estimator.reset(spec)
-        self._descent = Descent(spec.reference)
+        ref = spec.reference
+        if self.closing_speed is not None:  # the controller's own choice of contact speed
+            ref = dataclasses.replace(ref, final_speed_mps=self.closing_speed)
+        self._descent = Descent(ref)
         self._taus = spec.dt_s * np.arange(self.horizon + 1)
         self._u0, self._cv = spec.plant.hover_thrust(0.0), spec.plant.c_v
         self._u_prev = self._u0

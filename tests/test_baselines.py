@@ -139,7 +139,7 @@ def test_oracle_without_the_deck_is_refused(smoke_scenarios):
      "warm_starting (did you mean 'max_iter'?)"),
     (lambda: MPCController(solver_settings=[1]), "mpc.solver_settings must be a table of OSQP settings, got [1]"),
     (lambda: MPCController(ratio=(1.0,)),
-     "unknown key 'ratio' in mpc; valid: deck_accel_noise, deck_forecast, flare_height_m, horizon, "
+     "unknown key 'ratio' in mpc; valid: closing_speed_mps, deck_accel_noise, deck_forecast, flare_height_m, horizon, "
      "q_height, q_rate, r_slew, r_thrust, reference, rho_floor, solver_settings, w_terminal"),
     (lambda: KFMPCController(horizon=-3), "kf-mpc.horizon must be an integer >= 1, got -3"),
     (lambda: KFMPCController(damping=3.0), "kf-mpc.damping must be <= 2, got 3.0"),
@@ -148,7 +148,7 @@ def test_oracle_without_the_deck_is_refused(smoke_scenarios):
     (lambda: KFMPCController(weights="flat"),
      "kf-mpc.weights must be one of 'fit', 'band', 'equal', got 'flat'"),
     (lambda: KFMPCController(dampig=0.1),
-     "unknown key 'dampig' in kf-mpc; valid: bias_noise, damping, deck_accel_noise, deck_forecast, "
+     "unknown key 'dampig' in kf-mpc; valid: bias_noise, closing_speed_mps, damping, deck_accel_noise, deck_forecast, "
      "deck_model, flare_height_m, horizon, own_accel_noise, q_height, q_rate, r_slew, r_thrust, "
      "ratios, reference, rho_floor, solver_settings, w_terminal, weights (did you mean 'damping'?)"),
     (lambda: KFLQRController(q_heigth=1.0),
@@ -179,3 +179,17 @@ def test_registry_options_reach_the_controller():
     assert ctrl.kp == 2.5
     with pytest.raises(ConfigError, match=r"^pid.kp must be >= 0, got -1.0$"):
         build_controller(ControllerSpec(base.id, base.target, (("kp", -1.0),)))
+
+
+def test_kf_mpc_aims_for_its_own_closing_speed(smoke_suite):
+    """closing_speed_mps replaces the suite's v_f in the controller's reference only."""
+    from dockbench.baselines.kf_controllers import KFMPCController
+    from dockbench.episode import run_episode
+    from dockbench.scenarios import make_scenario
+
+    sc = make_scenario(smoke_suite, "ss3", 0)
+    soft = run_episode(sc, KFMPCController(closing_speed_mps=0.1))
+    suite_vf = run_episode(sc, KFMPCController(closing_speed_mps=None))
+    assert soft.success and suite_vf.success
+    assert soft.time_to_land_s > suite_vf.time_to_land_s  # a softer aim lands later
+    assert KFMPCController().closing_speed == 0.13
