@@ -70,6 +70,36 @@ class DenseStack:
         return [self.n_in] + [wt.shape[1] for wt in self.wt]
 
 
+def _fuse(value: DenseStack, adv: DenseStack) -> DenseStack:
+    """Value and advantage streams as one stack of block-diagonal layers -> [V, A_1..A_n].
+
+    Same arithmetic (the off-diagonal blocks are exact zeros), half the numpy calls: the
+    dueling network then costs what the plain MLP costs per decision.
+    """
+    if len(value.wt) != len(adv.wt):
+        return _Pair(value, adv)
+    layers = []
+    for k, (wv, wa) in enumerate(zip(value.wt, adv.wt)):
+        if k == 0:
+            w = np.concatenate([wv, wa], axis=1)
+        else:
+            w = np.zeros((wv.shape[0] + wa.shape[0], wv.shape[1] + wa.shape[1]))
+            w[:wv.shape[0], :wv.shape[1]] = wv
+            w[wv.shape[0]:, wv.shape[1]:] = wa
+        layers.append((w.T, np.concatenate([value.b[k], adv.b[k]])))
+    return DenseStack(layers)
+
+
+class _Pair:
+    """Streams of different depths, evaluated one after the other."""
+
+    def __init__(self, value: DenseStack, adv: DenseStack):
+        self.value, self.adv = value, adv
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([self.value(x), self.adv(x)], axis=-1)
+
+
 class NumpyNetwork:
     """A policy network from its arrays; ``__call__`` maps (n_in,) or (batch, n_in) -> outputs.
 
@@ -99,15 +129,22 @@ class NumpyNetwork:
                 raise ConfigError(f"dueling network: trunk gives {t.n_out} features, value stream "
                                   f"takes {v.n_in} -> {v.n_out} (must be 1), advantage stream takes {a.n_in}")
             self.n_in, self.n_out = t.n_in, a.n_out
+            self._heads = _fuse(v, a)
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         if self.kind == "mlp":
             return self._mlp(x)
-        s = self.streams
-        features = s["trunk"](x)
-        adv = s["advantage"](features)
         # Eq. 35: Q = V + (A - mean A); the mean keeps V and A identifiable
-        return s["value"](features) + adv - adv.mean(axis=-1, keepdims=True)
+        out = self._heads(self.streams["trunk"](x))
+        v, adv = out[..., :1], out[..., 1:]
+        return v + adv - adv.sum(axis=-1, keepdims=True) / adv.shape[-1]
+
+    def greedy(self, x: np.ndarray) -> int:
+        """argmax_a Q(x, a) for one input. Dueling: argmax of A alone -- V - mean A is the same
+        for every action, so the value stream and the mean can be skipped."""
+        if self.kind == "mlp":
+            return int(self._mlp(x).argmax())
+        return int(self._heads(self.streams["trunk"](x))[1:].argmax())
 
     def describe(self) -> dict:
         return {"kind": self.kind, "activation": "tanh",

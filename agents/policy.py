@@ -1,10 +1,11 @@
 """Trained agents as landing controllers: numpy inference behind the Controller protocol.
 
 Owns: :class:`AgentController` (reset -> a fresh ``ObservationEncoder`` of the mode the policy
-was trained with; act -> encode, scale, network, action -> U) and the registry factories
+was trained with; act -> encode, scale, stack, network, action -> U) and the registry factories
 ``dqn``, ``double_dqn``, ``dueling_dqn`` and ``ppo``: called with no argument they load the
-policy shipped in ``dockbench/agents/policies``; with ``policy_path=`` a file ``dockbench
-train`` wrote. Does not own: training (``dockbench.agents.train``) or file formats
+policy shipped in ``dockbench/agents/policies`` (trained on ``offshore``); with
+``policy_path=`` a file ``dockbench train`` wrote. ``*_paper`` load the shipped policies
+trained on the ``paper`` suite (its dynamics differ: dt 0.1 s, +-1 m/s^2, 10 m). Does not own: training (``dockbench.agents.train``) or file formats
 (``dockbench.agents.policyfile``).
 
 Nothing here imports torch: evaluation stays fast to start and ~10 us per decision.
@@ -25,8 +26,13 @@ from dockbench.env import discrete_thrust
 from dockbench.errors import ControllerNotFoundError
 from dockbench.features import ObservationEncoder
 
-__all__ = ["AgentController", "load_controller", "shipped_policy_path",
-           "dqn", "double_dqn", "dueling_dqn", "ppo"]
+__all__ = ["AgentController", "load_controller", "shipped_policy_path", "SHIPPED_VARIANTS",
+           "dqn", "double_dqn", "dueling_dqn", "ppo",
+           "dqn_paper", "double_dqn_paper", "dueling_dqn_paper", "ppo_paper"]
+
+SHIPPED_VARIANTS = ("", "paper")
+"""Shipped policies per agent: ``<agent>.json`` (trained on ``offshore``, the default) and
+``<agent>-paper.json`` (trained on the ``paper`` suite: dt 0.1 s, +-1 m/s^2, a 10 m descent)."""
 
 
 class AgentController:
@@ -57,10 +63,10 @@ class AgentController:
         self._fresh = True
 
     def act(self, obs: Observation) -> float:
-        out = self._net(self.features(obs))
+        x = self.features(obs)
         if self._discrete:
-            return discrete_thrust(int(out.argmax()), self._plant.hover_thrust(obs.altitude_m), self._delta_u)
-        return self.policy.action.thrust(float(out[0]))
+            return discrete_thrust(self._net.greedy(x), self._plant.hover_thrust(obs.altitude_m), self._delta_u)
+        return self.policy.action.thrust(float(self._net(x)[0]))
 
     def features(self, obs: Observation) -> np.ndarray:
         """What the network sees for ``obs`` (advances the encoder and history like :meth:`act`)."""
@@ -73,29 +79,42 @@ class AgentController:
         self._fresh = False
         return x
 
+    def config(self) -> dict:
+        """What the run manifest records: the policy file, its provenance and training curves."""
+        m = self.policy.metadata
+        keep = ("agent", "algorithm", "preset", "seed", "timesteps", "episodes", "suite", "observation",
+                "action", "network", "command", "versions", "git_revision", "created_utc", "training")
+        return {"policy_file": str(self.policy.path), "weights_sha256": m.get("weights", {}).get("sha256"),
+                **{k: m[k] for k in keep if k in m}}
+
     def __repr__(self) -> str:
         m = self.policy.metadata
         return (f"AgentController({self.name!r}, preset={m.get('preset')!r}, "
                 f"suite={m.get('suite', {}).get('name')!r}, timesteps={m.get('timesteps')!r})")
 
 
-def shipped_policy_path(agent: str) -> Path:
-    """Where the package keeps the shipped policy of ``agent`` (``policies/<agent>.json``)."""
-    return Path(str(resources.files("dockbench.agents") / "policies" / f"{agent}.json"))
+def shipped_policy_path(agent: str, variant: str = "") -> Path:
+    """Where the package keeps a shipped policy: ``policies/<agent>[-<variant>].json``."""
+    if variant not in SHIPPED_VARIANTS:
+        raise ControllerNotFoundError(f"unknown shipped variant {variant!r}; valid: "
+                                      f"{', '.join(repr(v) for v in SHIPPED_VARIANTS)}")
+    stem = f"{agent}-{variant}" if variant else agent
+    return Path(str(resources.files("dockbench.agents") / "policies" / f"{stem}.json"))
 
 
 def load_controller(agent: str, policy_path: str | Path | None = None, *,
-                    trust_model: bool = False) -> AgentController:
-    """The controller for ``agent`` from ``policy_path`` (default: the shipped policy)."""
+                    trust_model: bool = False, variant: str = "") -> AgentController:
+    """The controller for ``agent`` from ``policy_path`` (default: the shipped policy ``variant``)."""
     if agent not in AGENTS:
         raise ControllerNotFoundError(f"unknown agent {agent!r}; agents: {', '.join(AGENTS)}")
     if policy_path is None:
-        path = shipped_policy_path(agent)
+        path = shipped_policy_path(agent, variant)
+        name = f"{agent}-{variant}" if variant else agent
         if not path.is_file():
             raise ControllerNotFoundError(
-                f"no shipped policy for {agent!r} ({path.name} missing from the package); train one "
+                f"no shipped policy {name!r} ({path.name} missing from the package); train one "
                 f"with `dockbench train {agent} --out DIR` and evaluate {agent}=DIR/policy.npz")
-        return AgentController(read_policy(path, expected_agent=agent), agent)
+        return AgentController(read_policy(path, expected_agent=agent), name)
     policy = read_policy(policy_path, trust_model=trust_model, expected_agent=agent)
     return AgentController(policy, agent)
 
@@ -118,3 +137,23 @@ def dueling_dqn(policy_path: str | Path | None = None, trust_model: bool = False
 def ppo(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
     """PPO (Schulman et al. 2017), continuous Gaussian policy; deterministic mean at evaluation."""
     return load_controller("ppo", policy_path, trust_model=trust_model)
+
+
+def dqn_paper(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
+    """DQN, shipped policy trained on the ``paper`` suite."""
+    return load_controller("dqn", policy_path, trust_model=trust_model, variant="paper")
+
+
+def double_dqn_paper(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
+    """Double DQN, shipped policy trained on the ``paper`` suite."""
+    return load_controller("double-dqn", policy_path, trust_model=trust_model, variant="paper")
+
+
+def dueling_dqn_paper(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
+    """Dueling DQN, shipped policy trained on the ``paper`` suite."""
+    return load_controller("dueling-dqn", policy_path, trust_model=trust_model, variant="paper")
+
+
+def ppo_paper(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
+    """PPO, shipped policy trained on the ``paper`` suite."""
+    return load_controller("ppo", policy_path, trust_model=trust_model, variant="paper")
