@@ -19,7 +19,8 @@ x_0 at t_0, over K intervals of length T/K (RK4, the nominal model with d held):
     s.t. U_min <= U_k <= U_max,   z_k - z_w(t_0 + k T/K) >= 0   (k < K),
          at T: z = z_w,  z' - z_w' = -v_f,  z'' - z_w'' = 0
 
--- the least thrust effort and time that meets the deck at the suite's closing speed v_f
+-- the least thrust effort and time that meets the deck at the closing speed v_f (0.1 m/s by
+default, softer than any shipped baseline aims for)
 with zero relative acceleration (a flat arrival, so a timing error does not become a speed
 error). The UAV flies in inertial space and meets the deck only at T, wherever the
 deck's motion makes that cheapest: this is where "free touchdown time" pays. The plan is
@@ -36,6 +37,7 @@ come ~1.5 s earlier than the reference's (free T trades time against thrust effo
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -110,8 +112,15 @@ class OracleMPCController:
 
     def __init__(self, *, horizon: int = 30, plan_intervals: int = 40, replan_s: float = 1.0,
                  w_time: float = 1.0, r_slew: float = 0.05, qp_solver: str = "osqp",
-                 q_height: float = 100.0, q_rate: float = 20.0, w_terminal: float = 100.0):
+                 q_height: float = 100.0, q_rate: float = 20.0, w_terminal: float = 100.0,
+                 closing_speed_mps: float | None = 0.1):
+        """``closing_speed_mps``: the closing speed the plan meets the deck with (None: the
+        suite's reference v_f). 0.1 m/s is softer than every shipped baseline aims for
+        (``kf-mpc`` 0.13, the others the suite's 0.2), so the oracle stays a bound on impact
+        velocity; what a softer aim costs in time shows in the report's trade-off view."""
         p = "oracle-mpc"
+        self.closing_speed = (None if closing_speed_mps is None else
+                              options.number(f"{p}.closing_speed_mps", closing_speed_mps, gt=0.0, le=5.0))
         self.horizon = options.integer(f"{p}.horizon", horizon, ge=1)
         self.k_plan = options.integer(f"{p}.plan_intervals", plan_intervals, ge=4, le=400)
         self.replan_s = options.number(f"{p}.replan_s", replan_s, gt=0.0)
@@ -128,6 +137,7 @@ class OracleMPCController:
             raise ConfigError("oracle-mpc needs the exact deck motion (EpisodeSpec.deck_oracle is "
                               "None): run it as a privileged controller (privileged=True)")
         self._spec, self._deck = spec, spec.deck_oracle
+        self._vf = spec.reference.final_speed_mps if self.closing_speed is None else self.closing_speed
         key = (spec.plant, spec.dt_s, spec.u_min_mps2, spec.u_max_mps2)
         if key not in self._qps:
             self._qps[key] = self._build_tracker(spec)
@@ -180,7 +190,7 @@ class OracleMPCController:
         h_ref, v_ref, u_ref, k_touch = self._reference(tk, pos, vel)
         r0 = np.array([x[0] - pos[0], x[1] - vel[0], *x[2:-1]])
         q, lo, hi = self.qp.vectors(r0, pos, vel, d, h_ref[1:], v_ref[1:], u_ref, self._u_prev,
-                                    k_touch, -self._spec.reference.final_speed_mps)
+                                    k_touch, -self._vf)
         sol = self._conic(h=self._h, g=q, a=self._a, lba=lo, uba=hi)
         if self._conic.stats()["success"]:
             u = float(np.asarray(sol["x"]).reshape(-1)[self.qp.i_u]) + self.qp.u0
@@ -198,7 +208,7 @@ class OracleMPCController:
     def _reference(self, tk: np.ndarray, pos: np.ndarray, vel: np.ndarray):
         """The plan at the horizon's times, relative to the exact deck; after T, -v_f."""
         t_touch, tp, zp, vp, up = self._plan
-        vf = self._spec.reference.final_speed_mps
+        vf = self._vf
         z = np.interp(tk, tp, zp)
         v = np.interp(tk, tp, vp)
         u = np.interp(tk[:-1], tp[:-1], up, right=self._u0)
@@ -227,7 +237,7 @@ class OracleMPCController:
         from dockbench.reference import DescentReference
 
         h0 = x[0] - self._deck.position(t)
-        ref = DescentReference(h0, self._spec.reference)
+        ref = DescentReference(h0, dataclasses.replace(self._spec.reference, final_speed_mps=self._vf))
         ts = t + np.linspace(0.0, ref.contact_time_s(), 50)
         zw = self._deck.position(ts)
         hv = np.array([ref.at(s - t)[:2] for s in ts])
@@ -238,7 +248,7 @@ class OracleMPCController:
         import casadi as ca
 
         spec, deck = self._spec, self._deck
-        p, K, vf = spec.plant, self.k_plan, spec.reference.final_speed_mps
+        p, K, vf = spec.plant, self.k_plan, self._vf
         a_c, b_c = augmented_model(p)
         n = a_c.shape[0] - 1
         a_m, b_m = ca.DM(a_c[:n, :n]), ca.DM(b_c[:n])
