@@ -202,7 +202,8 @@ class BatchLandingSim:
 
 
 def run_batch(scenarios: list[Scenario], controller: Any, *, controller_id: str,
-              controller_factory, record_trajectory: list[bool] | None = None) -> list[EpisodeResult]:
+              controller_factory, record_trajectory: list[bool] | None = None,
+              shadow: Any | None = None) -> list[EpisodeResult]:
     """Run ``controller`` (with ``act_batch``) on ``scenarios`` at once.
 
     Every row of a batched controller comes from ``act_batch``, never from ``act``: a batch
@@ -210,19 +211,22 @@ def run_batch(scenarios: list[Scenario], controller: Any, *, controller_id: str,
     controllers), and a scenario that still fails is that episode's failure. With
     row-independent ``act_batch`` arithmetic the rows therefore never depend on how episodes
     were grouped -- worker count, backend, resume or retry. ``controller_factory()`` builds
-    the fresh instances (and the shadow that measures per-decision latency).
+    the fresh instances; ``shadow`` is the instance that measures per-decision latency (keep
+    one per process, so it is warm as in one-episode runs; default: a fresh one).
     """
     record = record_trajectory or [False] * len(scenarios)
     limit = scenarios[0].suite.success.wall_time_limit_s * len(scenarios)
     start = time.perf_counter()
     try:
         with WallClock(limit):
-            rows, times_ns = _run_batch(scenarios, controller, controller_id, controller_factory, record)
+            rows, times_ns = _run_batch(scenarios, controller, controller_id,
+                                        shadow if shadow is not None else controller_factory(), record)
     except Exception as exc:  # noqa: BLE001 - a batch fault: isolate it scenario by scenario
         if len(scenarios) > 1:
             return [row for sc, rec in zip(scenarios, record)
                     for row in run_batch([sc], controller_factory(), controller_id=controller_id,
-                                         controller_factory=controller_factory, record_trajectory=[rec])]
+                                         controller_factory=controller_factory, record_trajectory=[rec],
+                                         shadow=shadow)]
         sc = scenarios[0]
         res = EpisodeResult(controller=controller_id, condition=sc.key.condition, scenario=sc.key.index,
                             split=sc.key.split)
@@ -245,11 +249,10 @@ def _describe(exc: BaseException) -> str:
     return text if len(text) <= 300 else text[:297] + "..."
 
 
-def _run_batch(scenarios, controller, controller_id, controller_factory, record):
+def _run_batch(scenarios, controller, controller_id, shadow, record):
     sim = BatchLandingSim(scenarios)
     specs = [sc.episode_spec() for sc in scenarios]
     controller.reset_batch(specs)
-    shadow = controller_factory()
     try:
         shadow.reset(specs[0])
     except Exception:  # noqa: BLE001 - it only measures time

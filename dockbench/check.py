@@ -366,3 +366,45 @@ def _paired_between(run_a: Path, run_b: Path) -> dict[str, dict[str, Any]]:
         _, p, n = paired_wilcoxon([a[cid][k] for k in keys], [b[cid][k] for k in keys])
         out[cid] = {"wilcoxon_p": p, "n": n}
     return out
+
+
+def suggest_thresholds(run_dir: str | Path, *, margin: str = "5%", inference_factor: float = 10.0) -> str:
+    """A threshold file that the run itself passes, with ``margin`` of slack on landing quality
+    and ``inference_factor`` x on inference time (timing is the noisy part of a CI machine).
+
+    Pooled per controller: success rate (min), impact velocity median and p95 and time to land
+    median (max), inference p99 (max); per sea state: success rate (min). Meant to be
+    reviewed and committed as a regression gate: a later run that lands worse fails it.
+    """
+    tol = parse_tolerance(margin)
+    summary = _load_summary(Path(run_dir))
+    lines = [f"# dockbench thresholds from {run_dir} (suite {summary['suite']!r}, seed {summary.get('seed')});",
+             f"# landing-quality bounds have {100 * tol:g}% slack, inference time {inference_factor:g}x.",
+             "# Regenerate with: dockbench check RUN --write-thresholds FILE", ""]
+
+    def fmt(v: float) -> str:
+        return f"{v:.4g}"
+
+    for cid, g in summary["controllers"].items():
+        lines.append(f"[{cid}]" if _bare(cid) else f'["{cid}"]')
+        lines.append(f"success_rate = {{ min = {fmt(max(0.0, g['success_rate'] * (1 - tol)))} }}")
+        for metric in ("impact_velocity.median", "impact_velocity.p95", "time_to_land.median"):
+            v, _ = _metric_value(g, metric)
+            if v is not None:
+                lines.append(f'"{metric}" = {{ max = {fmt(v * (1 + tol) + 1e-3)} }}')
+        p99 = g["inference_us"].get("p99")
+        if p99 is not None:
+            lines.append(f'"inference_us.p99" = {{ max = {fmt(max(p99 * inference_factor, 100.0))} }}')
+        for cond, groups in summary["conditions"].items():
+            if cid in groups:
+                key = cid if _bare(cid) else f'"{cid}"'
+                lines.append(f"\n[{key}.conditions.{cond}]")
+                lines.append(f"success_rate = {{ min = {fmt(max(0.0, groups[cid]['success_rate'] * (1 - tol)))} }}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _bare(key: str) -> bool:
+    import re
+
+    return re.fullmatch(r"[A-Za-z0-9_-]+", key) is not None

@@ -114,7 +114,21 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from dockbench.check import check_run, dumps, format_github, format_text, write_junit
+    from dockbench.check import (
+        check_run,
+        dumps,
+        format_github,
+        format_text,
+        suggest_thresholds,
+        write_junit,
+    )
+
+    if args.write_thresholds:
+        from dockbench.rundir import atomic_write_text
+
+        atomic_write_text(args.write_thresholds, suggest_thresholds(args.run_dir, margin=args.margin))
+        print(f"wrote {args.write_thresholds}")
+        return EXIT_OK
 
     results, doc = check_run(args.run_dir, thresholds=args.thresholds, baseline=args.baseline,
                              tolerance=args.tolerance, use_ci=args.use_ci)
@@ -141,6 +155,9 @@ def _add_check_parser(sub) -> None:
                    help="judge the pessimistic end of the 95%% CI for every bound that has one")
     p.add_argument("--junit", metavar="FILE", help="write JUnit XML (one testcase per check)")
     p.add_argument("--format", default="text", choices=["text", "json", "github"])
+    p.add_argument("--write-thresholds", metavar="FILE",
+                   help="instead of checking, write a threshold file this run passes (review, then commit)")
+    p.add_argument("--margin", default="5%", help="slack of --write-thresholds on landing quality (default 5%%)")
     p.set_defaults(func=_cmd_check)
 
 

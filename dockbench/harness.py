@@ -86,6 +86,7 @@ class _Runner:
         self.suite, self.specs = suite, specs
         self._controllers: dict[int, Any] = {}
         self._scenarios: dict[ScenarioKey, Any] = {}
+        self._shadows: dict[int, Any] = {}
 
     def scenario(self, key: ScenarioKey):
         """The scenario of ``key`` (pure, so a process keeps the recent ones for the next controller)."""
@@ -135,11 +136,14 @@ class _Runner:
         def factory():
             return build_controller(spec)
 
+        ci = items[0].controller
+        if ci not in self._shadows:  # one per process and controller, so it is warm
+            self._shadows[ci] = factory()
         groups = [list(range(len(items)))] if all(it.batch for it in items) else [[i] for i in range(len(items))]
         out: list[EpisodeResult] = []
         for g in groups:
             out += run_batch([scenarios[i] for i in g], controller, controller_id=spec.id,
-                             controller_factory=factory,
+                             controller_factory=factory, shadow=self._shadows[ci],
                              record_trajectory=[items[i].record_trajectory for i in g])
         return out
 

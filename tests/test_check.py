@@ -165,3 +165,17 @@ def test_run_with_check_gates_in_one_command(tmp_path):
             "--workers", "0", "--out", str(tmp_path / "r"), "--no-report", "--check", str(t))
     assert r.returncode == 1 and "FAIL" in r.stdout
     assert json.loads((tmp_path / "r" / "check.json").read_text())["passed"] is False
+
+
+def test_written_thresholds_pass_their_run_and_catch_a_degraded_one(runs, tmp_path):
+    good, bad = runs
+    t = tmp_path / "gate.toml"
+    assert cli("check", str(good), "--write-thresholds", str(t)).returncode == 0
+    text = t.read_text()
+    assert "[simple-pd]" in text and '"impact_velocity.p95"' in text and "[simple-pd.conditions.ss3]" in text
+    assert cli("check", str(good), "--thresholds", str(t)).returncode == 0
+    # the same gate, pointed at the degraded controller's run
+    degraded = tmp_path / "degraded.toml"
+    degraded.write_text(text.replace("simple-pd", "degraded-pd"))
+    r = cli("check", str(bad), "--thresholds", str(degraded))
+    assert r.returncode == 1 and "FAIL" in r.stdout
