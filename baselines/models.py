@@ -44,7 +44,7 @@ from functools import lru_cache
 import numpy as np
 import scipy.linalg
 
-from dockbench.dynamics import PlantParams
+from dockbench.dynamics import PlantParams, discretize
 from dockbench.reference import DescentReference, ReferenceConfig
 
 __all__ = ["augmented_model", "discretize", "DiscreteModel", "discrete_model", "DeckModel",
@@ -62,15 +62,6 @@ def augmented_model(plant: PlantParams) -> tuple[np.ndarray, np.ndarray]:
     b = np.zeros((n + 1, 2))
     b[:n] = b0
     return a, b
-
-
-def discretize(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact ZOH: Phi = e^(A dt), Gamma = integral_0^dt e^(A s) ds B."""
-    n, m = a.shape[0], b.shape[1]
-    aug = np.zeros((n + m, n + m))
-    aug[:n, :n], aug[:n, n:] = a, b
-    e = scipy.linalg.expm(aug * dt_s)
-    return e[:n, :n].copy(), e[:n, n:].copy()
 
 
 def van_loan(a: np.ndarray, g: np.ndarray, dt_s: float) -> np.ndarray:

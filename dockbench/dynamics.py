@@ -34,7 +34,8 @@ from scipy.optimize import brentq
 
 from dockbench.waves import DeckMotion
 
-__all__ = ["PlantParams", "ExactPlant", "LsodaPlant", "make_plant", "zoh_step", "TOUCHDOWN_SUBSAMPLES"]
+__all__ = ["PlantParams", "ExactPlant", "LsodaPlant", "make_plant", "zoh_step", "discretize",
+           "TOUCHDOWN_SUBSAMPLES"]
 
 TOUCHDOWN_SUBSAMPLES = 8
 
@@ -109,11 +110,12 @@ def zoh_step(phi, gam, x, u):
             p2[0] * x[0] + p2[1] * x[1] + p2[2] * x[2] + g2[0] * u + g2[1]]
 
 
-def _zoh(a: np.ndarray, b: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def discretize(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH of x' = A x + B u: Phi = e^(A dt), Gamma = integral_0^dt e^(A s) ds B."""
     n, m = a.shape[0], b.shape[1]
     aug = np.zeros((n + m, n + m))
     aug[:n, :n], aug[:n, n:] = a, b
-    e = scipy.linalg.expm(aug * dt)
+    e = scipy.linalg.expm(aug * dt_s)
     return e[:n, :n].copy(), e[:n, n:].copy()
 
 
