@@ -54,6 +54,19 @@ def test_dueling_aggregation_is_v_plus_a_minus_mean_a():
     assert q.mean() == pytest.approx(v, abs=1e-12)  # the mean of Q is V: the identifiability
 
 
+def test_greedy_is_the_argmax_of_q():
+    rng = np.random.default_rng(0)
+    sizes = {"trunk": [6, 8, 8], "value": [8, 4, 1], "advantage": [8, 4, 3]}
+    arrays = {}
+    for stream, sz in sizes.items():
+        for i, (a, b) in enumerate(zip(sz[:-1], sz[1:])):
+            arrays[f"{stream}.{i}.weight"] = rng.normal(0, 1, (b, a))
+            arrays[f"{stream}.{i}.bias"] = rng.normal(0, 1, b)
+    net = NumpyNetwork("dueling", arrays)
+    x = rng.normal(0, 1, (500, 6))
+    assert [net.greedy(row) for row in x] == list(net(x).argmax(axis=1))
+
+
 def test_network_shape_errors_name_the_layer():
     arrays = {"mlp.0.weight": np.zeros((4, 2)), "mlp.0.bias": np.zeros(4),
               "mlp.1.weight": np.zeros((1, 3)), "mlp.1.bias": np.zeros(1)}
@@ -193,32 +206,53 @@ def test_wrong_suffix(tmp_path):
 
 # --- the shipped policies -------------------------------------------------------------------
 
+SHIPPED = [(a, v) for a in AGENTS for v in ("", "paper")]
 
-@pytest.mark.parametrize("agent", AGENTS)
-def test_shipped_policy_loads_and_acts_within_limits(agent, smoke_suite):
-    from dockbench.registry import build_controller, resolve_controller
 
-    controller = build_controller(resolve_controller(agent))
-    assert isinstance(controller, AgentController) and controller.name == agent
+@pytest.mark.parametrize("agent, variant", SHIPPED)
+def test_shipped_policy_loads_and_acts_within_limits(agent, variant, smoke_suite):
+    from dockbench.suites import load_suite
+
+    suite = load_suite("paper") if variant else smoke_suite
+    controller = load_controller(agent, variant=variant)
+    assert controller.name == (f"{agent}-{variant}" if variant else agent)
     meta = controller.policy.metadata
-    assert meta["preset"] == "tuned" and meta["command"].startswith(f"dockbench train {agent} ")
-    assert meta["training"]["curves"]["return_mean"]
-    d = smoke_suite.dynamics
-    for cond in ("ss3", "ss5"):
-        us = _actions(controller, make_scenario(smoke_suite, cond, 1), n=400)
+    assert meta["preset"] == "tuned" and meta["command"].startswith(f"dockbench train {agent} --preset tuned ")
+    assert meta["suite"]["name"] == (variant or "offshore")
+    assert meta["training"]["curves"]["return_mean"] and meta["evaluation"]["summary"]["all"]["episodes"] > 0
+    d = suite.dynamics
+    for cond in [c.name for c in suite.conditions]:
+        us = _actions(controller, make_scenario(suite, cond, 1), n=400)
         assert all(math.isfinite(u) for u in us)
         assert min(us) >= d.u_min_mps2 - 1e-9 and max(us) <= d.u_max_mps2 + 1e-9
 
 
 @pytest.mark.parametrize("agent", AGENTS)
-def test_shipped_policy_is_small_and_deterministic(agent, smoke_suite):
+def test_registry_builds_the_shipped_agent(agent):
+    from dockbench.registry import build_controller, resolve_controller
+
+    controller = build_controller(resolve_controller(agent))
+    assert isinstance(controller, AgentController) and controller.name == agent
+    cfg = controller.config()
+    json.dumps(cfg, allow_nan=False)
+    assert cfg["agent"] == agent and cfg["command"] and len(cfg["weights_sha256"]) == 64
+
+
+@pytest.mark.parametrize("agent, variant", SHIPPED)
+def test_shipped_policy_is_small_and_deterministic(agent, variant, smoke_suite):
     from dockbench.agents.policy import shipped_policy_path
 
-    path = shipped_policy_path(agent)
+    path = shipped_policy_path(agent, variant)
     assert path.with_suffix(".npz").stat().st_size < 20_000
-    c = load_controller(agent)
+    c = load_controller(agent, variant=variant)
     sc = make_scenario(smoke_suite, "ss5", 2)
     assert run_episode(sc, c).comparable() == run_episode(sc, c).comparable()
+
+
+def test_shipped_ppo_inference_is_fast(smoke_suite):
+    c = load_controller("ppo")
+    res = run_episode(make_scenario(smoke_suite, "ss3", 0), c)
+    assert res.inference_us_p50 < 200  # ~10 us here; generous for loaded CI machines
 
 
 def test_policy_path_through_the_registry(tmp_path):
