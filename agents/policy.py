@@ -60,13 +60,18 @@ class AgentController:
         self._encoder = ObservationEncoder(self.policy.observation_mode, spec.dt_s, self.policy.observation_tf_s)
         self._plant = spec.plant
         self._delta_u = spec.delta_u_mps2
+        self._u_lo, self._u_hi = spec.u_min_mps2, spec.u_max_mps2
         self._fresh = True
 
     def act(self, obs: Observation) -> float:
         x = self.features(obs)
         if self._discrete:
-            return discrete_thrust(self._net.greedy(x), self._plant.hover_thrust(obs.altitude_m), self._delta_u)
-        return self.policy.action.thrust(float(self._net(x)[0]))
+            u = discrete_thrust(self._net.greedy(x), self._plant.hover_thrust(obs.altitude_m), self._delta_u)
+        else:
+            u = self.policy.action.thrust(float(self._net(x)[0]))
+        # the plant saturates anyway (as in training); clipping here keeps the command in the box
+        # when U0(z) +- dU pokes out of it (the paper suite's drag-on-position hover term)
+        return self._u_lo if u < self._u_lo else (self._u_hi if u > self._u_hi else u)
 
     def features(self, obs: Observation) -> np.ndarray:
         """What the network sees for ``obs`` (advances the encoder and history like :meth:`act`)."""
