@@ -25,6 +25,7 @@ __all__ = ["wilson_interval", "iqm", "describe", "STATISTICS", "paired_wilcoxon"
 
 Z95 = 1.959963984540054
 BCA_MIN_N = 20
+BCA_MAX_N = 2000
 
 
 def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
@@ -79,7 +80,7 @@ def _all_statistics(sample: np.ndarray, axis: int = -1) -> np.ndarray:
 def describe(x: Sequence[float], *, seed: int = 0, n_resamples: int = 2000,
              confidence: float = 0.95) -> dict[str, object]:
     """median, mean, IQM and p95 of ``x``, each with a seeded bootstrap CI (BCa from
-    ``BCA_MIN_N`` samples, the percentile interval below).
+    ``BCA_MIN_N`` to ``BCA_MAX_N`` samples, the percentile interval outside).
 
     Returns ``{"n", "median", "median_ci95": [lo, hi], "mean", ..., "ci95"}`` where ``ci95``
     repeats the median's interval (the headline statistic). With fewer than two distinct
@@ -101,19 +102,23 @@ def describe(x: Sequence[float], *, seed: int = 0, n_resamples: int = 2000,
         stat = _all_statistics
 
         # BCa corrects bias and skew but extrapolates wildly on tiny samples (a median CI
-        # below the smallest observation at n = 4); below 20 use the percentile interval
-        method = "BCa" if a.size >= BCA_MIN_N else "percentile"
+        # below the smallest observation at n = 4): below 20 use the percentile interval. Its
+        # jackknife holds an n x (n - 1) array (800 MB at n = 10 000); above BCA_MAX_N the
+        # corrections are negligible and the percentile interval is used too. Resamples are
+        # drawn in batches so memory stays ~n x 200 floats.
+        method = "BCa" if BCA_MIN_N <= a.size <= BCA_MAX_N else "percentile"
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # BCa on heavily tied samples warns; we fall back
             res = sps.bootstrap((a,), stat, n_resamples=n_resamples, confidence_level=confidence,
-                                method=method, vectorized=True, rng=np.random.default_rng(seed))
+                                method=method, vectorized=True, batch=200,
+                                rng=np.random.default_rng(seed))
         lows = [float(v) for v in res.confidence_interval.low]
         highs = [float(v) for v in res.confidence_interval.high]
         if not all(math.isfinite(v) for v in lows + highs):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 res = sps.bootstrap((a,), stat, n_resamples=n_resamples, confidence_level=confidence,
-                                    method="percentile", vectorized=True,
+                                    method="percentile", vectorized=True, batch=200,
                                     rng=np.random.default_rng(seed))
             lows = [float(v) for v in res.confidence_interval.low]
             highs = [float(v) for v in res.confidence_interval.high]
@@ -168,9 +173,12 @@ def holm(pvalues: Sequence[float]) -> list[float]:
 
 
 def _poi(x: np.ndarray, y: np.ndarray) -> float:
-    """P(X < Y) + P(X = Y)/2 for lower-is-better samples (Mann-Whitney U / (n m))."""
-    x, y = x[:, None], y[None, :]
-    return float(np.mean((x < y) + 0.5 * (x == y)))
+    """P(X < Y) + P(X = Y)/2 for lower-is-better samples: Mann-Whitney U / (n m), from ranks
+    (O(N log N); the pairwise comparison matrix would be n x m)."""
+    n, m = x.size, y.size
+    ranks = sps.rankdata(np.concatenate([x, y]))  # ties get average ranks: they count 1/2
+    u_y = ranks[n:].sum() - m * (m + 1) / 2.0     # pairs with y > x, ties halved
+    return float(u_y / (n * m))
 
 
 def probability_of_improvement(a_by_task: Sequence[Sequence[float]], b_by_task: Sequence[Sequence[float]],

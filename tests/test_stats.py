@@ -122,3 +122,11 @@ def test_one_sort_statistics_equal_numpy_and_scipy(n):
     want = np.stack([np.median(x, axis=-1), x.mean(axis=-1), sps.trim_mean(x, 0.25, axis=-1),
                      np.percentile(x, 95, axis=-1)])
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=0)
+
+
+def test_poi_from_ranks_equals_the_pairwise_definition():
+    rng = np.random.default_rng(3)
+    x = np.round(rng.gamma(2, 0.1, 40), 2)  # rounded: ties on purpose
+    y = np.round(rng.gamma(2, 0.12, 30), 2)
+    pairwise = np.mean((x[:, None] < y[None, :]) + 0.5 * (x[:, None] == y[None, :]))
+    assert stats._poi(x, y) == pytest.approx(pairwise, abs=1e-12)
