@@ -19,7 +19,10 @@ from dockbench.simulation import LandingSim
 @pytest.mark.parametrize("observation", ["paper", "extended"])
 def test_gymnasium_and_sb3_checkers_pass(action, observation):
     from gymnasium.utils.env_checker import check_env
-    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    sb3_env_checker = pytest.importorskip("stable_baselines3.common.env_checker",
+                                          reason="stable-baselines3 is in the [rl] extra")
+    sb3_check_env = sb3_env_checker.check_env
 
     env = gym.make("dockbench/DeckLanding-v0", suite="smoke", action=action, observation=observation)
     with warnings.catch_warnings():
