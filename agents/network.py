@@ -13,7 +13,9 @@ Q(s, a) = V(s) + A(s, a) - mean_a' A(s, a').
 
 Speed: a decision is a handful of tiny matrix products, so the cost is numpy call overhead;
 weights are kept transposed and C-contiguous in float64 and nothing is allocated beyond the
-intermediate vectors (p50 ~ 5-10 us; ``benchmarks/bench_agents.py``).
+intermediate vectors (p50 ~ 5-10 us; ``benchmarks/bench_agents.py``). ``rows`` and
+``greedy_rows`` evaluate a batch of inputs (one row per episode, for ``act_batch``) in
+row-independent arithmetic instead of BLAS.
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from dockbench.errors import ConfigError
+from dockbench.rowwise import ordered_linear, tree_sum
 
 __all__ = ["DenseStack", "NumpyNetwork", "NETWORK_KINDS", "stream_names"]
 
@@ -54,6 +57,7 @@ class DenseStack:
                 raise ConfigError(f"layer {k} expects {wt.shape[0]} inputs but layer {k - 1} "
                                   f"gives {self.wt[k - 1].shape[1]}")
         self.final_tanh = final_tanh
+        self._w: list[np.ndarray] | None = None  # (out, in) copies for rows(), made on first use
         self.n_in, self.n_out = self.wt[0].shape[0], self.wt[-1].shape[1]
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
@@ -61,6 +65,19 @@ class DenseStack:
         for k, (wt, b) in enumerate(zip(self.wt, self.b)):
             x = x @ wt
             x += b
+            if k < last or self.final_tanh:
+                np.tanh(x, out=x)
+        return x
+
+    def rows(self, x: np.ndarray) -> np.ndarray:
+        """:meth:`__call__` for a batch (rows, n_in) in row-independent arithmetic
+        (:func:`dockbench.rowwise.ordered_linear`): a row's output is bit-identical in any
+        batch. Agrees with :meth:`__call__` (BLAS) to rounding."""
+        if self._w is None:
+            self._w = [np.ascontiguousarray(wt.T) for wt in self.wt]
+        last = len(self._w) - 1
+        for k, (w, b) in enumerate(zip(self._w, self.b)):
+            x = ordered_linear(x, w, b)
             if k < last or self.final_tanh:
                 np.tanh(x, out=x)
         return x
@@ -98,6 +115,9 @@ class _Pair:
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         return np.concatenate([self.value(x), self.adv(x)], axis=-1)
+
+    def rows(self, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([self.value.rows(x), self.adv.rows(x)], axis=-1)
 
 
 class NumpyNetwork:
@@ -145,6 +165,20 @@ class NumpyNetwork:
         if self.kind == "mlp":
             return int(self._mlp(x).argmax())
         return int(self._heads(self.streams["trunk"](x))[1:].argmax())
+
+    def rows(self, x: np.ndarray) -> np.ndarray:
+        """:meth:`__call__` for a batch (rows, n_in), row-independent (see :meth:`DenseStack.rows`)."""
+        if self.kind == "mlp":
+            return self._mlp.rows(x)
+        out = self._heads.rows(self.streams["trunk"].rows(x))
+        v, adv = out[:, :1], out[:, 1:]
+        return v + adv - tree_sum(adv)[:, None] / adv.shape[-1]
+
+    def greedy_rows(self, x: np.ndarray) -> np.ndarray:
+        """:meth:`greedy` for every row of a batch (ties go to the first action, as argmax)."""
+        if self.kind == "mlp":
+            return self._mlp.rows(x).argmax(axis=1)
+        return self._heads.rows(self.streams["trunk"].rows(x))[:, 1:].argmax(axis=1)
 
     def describe(self) -> dict:
         return {"kind": self.kind, "activation": "tanh",

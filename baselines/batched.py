@@ -36,6 +36,7 @@ import numpy as np
 
 from dockbench.controller import EpisodeSpec
 from dockbench.reference import ReferenceConfig
+from dockbench.rowwise import tree_sum
 
 __all__ = ["OrderedMatrix", "dense_apply", "tree_sum", "BatchDescent", "BatchCommands", "Groups",
            "BatchSteadyStateObserver", "shared"]
@@ -53,23 +54,6 @@ def shared(specs: Sequence[EpisodeSpec], field: str):
 
 
 # -- ordered arithmetic ---------------------------------------------------------------------
-def tree_sum(p: np.ndarray) -> np.ndarray:
-    """Sum over the last axis in a fixed pairwise order that depends on its length only.
-
-    Each level adds the first half of the columns to the second half elementwise (an odd
-    column is carried to the next level), so every output element sees the same additions in
-    the same order whatever the leading (batch) dimensions are.
-    """
-    while p.shape[-1] > 1:
-        k = p.shape[-1]
-        h = k // 2
-        if k % 2:
-            p = np.concatenate([p[..., :h] + p[..., h:2 * h], p[..., 2 * h:]], axis=-1)
-        else:
-            p = p[..., :h] + p[..., h:]
-    return p[..., 0]
-
-
 class OrderedMatrix:
     """y = A x for every row x of a batch (A fixed), in a fixed summation order.
 

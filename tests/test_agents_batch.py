@@ -1,0 +1,87 @@
+"""The learned policies' batched path (``act_batch``): the one-episode pipeline, row by row.
+
+* ``run_batch`` rows equal ``run_episode`` rows (success, failure reason and steps exactly;
+  floats to 1e-6 relative -- the batched network sums in a fixed order, BLAS in its own);
+* a scenario's row is bit-identical alone, in a batch of twelve, or in reversed order;
+* through the harness, in-process and with two workers (different groupings), the rows are
+  identical;
+* the network's row-independent forward pass agrees with the BLAS one and ignores the batch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dockbench.agents.policy import SHIPPED_VARIANTS, shipped_policy_path
+from dockbench.agents.policyfile import AGENTS, read_policy
+from dockbench.batch import run_batch, supports_batch
+from dockbench.episode import run_episode
+from dockbench.registry import build_controller, resolve_controller
+from dockbench.scenarios import make_scenario
+from dockbench.suites import load_suite
+from tests.test_baselines_batch import _assert_same_law
+
+AGENT_IDS = ("dqn", "double-dqn", "dueling-dqn", "ppo")
+CASES = [(cid, "smoke") for cid in AGENT_IDS] + [
+    ("dockbench.agents.policy:dueling_dqn_paper", "paper"), ("dockbench.agents.policy:ppo_paper", "paper")]
+
+
+def _runs(cid, suite_name):
+    suite = load_suite(suite_name)
+    scenarios = [make_scenario(suite, c.name, i) for c in suite.conditions for i in range(12 // len(suite.conditions))]
+    spec = resolve_controller(cid)
+
+    def make():
+        return build_controller(spec)
+
+    assert supports_batch(make(), scenarios)
+    single = [run_episode(sc, make(), controller_id=cid) for sc in scenarios]
+    controller = make()  # one instance across batches, as the harness keeps it
+    whole = run_batch(scenarios, controller, controller_id=cid, controller_factory=make)
+    alone = [run_batch([sc], controller, controller_id=cid, controller_factory=make)[0] for sc in scenarios]
+    rev = run_batch(scenarios[::-1], make(), controller_id=cid, controller_factory=make)[::-1]
+    return single, whole, alone, rev
+
+
+@pytest.mark.parametrize("cid,suite_name", CASES)
+def test_batched_agent_rows_equal_one_episode_rows_and_are_row_independent(cid, suite_name):
+    single, whole, alone, rev = _runs(cid, suite_name)
+    assert sum(r.success for r in single) >= len(single) // 2  # the episodes mean something
+    assert all(r.error is None for r in whole)
+    _assert_same_law(whole, single)
+    rows = [r.comparable() for r in whole]
+    assert rows == [r.comparable() for r in alone]
+    assert rows == [r.comparable() for r in rev]
+
+
+def test_harness_agent_rows_are_identical_in_process_and_with_two_workers(smoke_suite):
+    from dockbench.harness import WorkItem, run_items
+    from dockbench.scenarios import scenario_keys
+
+    keys = scenario_keys(smoke_suite, episodes=3)
+    specs = [resolve_controller(cid) for cid in AGENT_IDS]
+    items = [WorkItem(c, k, k.index < 1) for c in range(len(specs)) for k in keys]
+    tables = []
+    for workers, batch_size in ((0, 6), (2, 4)):
+        out = []
+        run_items(smoke_suite, specs, items, out.append, workers=workers, batch_size=batch_size)
+        assert len(out) == len(items)
+        tables.append(sorted((r.comparable() for r in out),
+                             key=lambda d: (d["controller"], d["condition"], d["scenario"])))
+    assert tables[0] == tables[1]
+    assert {d["controller"] for d in tables[0]} == set(AGENT_IDS)
+
+
+@pytest.mark.parametrize("agent", AGENTS)
+@pytest.mark.parametrize("variant", SHIPPED_VARIANTS)
+def test_network_rows_match_blas_and_ignore_the_batch(agent, variant):
+    net = read_policy(shipped_policy_path(agent, variant)).network
+    x = np.random.default_rng(1).standard_normal((41, net.n_in)).astype(np.float32)
+    y = net.rows(x)
+    np.testing.assert_allclose(y, net(x), rtol=1e-12, atol=1e-13)
+    for r in (0, 17, 40):
+        np.testing.assert_array_equal(net.rows(x[r:r + 1])[0], y[r])
+    np.testing.assert_array_equal(net.rows(x[::-1])[::-1], y)
+    greedy = net.greedy_rows(x)
+    assert [net.greedy(row) for row in x] == greedy.tolist()
