@@ -1,9 +1,9 @@
 """``oracle-mpc``: the privileged bound -- MPC that knows the exact future deck motion.
 
 Owns: :class:`OracleMPCController`: a free-touchdown-time trajectory optimisation (CasADi
-``Opti`` + ipopt, solved at the first decision and re-planned sparsely) tracked by the same
-landing QP as ``kf-mpc`` (``qp.LandingQP``), solved through CasADi's ``conic`` interface
-with the exact deck over the horizon. Does not own the QP's structure (``qp``) or the deck
+``nlpsol`` + ipopt, solved at the first decision and re-planned sparsely) tracked by the same
+landing QP as ``kf-mpc`` (``qp.LandingQP`` on OSQP, or CasADi's ``conic`` for the other
+QP solvers) with the exact deck over the horizon. Does not own the QP's structure (``qp``) or the deck
 (``dockbench.waves.DeckMotion``, handed over in ``EpisodeSpec.deck_oracle``).
 
 It is a bound on what *deck knowledge* is worth, not on everything: the UAV's own state is
@@ -24,13 +24,16 @@ default, softer than any shipped baseline aims for)
 with zero relative acceleration (a flat arrival, so a timing error does not become a speed
 error). The UAV flies in inertial space and meets the deck only at T, wherever the
 deck's motion makes that cheapest: this is where "free touchdown time" pays. The plan is
-re-solved every ``replan_s`` seconds while touchdown is more than 1.5 s away (warm-started
-from the last plan); each decision then tracks it with the landing QP (N steps, the exact
-deck forecast, no contact before T, closing speed v_f at T).
+re-solved every ``replan_s`` seconds while touchdown is more than 1.5 s away (primal warm
+start from the last plan; one parametrized ipopt problem per plant, built once); each
+decision then tracks it with the landing QP (N steps, the exact deck forecast, no contact
+before T, closing speed v_f at T).
 
-Cost (this machine): the QP through ``conic`` (OSQP plugin, a fresh instance per episode so
-that no warm start crosses episodes) ~1 ms p50 per decision; ipopt tens of ms per
-(re-)plan, a few per episode (~1 s of wall time per episode in all). The oracle is slower
+Cost (this machine): the tracking QP on OSQP directly (P and A fixed, a fresh instance per
+episode so that no warm start crosses episodes; ``qp_solver="qrqp"|"highs"`` go through
+CasADi's ``conic`` instead, ~1 ms a call) ~0.5 ms p50 per decision; ipopt ~17 ms per
+(re-)plan, a few per episode (~0.1 s of wall time per episode in all; the first plan of a
+worker also builds the parametrized NLP, ~0.3 s). The oracle is slower
 than the real-time baselines and says so; it is a bound, not a competitor. Its touchdowns
 come ~1.5 s earlier than the reference's (free T trades time against thrust effort).
 """
@@ -130,6 +133,7 @@ class OracleMPCController:
         self.weights = MPCWeights(q_height=q_height, q_rate=q_rate, r_thrust=0.01, r_slew=r_slew,
                                   w_terminal=w_terminal).checked(p)
         self._qps: dict[tuple, tuple] = {}
+        self._plans: dict[tuple, _PlanNLP] = {}
 
     # -- episode ---------------------------------------------------------------------------
     def reset(self, spec: EpisodeSpec) -> None:
@@ -142,7 +146,12 @@ class OracleMPCController:
         if key not in self._qps:
             self._qps[key] = self._build_tracker(spec)
         self.qp, self._h, self._a = self._qps[key]
-        self._conic = self._new_conic()  # a fresh solver: its warm start must not cross episodes
+        # a fresh solver per episode: no warm start crosses episodes
+        if self.qp_solver == "osqp":
+            self.qp.reset()
+            self._conic = None
+        else:
+            self._conic = self._new_conic()
         w = self.weights
         self._k_fallback = tracking_gain(spec.plant, spec.dt_s, w.q_height, w.q_rate,
                                          w.r_thrust + w.r_slew)
@@ -191,10 +200,17 @@ class OracleMPCController:
         r0 = np.array([x[0] - pos[0], x[1] - vel[0], *x[2:-1]])
         q, lo, hi = self.qp.vectors(r0, pos, vel, d, h_ref[1:], v_ref[1:], u_ref, self._u_prev,
                                     k_touch, -self._vf)
-        sol = self._conic(h=self._h, g=q, a=self._a, lba=lo, uba=hi)
-        if self._conic.stats()["success"]:
-            u = float(np.asarray(sol["x"]).reshape(-1)[self.qp.i_u]) + self.qp.u0
+        u = None
+        if self._conic is None:  # OSQP directly: P and A fixed, warm-started within the episode
+            self.qp.solver.update(q=q, l=lo, u=hi)
+            res = self.qp.solver.solve(raise_error=False)
+            if res.info.status_val == self.qp._solved:
+                u = float(res.x[self.qp.i_u]) + self.qp.u0
         else:
+            sol = self._conic(h=self._h, g=q, a=self._a, lba=lo, uba=hi)
+            if self._conic.stats()["success"]:
+                u = float(np.asarray(sol["x"]).reshape(-1)[self.qp.i_u]) + self.qp.u0
+        if u is None:
             self.fallbacks += 1
             k = self._k_fallback
             u = u_ref[0] - k[0] * (r0[0] - h_ref[0]) - k[1] * (r0[1] - v_ref[0])
@@ -245,83 +261,106 @@ class OracleMPCController:
                 np.full(len(ts) - 1, self._u0))
 
     def _solve_plan(self, t0: float, x0: np.ndarray, d: float):
+        spec, deck = self._spec, self._deck
+        key = (spec.plant, spec.u_min_mps2, spec.u_max_mps2, deck.freqs_hz.size)
+        plan = self._plans.get(key)
+        if plan is None:
+            plan = self._plans[key] = _PlanNLP(spec.plant, self.k_plan, deck.freqs_hz.size,
+                                               self._u0, self.w_time, self.r_slew)
+        n, K = plan.n, self.k_plan
+        T0, X0, U0 = self._initial_guess(t0, x0, n)
+        t_left = spec.time_limit_s - t0
+        lbx = np.concatenate([[0.5], np.full(n * (K + 1), -np.inf), np.full(K, spec.u_min_mps2)])
+        ubx = np.concatenate([[max(t_left - 0.5, 1.0)], np.full(n * (K + 1), np.inf), np.full(K, spec.u_max_mps2)])
+        params = np.concatenate([[t0, d, self._vf], x0[:n], 2 * math.pi * deck.freqs_hz,
+                                 deck.amplitudes_m, deck.phases_rad])
+        w0 = np.concatenate([[T0], X0.reshape(-1, order="F"), U0])
+        sol = plan.solver(x0=w0, p=params, lbx=lbx, ubx=ubx, lbg=plan.lbg, ubg=plan.ubg)
+        if not plan.solver.stats()["success"]:
+            return None
+        w = np.asarray(sol["x"]).reshape(-1)
+        t_touch = float(w[0])
+        xs = w[1:1 + n * (K + 1)].reshape((n, K + 1), order="F")
+        ts = t0 + np.linspace(0.0, t_touch, K + 1)
+        return (t0 + t_touch, ts, xs[0], xs[1], w[1 + n * (K + 1):].copy())
+
+    def _initial_guess(self, t0: float, x0: np.ndarray, n: int):
+        """(T, X (n, K+1), U (K)) to start ipopt from (unset states start at 0)."""
+        K = self.k_plan
+        X = np.zeros((n, K + 1))
+        if self._plan is not None:  # warm start: the remaining part of the last plan
+            t_touch, tp, zp, vp, up = self._plan
+            rem = max(t_touch - t0, 0.6)
+            ts = t0 + np.linspace(0.0, rem, K + 1)
+            X[0], X[1] = np.interp(ts, tp, zp), np.interp(ts, tp, vp)
+            U = np.interp(ts[:-1], tp[:-1], up)
+            if n == 3:
+                X[2] = np.interp(ts, tp[:-1], up, right=up[-1])
+            return rem, X, U
+        h0 = x0[0] - self._deck.position(t0)
+        t_guess = max(2.0, 1.5 * math.sqrt(max(h0, 0.1)))
+        ts = t0 + np.linspace(0.0, t_guess, K + 1)
+        zg = self._deck.position(ts) + np.linspace(h0, 0.0, K + 1)
+        X[0], X[1] = zg, np.gradient(zg, ts)
+        if n == 3:
+            X[2] = self._u0
+        return t_guess, X, np.full(K, self._u0)
+
+
+class _PlanNLP:
+    """The free-time plan as one parametrized CasADi ``nlpsol`` (ipopt), built once per plant.
+
+    Decision vector [T, vec(X) (column-major, n x (K+1)), U (K)]; parameters
+    [t0, d, v_f, x0 (n), omega (M), amplitude (M), phase (M)] -- the deck's M components are
+    parameters, so one symbolic build (SX, ~0.1 s) serves every episode and re-plan. The
+    problem is the one in the module docstring; building it per solve with ``Opti`` cost
+    ~0.17 s a plan, most of an oracle episode.
+    """
+
+    def __init__(self, plant, K: int, m: int, u0: float, w_time: float, r_slew: float):
         import casadi as ca
 
-        spec, deck = self._spec, self._deck
-        p, K, vf = spec.plant, self.k_plan, self._vf
-        a_c, b_c = augmented_model(p)
-        n = a_c.shape[0] - 1
-        a_m, b_m = ca.DM(a_c[:n, :n]), ca.DM(b_c[:n])
-        f_d = ca.DM(a_c[:n, n]) * d
-        w, amp, ph = ca.DM(2 * math.pi * deck.freqs_hz), ca.DM(deck.amplitudes_m), ca.DM(deck.phases_rad)
+        a_c, b_c = augmented_model(plant)
+        n = self.n = a_c.shape[0] - 1
+        a_m, b_m, f_col = ca.DM(a_c[:n, :n]), ca.DM(b_c[:n]), ca.DM(a_c[:n, n])
+        T = ca.SX.sym("T")
+        X = ca.SX.sym("X", n, K + 1)
+        U = ca.SX.sym("U", K)
+        t0, d, vf = ca.SX.sym("t0"), ca.SX.sym("d"), ca.SX.sym("vf")
+        x0 = ca.SX.sym("x0", n)
+        om, amp, ph = ca.SX.sym("om", m), ca.SX.sym("amp", m), ca.SX.sym("ph", m)
 
         def zw(tt):
-            return ca.dot(amp, ca.cos(w * tt + ph))
+            return ca.dot(amp, ca.cos(om * tt + ph))
 
         def vw(tt):
-            return -ca.dot(amp * w, ca.sin(w * tt + ph))
+            return -ca.dot(amp * om, ca.sin(om * tt + ph))
 
         def aw(tt):
-            return -ca.dot(amp * w * w, ca.cos(w * tt + ph))
+            return -ca.dot(amp * om * om, ca.cos(om * tt + ph))
 
         def f(xx, uu):
-            return a_m @ xx + b_m @ ca.vertcat(uu, 1.0) + f_d
+            return a_m @ xx + b_m @ ca.vertcat(uu, 1.0) + f_col * d
 
-        opti = ca.Opti()
-        T = opti.variable()
-        X = opti.variable(n, K + 1)
-        U = opti.variable(K)
         dt = T / K
-        opti.subject_to(X[:, 0] == x0[:n])
+        eq, ineq = [X[:, 0] - x0], []
         for k in range(K):
             xk = X[:, k]
             k1 = f(xk, U[k])
             k2 = f(xk + dt / 2 * k1, U[k])
             k3 = f(xk + dt / 2 * k2, U[k])
             k4 = f(xk + dt * k3, U[k])
-            opti.subject_to(X[:, k + 1] == xk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
+            eq.append(X[:, k + 1] - (xk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)))
             if k > 0:
-                opti.subject_to(X[0, k] - zw(t0 + k * dt) >= 0.0)
-        opti.subject_to(opti.bounded(spec.u_min_mps2, U, spec.u_max_mps2))
+                ineq.append(X[0, k] - zw(t0 + k * dt))
         t_end = t0 + T
-        opti.subject_to(X[0, K] == zw(t_end))
-        opti.subject_to(X[1, K] - vw(t_end) == -vf)
-        opti.subject_to(f(X[:, K], U[K - 1])[1] - aw(t_end) == 0.0)
-        t_left = spec.time_limit_s - t0
-        opti.subject_to(opti.bounded(0.5, T, max(t_left - 0.5, 1.0)))
-        effort = ca.sumsqr(U - self._u0) * dt + self.r_slew * ca.sumsqr(U[1:] - U[:-1])
-        opti.minimize(effort + self.w_time * T)
-        self._initial_guess(opti, T, X, U, t0, x0, n)
-        opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "max_iter": 300, "tol": 1e-6,
-                                                        "sb": "yes"})
-        try:
-            sol = opti.solve()
-        except RuntimeError:
-            return None
-        t_touch = float(sol.value(T))
-        xs = np.asarray(sol.value(X)).reshape(n, K + 1)
-        ts = t0 + np.linspace(0.0, t_touch, K + 1)
-        return (t0 + t_touch, ts, xs[0], xs[1], np.asarray(sol.value(U)).reshape(-1))
-
-    def _initial_guess(self, opti, T, X, U, t0: float, x0: np.ndarray, n: int) -> None:
-        if self._plan is not None:  # warm start: the remaining part of the last plan
-            t_touch, tp, zp, vp, up = self._plan
-            rem = max(t_touch - t0, 0.6)
-            ts = t0 + np.linspace(0.0, rem, self.k_plan + 1)
-            guess = np.vstack([np.interp(ts, tp, zp), np.interp(ts, tp, vp)])
-            opti.set_initial(T, rem)
-            opti.set_initial(X[:2, :], guess)
-            opti.set_initial(U, np.interp(ts[:-1], tp[:-1], up))
-            if n == 3:
-                opti.set_initial(X[2, :], np.interp(ts, tp[:-1], up, right=up[-1]))
-            return
-        h0 = x0[0] - self._deck.position(t0)
-        t_guess = max(2.0, 1.5 * math.sqrt(max(h0, 0.1)))
-        ts = t0 + np.linspace(0.0, t_guess, self.k_plan + 1)
-        zg = self._deck.position(ts) + np.linspace(h0, 0.0, self.k_plan + 1)
-        opti.set_initial(T, t_guess)
-        opti.set_initial(X[0, :], zg)
-        opti.set_initial(X[1, :], np.gradient(zg, ts))
-        opti.set_initial(U, np.full(self.k_plan, self._u0))
-        if n == 3:
-            opti.set_initial(X[2, :], np.full(self.k_plan + 1, self._u0))
+        eq += [X[0, K] - zw(t_end), X[1, K] - vw(t_end) + vf, f(X[:, K], U[K - 1])[1] - aw(t_end)]
+        g_eq, g_in = ca.vertcat(*eq), ca.vertcat(*ineq)
+        effort = ca.sumsqr(U - u0) * dt + r_slew * ca.sumsqr(U[1:] - U[:-1])
+        nlp = {"x": ca.vertcat(T, ca.vec(X), U), "p": ca.vertcat(t0, d, vf, x0, om, amp, ph),
+               "f": effort + w_time * T, "g": ca.vertcat(g_eq, g_in)}
+        self.lbg = np.zeros(g_eq.numel() + g_in.numel())
+        self.ubg = np.concatenate([np.zeros(g_eq.numel()), np.full(g_in.numel(), np.inf)])
+        self.solver = ca.nlpsol("oracle_plan", "ipopt", nlp, {
+            "print_time": False, "error_on_fail": False,
+            "ipopt": {"print_level": 0, "max_iter": 300, "tol": 1e-6, "sb": "yes"}})
