@@ -8,12 +8,13 @@ Owns the controllers behind the registry ids ``pid``, ``lqr``, ``mpc``, ``kf-lqr
 ``lqr``                   python-control ``dlqr`` gain + steady-state kinematic observer
 ``mpc``                   OSQP landing QP (``qp``), the deck held still over the horizon
 ``kf_controllers``        ``kf-lqr`` / ``kf-mpc``: the above on the Kalman deck predictor
-``oracle``                CasADi free-time plan + conic QP, exact deck (privileged)
+``oracle``                CasADi/ipopt free-time plan + the landing QP, exact deck (privileged)
 ``kalman``                ``KalmanDeckPredictor``: filterpy, oscillator-bank deck, forecasts
 ``observers``             the steady-state joint observer and the DARE gain
 ``qp``                    the sparse landing QP, OSQP settings, solver fallback
 ``models``                nominal UAV and deck models, exact discretization, latency bridge,
                           the descent reference as a trajectory and as a velocity field
+``batched``               row-independent arithmetic for ``act_batch`` of pid, lqr, kf-lqr
 ``options``               keyword-option validation (ConfigError naming field and range)
 ========================  ================================================================
 

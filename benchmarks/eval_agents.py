@@ -2,12 +2,14 @@
 
     python benchmarks/eval_agents.py --suite paper --policy ppo=runs/ppo/policy.npz [--policy ...]
         [--episodes N] [--split eval|train] [--start I] [--json FILE] [--paper]
+    python benchmarks/eval_agents.py --from-json runs/agents/paper-paper.json --paper
 
 ``--policy ID=PATH`` (repeatable; ID is an agent id, optionally ``agent:label``); without
 any, the shipped policies. ``--split train --start 2147483648`` evaluates on training-split
 scenarios that the environment never draws (its indices are < 2^31): that is how the
 ``tuned`` presets were chosen without looking at evaluation scenarios. ``--paper`` adds the
-seed paper's Table 3 beside our numbers.
+seed paper's Table 3 beside our numbers. ``--from-json`` prints the tables of a ``--json``
+file written earlier, without evaluating again.
 """
 
 from __future__ import annotations
@@ -72,7 +74,16 @@ def main() -> None:
     ap.add_argument("--conditions", default=None, help="comma-separated subset")
     ap.add_argument("--json", type=Path, default=None, help="write the summaries here")
     ap.add_argument("--paper", action="store_true", help="add the paper's Table 3")
+    ap.add_argument("--from-json", type=Path, default=None, help="print the tables of an earlier --json")
     args = ap.parse_args()
+    if args.from_json:
+        dump = json.loads(args.from_json.read_text())
+        rows = []
+        for label, entry in dump.items():
+            conds = list(entry["summary"])
+            rows += [(label, c, entry["summary"][c]) for c in (["all"] if len(conds) == 2 else conds)]
+        print(table(rows, args.paper))
+        return
     suite = load_suite(args.suite)
     specs = args.policy or list(AGENTS)
     conditions = args.conditions.split(",") if args.conditions else None
