@@ -112,13 +112,32 @@ def read_policy(path: str | Path, *, trust_model: bool = False, expected_agent: 
             raise ControllerNotFoundError(f"policy file {f} not found: a policy is a .npz with a "
                                           f".json of the same name beside it")
     meta = _read_json(json_path)
+    weights = meta.get("weights")
+    if not isinstance(weights, dict):
+        raise ConfigError(f"{json_path}: \"weights\" must be an object with the weights' sha256 and "
+                          f"array shapes, got {type(weights).__name__}")
     blob = npz_path.read_bytes()
-    digest = meta.get("weights", {}).get("sha256")
-    if digest != hashlib.sha256(blob).hexdigest():
+    if weights.get("sha256") != hashlib.sha256(blob).hexdigest():
         raise ConfigError(f"{npz_path.name} does not match its metadata {json_path.name} "
                           "(SHA-256 differs): the pair was mixed up or one file was modified")
     arrays = _read_npz(npz_path, blob)
+    _check_shapes(arrays, weights.get("arrays"), npz_path, json_path)
     return _build(meta, arrays, json_path, expected_agent)
+
+
+def _check_shapes(arrays: dict[str, np.ndarray], recorded: Any, npz_path: Path, json_path: Path) -> None:
+    """The arrays must be those ``weights.arrays`` records (names and shapes), if it records any."""
+    if recorded is None:
+        return
+    if not isinstance(recorded, dict):
+        raise ConfigError(f"{json_path}: weights.arrays must map array names to shapes, "
+                          f"got {type(recorded).__name__}")
+    actual = {k: list(v.shape) for k, v in arrays.items()}
+    bad = sorted(k for k in set(actual) | set(recorded) if actual.get(k) != recorded.get(k))
+    if bad:
+        k = bad[0]
+        raise ConfigError(f"{npz_path.name}: array {k!r} has shape {actual.get(k, 'missing')} but "
+                          f"{json_path.name} weights.arrays records {recorded.get(k, 'none')}")
 
 
 def _read_json(path: Path) -> dict[str, Any]:
@@ -165,6 +184,8 @@ def _build(meta: dict[str, Any], arrays: dict[str, np.ndarray], path: Path,
         network = NumpyNetwork(net["kind"], arrays)
         tf_s = float(obs.get("tf_s", 0.2))
         stack = obs.get("stack", 1)
+    except ConfigError as exc:  # the arrays do not form a network, or a bad scale/action value
+        raise ConfigError(f"{path}: {exc}") from None
     except (KeyError, TypeError, ValueError) as exc:
         raise ConfigError(f"{path}: incomplete policy metadata ({type(exc).__name__}: {exc}); "
                           "needs observation.mode/scale, action.kind and network.kind") from None

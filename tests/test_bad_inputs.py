@@ -4,11 +4,16 @@ traceback, and nothing written or overwritten."""
 from __future__ import annotations
 
 import hashlib
+import io
+import json
 import os
+import pickle
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -145,6 +150,142 @@ def test_bad_cli_arguments(tmp_path, name, args, message):
     assert_clean_failure(run(args, tmp_path), message)
     assert not (tmp_path / "out").exists() and not (tmp_path / "runs").exists()
 
+
+
+# -- policy files given as ID=PATH -------------------------------------------------------------
+SHIPPED = ROOT / "agents" / "policies"
+MARKER = "UNPICKLED"  # created in the policy directory if a payload below is ever unpickled
+
+
+class _Payload:
+    """Unpickling this creates the file ``path``: a pickle that must never be loaded."""
+
+    def __init__(self, path: Path):
+        self.path = str(path)
+
+    def __reduce__(self):
+        return (open, (self.path, "w"))
+
+
+def _policy(d: Path, *, arrays=None, rehash=True, edit=None) -> Path:
+    """The shipped ppo policy copied to d/policy.npz + d/policy.json; ``arrays`` replace some of
+    its weights (the JSON's sha256 then follows unless ``rehash`` is False, so the check behind
+    the hash is what fails); ``edit(meta)`` changes the JSON. Returns the .npz path."""
+    d.mkdir(exist_ok=True)
+    meta = json.loads((SHIPPED / "ppo.json").read_text())
+    blob = (SHIPPED / "ppo.npz").read_bytes()
+    if arrays is not None:
+        with np.load(SHIPPED / "ppo.npz") as npz:
+            weights = {k: npz[k] for k in npz.files}
+        buf = io.BytesIO()
+        np.savez(buf, **{**weights, **arrays})  # object arrays are pickled here (allow_pickle)
+        blob = buf.getvalue()
+        if rehash:
+            meta["weights"]["sha256"] = hashlib.sha256(blob).hexdigest()
+    if edit is not None:
+        edit(meta)
+    (d / "policy.npz").write_bytes(blob)
+    (d / "policy.json").write_text(json.dumps(meta))
+    return d / "policy.npz"
+
+
+def _sb3_zip(d: Path, name: str = "model.zip") -> Path:
+    """What stable-baselines3 saves (a zip with ``data`` and a pickled ``policy.pth``), whose
+    pickle would create the marker file; the policy JSON beside it, as `dockbench train` writes."""
+    d.mkdir(exist_ok=True)
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        zf.writestr("data", "{}")
+        zf.writestr("policy.pth", pickle.dumps(_Payload(d / MARKER)))
+    (d / name).write_bytes(buf.getvalue())
+    (d / Path(name).with_suffix(".json")).write_bytes((SHIPPED / "ppo.json").read_bytes())
+    return d / name
+
+
+def _sb3_renamed(d: Path) -> Path:
+    blob = _sb3_zip(d, "policy.zip").read_bytes()
+    path = _policy(d, edit=lambda m: m["weights"].update(sha256=hashlib.sha256(blob).hexdigest()))
+    path.write_bytes(blob)
+    return path
+
+
+def _without_json(d: Path) -> Path:
+    path = _policy(d)
+    path.with_suffix(".json").unlink()
+    return path
+
+
+def _json_bytes(data: bytes):
+    def make(d: Path) -> Path:
+        path = _policy(d)
+        path.with_suffix(".json").write_bytes(data)
+        return path
+    return make
+
+
+def _tampered(d: Path) -> Path:
+    with np.load(SHIPPED / "ppo.npz") as npz:
+        w = npz["mlp.3.weight"].copy()
+    w[0, 0] += 1.0
+    return _policy(d, arrays={"mlp.3.weight": w}, rehash=False)
+
+
+def _shapes_and_json(d: Path) -> Path:
+    """mlp.1.weight (32, 31) after a 32-wide layer, and weights.arrays updated to say so."""
+    return _policy(d, arrays={"mlp.1.weight": np.zeros((32, 31), np.float32)},
+                   edit=lambda m: m["weights"]["arrays"].update({"mlp.1.weight": [32, 31]}))
+
+
+POLICY_CASES = [
+    ("shape-not-in-json", lambda d: _policy(d, arrays={"mlp.1.weight": np.zeros((32, 31), np.float32)}),
+     ["policy.npz: array 'mlp.1.weight' has shape [32, 31] but policy.json weights.arrays records [32, 32]"]),
+    ("narrower-layer-not-in-json", lambda d: _policy(d, arrays={  # a consistent network, not the recorded one
+        "mlp.2.weight": np.zeros((8, 32), np.float32), "mlp.2.bias": np.zeros(8, np.float32),
+        "mlp.3.weight": np.zeros((1, 8), np.float32)}),
+     ["policy.npz: array 'mlp.2.bias' has shape [8] but policy.json weights.arrays records [16]"]),
+    ("shapes-disagree", _shapes_and_json, ["policy.json: layer 1 expects 31 inputs but layer 0 gives 32"]),
+    ("object-arrays", lambda d: _policy(d, arrays={"mlp.3.bias": np.array([_Payload(d / MARKER)], dtype=object)}),
+     ["policy.npz holds pickled (object) arrays, which are never loaded"]),
+    ("sb3-zip", _sb3_zip, ["model.zip is a pickled stable-baselines3 model", "pass --trust-model"]),
+    ("sb3-zip-renamed-npz", _sb3_renamed, ["policy.npz is a stable-baselines3 model (a pickle) renamed to .npz",
+                                           "--trust-model"]),
+    ("sha256-mismatch", _tampered, ["policy.npz does not match its metadata policy.json (SHA-256 differs)"]),
+    ("json-missing", _without_json, ["policy.json not found: a policy is a .npz with a .json"]),
+    ("json-empty", _json_bytes(b""), ["policy.json is not valid JSON: Expecting value"]),
+    ("json-garbage", _json_bytes(b"\x00\xff\xfe\x9c binary"), ["policy.json is not valid JSON: 'utf-8' codec"]),
+    ("json-no-format", lambda d: _policy(d, edit=lambda m: m.pop("format")),
+     ['policy.json is not dockbench policy metadata (expected "format": "dockbench-policy")']),
+    ("json-no-observation", lambda d: _policy(d, edit=lambda m: m.pop("observation")),
+     ["policy.json: incomplete policy metadata (KeyError: 'observation')"]),
+    ("json-weights-not-object", lambda d: _policy(d, edit=lambda m: m.update(weights="policy.npz")),
+     ['policy.json: "weights" must be an object with the weights\' sha256 and array shapes, got str']),
+]
+
+
+@pytest.mark.parametrize("name,make,messages", POLICY_CASES, ids=[c[0] for c in POLICY_CASES])
+def test_bad_policy_files(tmp_path, name, make, messages):
+    policy = make(tmp_path / "policy")
+    before = snapshot(tmp_path)
+    r = run(["run", "--suite", "smoke", "--controllers", f"ppo={policy}", "--episodes", "1", "--workers", "0",
+             "--out", str(tmp_path / "out"), "--no-report", "--no-progress"], tmp_path)
+    for message in messages:
+        assert_clean_failure(r, message)
+    assert not (tmp_path / "policy" / MARKER).exists()  # nothing was unpickled
+    assert not (tmp_path / "out").exists() and not (tmp_path / "runs").exists()
+    assert snapshot(tmp_path) == before
+
+
+def test_policy_pickle_payloads_are_live(tmp_path):
+    """The marker check above means something: these payloads do run code once unpickled."""
+    d = tmp_path / "zip"
+    with zipfile.ZipFile(_sb3_zip(d)) as zf:
+        pickle.loads(zf.read("policy.pth"))
+    assert (d / MARKER).exists()
+    d = tmp_path / "npz"
+    path = _policy(d, arrays={"mlp.3.bias": np.array([_Payload(d / MARKER)], dtype=object)})
+    with np.load(path, allow_pickle=True) as npz:
+        npz["mlp.3.bias"]
+    assert (d / MARKER).exists()
 
 def test_out_is_a_file(tmp_path):
     f = tmp_path / "file.txt"
