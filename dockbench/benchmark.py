@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from dockbench.errors import ConfigError, RunDirectoryError
+from dockbench.errors import ConfigError, DockbenchError, RunDirectoryError
 from dockbench.registry import (
     ControllerSpec,
     available_controllers,
@@ -140,7 +140,7 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
             configs[spec.id] = controller_config(controller)
             if callable(getattr(controller, "act_batch", None)) and not spec.privileged:
                 batchable.add(i)
-        except ConfigError:
+        except DockbenchError:  # already one clear line (bad option, unsafe policy file, ...)
             raise
         except Exception as exc:  # noqa: BLE001
             raise ConfigError(f"controller {spec.id!r} ({spec.target}) cannot be built: "
