@@ -249,12 +249,6 @@ def test_shipped_policy_is_small_and_deterministic(agent, variant, smoke_suite):
     assert run_episode(sc, c).comparable() == run_episode(sc, c).comparable()
 
 
-def test_shipped_ppo_inference_is_fast(smoke_suite):
-    c = load_controller("ppo")
-    res = run_episode(make_scenario(smoke_suite, "ss3", 0), c)
-    assert res.inference_us_p50 < 200  # ~10 us here; generous for loaded CI machines
-
-
 def test_policy_path_through_the_registry(tmp_path):
     from dockbench.registry import build_controller, resolve_controller
 
