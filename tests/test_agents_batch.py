@@ -20,7 +20,7 @@ from dockbench.episode import run_episode
 from dockbench.registry import build_controller, resolve_controller
 from dockbench.scenarios import make_scenario
 from dockbench.suites import load_suite
-from tests.test_baselines_batch import _assert_same_law
+from tests.test_baselines_batch import _assert_same_law, harness_tables
 
 AGENT_IDS = ("dqn", "double-dqn", "dueling-dqn", "ppo")
 CASES = [(cid, "smoke") for cid in AGENT_IDS] + [
@@ -56,21 +56,9 @@ def test_batched_agent_rows_equal_one_episode_rows_and_are_row_independent(cid, 
 
 
 def test_harness_agent_rows_are_identical_in_process_and_with_two_workers(smoke_suite):
-    from dockbench.harness import WorkItem, run_items
-    from dockbench.scenarios import scenario_keys
-
-    keys = scenario_keys(smoke_suite, episodes=3)
-    specs = [resolve_controller(cid) for cid in AGENT_IDS]
-    items = [WorkItem(c, k, k.index < 1) for c in range(len(specs)) for k in keys]
-    tables = []
-    for workers, batch_size in ((0, 6), (2, 4)):
-        out = []
-        run_items(smoke_suite, specs, items, out.append, workers=workers, batch_size=batch_size)
-        assert len(out) == len(items)
-        tables.append(sorted((r.comparable() for r in out),
-                             key=lambda d: (d["controller"], d["condition"], d["scenario"])))
-    assert tables[0] == tables[1]
-    assert {d["controller"] for d in tables[0]} == set(AGENT_IDS)
+    in_process, two_workers = harness_tables(smoke_suite, AGENT_IDS)
+    assert in_process == two_workers
+    assert {d["controller"] for d in in_process} == set(AGENT_IDS)
 
 
 @pytest.mark.parametrize("agent", AGENTS)

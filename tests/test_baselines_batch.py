@@ -84,22 +84,29 @@ def test_batched_rows_do_not_depend_on_the_other_rows(cid, runs):
     assert rows == [r.comparable() for r in rev]
 
 
-def test_harness_rows_are_identical_in_process_and_with_two_workers(smoke_suite):
+def harness_tables(suite, ids):
+    """The harness's rows of ``ids`` on ``suite`` (3 episodes per condition) in-process with
+    batches of 6 and with two workers and batches of 4 (different groupings), sorted."""
     from dockbench.harness import WorkItem, run_items
     from dockbench.scenarios import scenario_keys
 
-    keys = scenario_keys(smoke_suite, episodes=3)
-    specs = [resolve_controller(cid) for cid in IDS]
+    keys = scenario_keys(suite, episodes=3)
+    specs = [resolve_controller(cid) for cid in ids]
     items = [WorkItem(c, k, k.index < 1) for c in range(len(specs)) for k in keys]
     tables = []
     for workers, batch_size in ((0, 6), (2, 4)):
         out = []
-        run_items(smoke_suite, specs, items, out.append, workers=workers, batch_size=batch_size)
+        run_items(suite, specs, items, out.append, workers=workers, batch_size=batch_size)
         assert len(out) == len(items)
         tables.append(sorted((r.comparable() for r in out),
                              key=lambda d: (d["controller"], d["condition"], d["scenario"])))
-    assert tables[0] == tables[1]
-    assert {d["controller"] for d in tables[0]} == set(IDS)
+    return tables
+
+
+def test_harness_rows_are_identical_in_process_and_with_two_workers(smoke_suite):
+    in_process, two_workers = harness_tables(smoke_suite, IDS)
+    assert in_process == two_workers
+    assert {d["controller"] for d in in_process} == set(IDS)
 
 
 # -- the vectorized Kalman filter ---------------------------------------------------------------
