@@ -25,7 +25,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from dockbench.errors import ConfigError
-from dockbench.rowwise import ordered_linear, tree_sum
+from dockbench.rowwise import ordered_linear_t
 
 __all__ = ["DenseStack", "NumpyNetwork", "NETWORK_KINDS", "stream_names"]
 
@@ -57,7 +57,6 @@ class DenseStack:
                 raise ConfigError(f"layer {k} expects {wt.shape[0]} inputs but layer {k - 1} "
                                   f"gives {self.wt[k - 1].shape[1]}")
         self.final_tanh = final_tanh
-        self._w: list[np.ndarray] | None = None  # (out, in) copies for rows(), made on first use
         self.n_in, self.n_out = self.wt[0].shape[0], self.wt[-1].shape[1]
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
@@ -71,16 +70,18 @@ class DenseStack:
 
     def rows(self, x: np.ndarray) -> np.ndarray:
         """:meth:`__call__` for a batch (rows, n_in) in row-independent arithmetic
-        (:func:`dockbench.rowwise.ordered_linear`): a row's output is bit-identical in any
+        (:func:`dockbench.rowwise.ordered_linear_t`): a row's output is bit-identical in any
         batch. Agrees with :meth:`__call__` (BLAS) to rounding."""
-        if self._w is None:
-            self._w = [np.ascontiguousarray(wt.T) for wt in self.wt]
-        last = len(self._w) - 1
-        for k, (w, b) in enumerate(zip(self._w, self.b)):
-            x = ordered_linear(x, w, b)
+        return self.rows_t(np.ascontiguousarray(x.T, dtype=np.float64)).T
+
+    def rows_t(self, xt: np.ndarray) -> np.ndarray:
+        """:meth:`rows` in transposed layout: (n_in, rows) -> (n_out, rows)."""
+        last = len(self.wt) - 1
+        for k, (wt, b) in enumerate(zip(self.wt, self.b)):
+            xt = ordered_linear_t(xt, wt, b)
             if k < last or self.final_tanh:
-                np.tanh(x, out=x)
-        return x
+                np.tanh(xt, out=xt)
+        return xt
 
     @property
     def sizes(self) -> list[int]:
@@ -116,8 +117,8 @@ class _Pair:
     def __call__(self, x: np.ndarray) -> np.ndarray:
         return np.concatenate([self.value(x), self.adv(x)], axis=-1)
 
-    def rows(self, x: np.ndarray) -> np.ndarray:
-        return np.concatenate([self.value.rows(x), self.adv.rows(x)], axis=-1)
+    def rows_t(self, xt: np.ndarray) -> np.ndarray:
+        return np.concatenate([self.value.rows_t(xt), self.adv.rows_t(xt)], axis=0)
 
 
 class NumpyNetwork:
@@ -168,17 +169,22 @@ class NumpyNetwork:
 
     def rows(self, x: np.ndarray) -> np.ndarray:
         """:meth:`__call__` for a batch (rows, n_in), row-independent (see :meth:`DenseStack.rows`)."""
+        xt = np.ascontiguousarray(x.T, dtype=np.float64)
         if self.kind == "mlp":
-            return self._mlp.rows(x)
-        out = self._heads.rows(self.streams["trunk"].rows(x))
-        v, adv = out[:, :1], out[:, 1:]
-        return v + adv - tree_sum(adv)[:, None] / adv.shape[-1]
+            return self._mlp.rows_t(xt).T
+        out = self._heads.rows_t(self.streams["trunk"].rows_t(xt))
+        v, adv = out[:1], out[1:]
+        total = adv[0].copy()
+        for a in adv[1:]:  # the mean over actions, summed in a fixed order
+            total += a
+        return (v + adv - total / adv.shape[0]).T
 
     def greedy_rows(self, x: np.ndarray) -> np.ndarray:
         """:meth:`greedy` for every row of a batch (ties go to the first action, as argmax)."""
+        xt = np.ascontiguousarray(x.T, dtype=np.float64)
         if self.kind == "mlp":
-            return self._mlp.rows(x).argmax(axis=1)
-        return self._heads.rows(self.streams["trunk"].rows(x))[:, 1:].argmax(axis=1)
+            return self._mlp.rows_t(xt).argmax(axis=0)
+        return self._heads.rows_t(self.streams["trunk"].rows_t(xt))[1:].argmax(axis=0)
 
     def describe(self) -> dict:
         return {"kind": self.kind, "activation": "tanh",
