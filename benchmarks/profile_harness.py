@@ -26,6 +26,7 @@ def main() -> None:
     ap.add_argument("--controller", default="lqr")
     ap.add_argument("--episodes", type=int, default=200, help="per sea state")
     ap.add_argument("--top", type=int, default=25)
+    ap.add_argument("--sort", default="tottime", help="pstats sort key (tottime, cumulative)")
     args = ap.parse_args()
     suite = load_suite("offshore")
     keys = scenario_keys(suite, episodes=args.episodes)
@@ -42,7 +43,7 @@ def main() -> None:
     steps = sum(r.steps for r in out)
     print(f"{args.controller}: {len(out)} episodes, {steps} steps, {elapsed:.2f} s, "
           f"{1e6 * elapsed / steps:.2f} us/step (profiled)")
-    pstats.Stats(prof).sort_stats("tottime").print_stats(args.top)
+    pstats.Stats(prof).sort_stats(args.sort).print_stats(args.top)
 
 
 if __name__ == "__main__":
