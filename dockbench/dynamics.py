@@ -168,11 +168,16 @@ class ExactPlant:
         core evaluates the same bound elementwise (``BatchLandingSim._guard``)."""
         dt, cv = self.dt_s, self._cv
         b, g = self._b, self._g
-        ua = x[2] if len(x) == 3 else u
-        a_thrust = max(abs(b * u - g), abs(b * ua - g))
-        a_pos = self._cz * (abs(x[0]) + abs(x[1]) * dt + 1.0)
-        v_max = abs(x[1]) + 2.0 * (a_thrust + a_pos + cv * abs(x[1])) * dt
-        a_deck = max(abs(aw0), abs(aw1)) + self._jerk_dt2
+        a_thrust = abs(b * u - g)
+        if len(x) == 3:
+            a_act = abs(b * x[2] - g)
+            if a_act > a_thrust:
+                a_thrust = a_act
+        v = abs(x[1])
+        a_pos = self._cz * (abs(x[0]) + v * dt + 1.0)
+        v_max = v + 2.0 * (a_thrust + a_pos + cv * v) * dt
+        a0, a1 = abs(aw0), abs(aw1)
+        a_deck = (a0 if a0 > a1 else a1) + self._jerk_dt2
         return 2.0 * (a_thrust + a_pos + cv * v_max + a_deck) * dt * dt / 8.0
 
     def step(self, x, u: float) -> list[float]:
@@ -213,7 +218,9 @@ class ExactPlant:
         start and end, which the caller has; without the accelerations every step is searched
         (an infinite bound).
         """
-        x_next = self.step(x, u)
+        if type(x) is not list:  # the harness passes lists of floats; others may pass arrays
+            x = [float(v) for v in x]
+        x_next = zoh_step(self._phi_rows, self._gam_rows, x, float(u))  # = self.step(x, u)
         h0 = x[0] - zw0
         if min(h0, x_next[0] - zw1) > self.contact_guard(x, u, aw0, aw1):
             return x_next, None

@@ -41,7 +41,7 @@ class Touchdown:
         return abs(self.relative_velocity_mps)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)  # not frozen: built every step, and a frozen __init__ costs ~1 us
 class StepOutcome:
     """Result of one control step."""
 
@@ -123,11 +123,14 @@ class LandingSim:
             reason = "landed"
         self.k += 1
         self.t = t_next
-        self.x = [float(v) for v in x_next]
+        if type(x_next) is not list:  # LsodaPlant returns an array; ExactPlant floats already
+            x_next = [float(v) for v in x_next]
+        self.x = x_next
         self._zw, self._aw = zw, aw
-        h = float(x_next[0]) - zw
-        self.rel_velocity = float(x_next[1]) - vw
-        self._hist.append((float(x_next[0]), float(x_next[1]), h))
+        z1, v1 = x_next[0], x_next[1]
+        h = z1 - zw
+        self.rel_velocity = v1 - vw
+        self._hist.append((z1, v1, h))
         if reason is None:
             if not (math.isfinite(h) and h <= self.max_height):
                 reason = "out_of_bounds"
