@@ -169,17 +169,16 @@ class OracleMPCController:
     def _build_tracker(self, spec: EpisodeSpec):
         qp = LandingQP(spec.plant, spec.dt_s, self.horizon, self.weights,
                        (spec.u_min_mps2, spec.u_max_mps2), OSQP_SETTINGS)
-        p_full = qp.P + qp.P.T - sp.diags(qp.P.diagonal())
+        if self.qp_solver == "osqp":
+            return qp, None, None
+        p_full = qp.P + qp.P.T - sp.diags(qp.P.diagonal())  # conic wants the whole Hessian
         return qp, _casadi_matrix(p_full), _casadi_matrix(qp.A)
 
     def _new_conic(self):
         import casadi as ca
 
-        opts = {"error_on_fail": False}
-        if self.qp_solver == "osqp":
-            opts["osqp"] = {"verbose": False, "eps_abs": 1e-3, "eps_rel": 1e-3, "polish": True,
-                            "adaptive_rho_interval": 25}
-        elif self.qp_solver == "qrqp":
+        opts = {"error_on_fail": False}  # osqp is solved directly (LandingQP), not through conic
+        if self.qp_solver == "qrqp":
             opts.update(print_iter=False, print_header=False, print_info=False)
         else:
             opts["highs"] = {"output_flag": False}
@@ -198,15 +197,14 @@ class OracleMPCController:
         pos, vel = deck.position(tk), deck.velocity(tk)
         h_ref, v_ref, u_ref, k_touch = self._reference(tk, pos, vel)
         r0 = np.array([x[0] - pos[0], x[1] - vel[0], *x[2:-1]])
-        q, lo, hi = self.qp.vectors(r0, pos, vel, d, h_ref[1:], v_ref[1:], u_ref, self._u_prev,
-                                    k_touch, -self._vf)
+        args = (r0, pos, vel, d, h_ref[1:], v_ref[1:], u_ref, self._u_prev, k_touch, -self._vf)
         u = None
         if self._conic is None:  # OSQP directly: P and A fixed, warm-started within the episode
-            self.qp.solver.update(q=q, l=lo, u=hi)
-            res = self.qp.solver.solve(raise_error=False)
-            if res.info.status_val == self.qp._solved:
-                u = float(res.x[self.qp.i_u]) + self.qp.u0
+            plan = self.qp.solve(*args)
+            if plan is not None:
+                u = float(plan[0])
         else:
+            q, lo, hi = self.qp.vectors(*args)
             sol = self._conic(h=self._h, g=q, a=self._a, lba=lo, uba=hi)
             if self._conic.stats()["success"]:
                 u = float(np.asarray(sol["x"]).reshape(-1)[self.qp.i_u]) + self.qp.u0
