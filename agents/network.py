@@ -68,14 +68,10 @@ class DenseStack:
                 np.tanh(x, out=x)
         return x
 
-    def rows(self, x: np.ndarray) -> np.ndarray:
-        """:meth:`__call__` for a batch (rows, n_in) in row-independent arithmetic
-        (:func:`dockbench.rowwise.ordered_linear_t`): a row's output is bit-identical in any
-        batch. Agrees with :meth:`__call__` (BLAS) to rounding."""
-        return self.rows_t(np.ascontiguousarray(x.T, dtype=np.float64)).T
-
     def rows_t(self, xt: np.ndarray) -> np.ndarray:
-        """:meth:`rows` in transposed layout: (n_in, rows) -> (n_out, rows)."""
+        """:meth:`__call__` for a batch in transposed layout, (n_in, rows) -> (n_out, rows), in
+        row-independent arithmetic (:func:`dockbench.rowwise.ordered_linear_t`): a row's
+        output is bit-identical in any batch and agrees with :meth:`__call__` (BLAS) to rounding."""
         last = len(self.wt) - 1
         for k, (wt, b) in enumerate(zip(self.wt, self.b)):
             xt = ordered_linear_t(xt, wt, b)
@@ -168,11 +164,10 @@ class NumpyNetwork:
         return int(self._heads(self.streams["trunk"](x))[1:].argmax())
 
     def rows(self, x: np.ndarray) -> np.ndarray:
-        """:meth:`__call__` for a batch (rows, n_in), row-independent (see :meth:`DenseStack.rows`)."""
-        xt = np.ascontiguousarray(x.T, dtype=np.float64)
+        """:meth:`__call__` for a batch (rows, n_in), row-independent (see :meth:`DenseStack.rows_t`)."""
+        out = self._rows_t(x)
         if self.kind == "mlp":
-            return self._mlp.rows_t(xt).T
-        out = self._heads.rows_t(self.streams["trunk"].rows_t(xt))
+            return out.T
         v, adv = out[:1], out[1:]
         total = adv[0].copy()
         for a in adv[1:]:  # the mean over actions, summed in a fixed order
@@ -180,11 +175,17 @@ class NumpyNetwork:
         return (v + adv - total / adv.shape[0]).T
 
     def greedy_rows(self, x: np.ndarray) -> np.ndarray:
-        """:meth:`greedy` for every row of a batch (ties go to the first action, as argmax)."""
+        """:meth:`greedy` for every row of a batch (ties go to the first action, as argmax).
+        Dueling: argmax of A alone, as :meth:`greedy`."""
+        out = self._rows_t(x)
+        return (out if self.kind == "mlp" else out[1:]).argmax(axis=0)
+
+    def _rows_t(self, x: np.ndarray) -> np.ndarray:
+        """MLP outputs, or the dueling heads [V, A_1..A_n], transposed: (outputs, rows)."""
         xt = np.ascontiguousarray(x.T, dtype=np.float64)
         if self.kind == "mlp":
-            return self._mlp.rows_t(xt).argmax(axis=0)
-        return self._heads.rows_t(self.streams["trunk"].rows_t(xt))[1:].argmax(axis=0)
+            return self._mlp.rows_t(xt)
+        return self._heads.rows_t(self.streams["trunk"].rows_t(xt))
 
     def describe(self) -> dict:
         return {"kind": self.kind, "activation": "tanh",

@@ -89,52 +89,29 @@ class AgentController:
     # -- batched path (dockbench.batch.run_batch) ------------------------------------------
     def reset_batch(self, specs: list[EpisodeSpec]) -> None:
         """Forget every episode; ``specs[e]`` is episode e of the coming :meth:`act_batch` calls."""
-        dts = {s.dt_s for s in specs}
-        if len(dts) != 1:
-            raise ValueError(f"a batch needs one dt_s for all episodes, got {sorted(dts)}")
-        n, nf = len(specs), self._inv_scale.size
-        enc = ObservationEncoder(self.policy.observation_mode, specs[0].dt_s, self.policy.observation_tf_s)
-        self._b = dict(
-            mode=enc.mode, dt=enc.dt, alpha=enc._alpha,
-            g=np.array([s.plant.g_mps2 for s in specs]), c_z=np.array([s.plant.c_z for s in specs]),
-            gain=np.array([s.plant.thrust_gain for s in specs]),
-            delta_u=np.array([s.delta_u_mps2 for s in specs]),
-            lo=np.array([s.u_min_mps2 for s in specs]), hi=np.array([s.u_max_mps2 for s in specs]),
-            h_prev=np.zeros(n), hdot=np.zeros(n), started=np.zeros(n, dtype=bool),
-            stacked=np.zeros(n, dtype=bool), stack=np.zeros((n, self.policy.stack, nf), dtype=np.float32))
+        from dockbench.batch import shared
+
+        self._bspec = {f: shared(specs, f) for f in ("plant", "delta_u_mps2", "u_min_mps2", "u_max_mps2")}
+        self._bencoder = ObservationEncoder(self.policy.observation_mode, shared(specs, "dt_s"),
+                                            self.policy.observation_tf_s)
+        self._bencoder.reset_rows(len(specs))
+        if self._stack is not None:
+            self._stack.reset_rows(len(specs))
 
     def act_batch(self, obs) -> np.ndarray:
         """:meth:`act` for every row of a ``BatchObservation``: the same encoder, scaling,
         stack, network and action mapping, in elementwise or row-independent arithmetic
         (``NumpyNetwork.rows``), so a row never depends on the rest of the batch."""
-        b, e = self._b, obs.index
-        h, v = obs.height_m, obs.velocity_mps
-        if b["mode"] == "paper":
-            x = np.stack([h, v], axis=1).astype(np.float32)
-        else:  # ObservationEncoder.encode, "extended", elementwise
-            started = b["started"][e]
-            h_prev = b["h_prev"][e]
-            hdot = b["hdot"][e]
-            raw = (h - h_prev) / b["dt"]
-            hdot = np.where(started, hdot + b["alpha"] * (raw - hdot), v)
-            b["hdot"][e], b["h_prev"][e], b["started"][e] = hdot, h, True
-            x = np.stack([h, v, hdot], axis=1).astype(np.float32)
-        x = x * self._inv_scale
+        sp, e = self._bspec, obs.index
+        x = self._bencoder.encode_rows(e, obs.height_m, obs.velocity_mps) * self._inv_scale
         if self._stack is not None:
-            st = b["stack"]
-            fresh = ~b["stacked"][e]  # FeatureStack.reset (the first vector fills the history)
-            new = np.where(fresh[:, None, None], x[:, None, :],
-                           np.concatenate([st[e][:, 1:], x[:, None, :]], axis=1))
-            st[e], b["stacked"][e] = new, True
-            x = new.reshape(e.size, -1)
+            x = self._stack.push_rows(e, x)
         if self._discrete:
-            a = self._net.greedy_rows(x)
-            u0 = (b["g"][e] + b["c_z"][e] * obs.altitude_m) / b["gain"][e]
-            u = u0 + (1 - a) * b["delta_u"][e]
+            u = discrete_thrust(self._net.greedy_rows(x), sp["plant"].hover_thrust(obs.altitude_m),
+                                sp["delta_u_mps2"])
         else:
-            act = self.policy.action
-            u = act.center_mps2 + act.half_range_mps2 * np.minimum(np.maximum(self._net.rows(x)[:, 0], -1.0), 1.0)
-        return np.minimum(np.maximum(u, b["lo"][e]), b["hi"][e])
+            u = self.policy.action.thrust(self._net.rows(x)[:, 0])
+        return np.minimum(np.maximum(u, sp["u_min_mps2"]), sp["u_max_mps2"])
 
     def config(self) -> dict:
         """What the run manifest records: the policy file, its provenance and training curves."""

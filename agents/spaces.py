@@ -82,6 +82,21 @@ class FeatureStack:
         self._buf[-n:] = x
         return self._buf
 
+    # -- batched path: one history per episode (row), independent of reset/push ------------
+    def reset_rows(self, rows: int) -> None:
+        """Start ``rows`` episodes for :meth:`push_rows`."""
+        self._rows = np.zeros((rows, self.k, self.n), dtype=np.float32)
+        self._started = np.zeros(rows, dtype=bool)
+
+    def push_rows(self, index: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """:meth:`reset` (an episode's first vector) or :meth:`push` for episodes ``index``,
+        ``x`` (len(index), n): returns (len(index), k n)."""
+        fresh = ~self._started[index]
+        new = np.where(fresh[:, None, None], x[:, None, :],
+                       np.concatenate([self._rows[index][:, 1:], x[:, None, :]], axis=1))
+        self._rows[index], self._started[index] = new, True
+        return new.reshape(index.size, -1)
+
 
 @dataclass(frozen=True)
 class ActionMapping:
@@ -102,9 +117,13 @@ class ActionMapping:
             raise ConfigError(f"affine action mapping needs a finite center and half_range_mps2 > 0, "
                               f"got {self.center_mps2!r}, {self.half_range_mps2!r}")
 
-    def thrust(self, a: float) -> float:
-        """affine: U for a network output a (clipped to [-1, 1] as SB3's predict does)."""
-        a = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
+    def thrust(self, a):
+        """affine: U for a network output a, a float or an array of them (clipped to [-1, 1]
+        as SB3's predict does)."""
+        if isinstance(a, np.ndarray):
+            a = np.minimum(np.maximum(a, -1.0), 1.0)
+        else:
+            a = -1.0 if a < -1.0 else (1.0 if a > 1.0 else a)
         return self.center_mps2 + self.half_range_mps2 * a
 
     def to_dict(self) -> dict[str, Any]:

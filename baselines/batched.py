@@ -34,23 +34,13 @@ from collections.abc import Hashable, Sequence
 
 import numpy as np
 
+from dockbench.batch import shared
 from dockbench.controller import EpisodeSpec
 from dockbench.reference import ReferenceConfig
 from dockbench.rowwise import tree_sum
 
 __all__ = ["OrderedMatrix", "dense_apply", "tree_sum", "BatchDescent", "BatchCommands", "Groups",
            "BatchSteadyStateObserver", "shared"]
-
-
-def shared(specs: Sequence[EpisodeSpec], field: str):
-    """The value of ``field`` that every spec of a batch must share (else ValueError, so
-    ``run_batch`` re-runs the episodes as batches of one)."""
-    first = getattr(specs[0], field)
-    for s in specs[1:]:
-        if getattr(s, field) != first:
-            raise ValueError(f"a batch needs one {field} for all episodes, got {first!r} and "
-                             f"{getattr(s, field)!r}")
-    return first
 
 
 # -- ordered arithmetic ---------------------------------------------------------------------

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -31,7 +32,7 @@ from dockbench.errors import EpisodeTimeoutError
 from dockbench.scenarios import Scenario
 from dockbench.simulation import DECK_BLOCK, Touchdown, deck_block, initial_state, plant_bounds
 
-__all__ = ["BatchObservation", "BatchLandingSim", "run_batch", "supports_batch"]
+__all__ = ["BatchObservation", "BatchLandingSim", "run_batch", "supports_batch", "shared"]
 
 
 @dataclass(frozen=True)
@@ -52,6 +53,17 @@ class BatchObservation:
 
         return Observation(t_s=self.t_s, height_m=float(self.height_m[i]), altitude_m=float(self.altitude_m[i]),
                            velocity_mps=float(self.velocity_mps[i]), step=self.step)
+
+
+def shared(specs: Sequence[Any], field: str):
+    """The value of ``field`` that every spec of a batch must share (else ValueError, so
+    ``run_batch`` re-runs the episodes as batches of one)."""
+    first = getattr(specs[0], field)
+    for s in specs[1:]:
+        if getattr(s, field) != first:
+            raise ValueError(f"a batch needs one {field} for all episodes, got {first!r} and "
+                             f"{getattr(s, field)!r}")
+    return first
 
 
 def supports_batch(controller: Any, scenarios: list[Scenario]) -> bool:

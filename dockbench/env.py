@@ -29,9 +29,11 @@ from dockbench.suites import Suite, load_suite
 __all__ = ["DeckLandingEnv", "ENV_ID", "discrete_thrust"]
 
 
-def discrete_thrust(action: int, u0: float, delta_u: float) -> float:
-    """The paper's A_d = [U+, U0, U-]: index 0 -> U0 + dU, 1 -> U0, 2 -> U0 - dU."""
-    return u0 + (1 - int(action)) * delta_u
+def discrete_thrust(action, u0, delta_u):
+    """The paper's A_d = [U+, U0, U-]: index 0 -> U0 + dU, 1 -> U0, 2 -> U0 - dU (an index,
+    or an integer array of them with ``u0`` per row)."""
+    a = action if isinstance(action, np.ndarray) and action.ndim else int(action)
+    return u0 + (1 - a) * delta_u
 
 
 class DeckLandingEnv(gym.Env):

@@ -48,7 +48,25 @@ class ObservationEncoder:
         if self._h_prev is None:
             self._hdot = obs.velocity_mps  # best guess before any difference exists
         else:
-            raw = (obs.height_m - self._h_prev) / self.dt
-            self._hdot += self._alpha * (raw - self._hdot)
+            self._hdot = self._low_pass(self._hdot, obs.height_m, self._h_prev)
         self._h_prev = obs.height_m
         return np.array([obs.height_m, obs.velocity_mps, self._hdot], dtype=np.float32)
+
+    def _low_pass(self, hdot, h, h_prev):
+        """The filtered finite difference of h, one step on (floats or arrays alike)."""
+        return hdot + self._alpha * ((h - h_prev) / self.dt - hdot)
+
+    # -- batched path: the same features for many episodes (rows) at once -------------------
+    def reset_rows(self, n: int) -> None:
+        """Start ``n`` episodes for :meth:`encode_rows` (independent of :meth:`reset`)."""
+        self._rows = (np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool))  # h_prev, hdot, started
+
+    def encode_rows(self, index: np.ndarray, h: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """:meth:`encode` for episodes ``index`` with measurements ``h``, ``v`` (arrays),
+        elementwise: (len(index), size) float32."""
+        if self.mode == "paper":
+            return np.stack([h, v], axis=1).astype(np.float32)
+        h_prev, hdot, started = self._rows
+        rate = np.where(started[index], self._low_pass(hdot[index], h, h_prev[index]), v)
+        hdot[index], h_prev[index], started[index] = rate, h, True
+        return np.stack([h, v, rate], axis=1).astype(np.float32)

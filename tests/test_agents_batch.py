@@ -36,6 +36,7 @@ def _runs(cid, suite_name):
         return build_controller(spec)
 
     assert supports_batch(make(), scenarios)
+    make().reset_batch([sc.episode_spec() for sc in scenarios])  # one batch, not batches of one
     single = [run_episode(sc, make(), controller_id=cid) for sc in scenarios]
     controller = make()  # one instance across batches, as the harness keeps it
     whole = run_batch(scenarios, controller, controller_id=cid, controller_factory=make)
