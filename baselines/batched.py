@@ -36,7 +36,7 @@ import numpy as np
 
 from dockbench.batch import shared
 from dockbench.controller import EpisodeSpec
-from dockbench.reference import ReferenceConfig
+from dockbench.reference import ReferenceConfig, soft_start
 from dockbench.rowwise import tree_sum
 
 __all__ = ["OrderedMatrix", "dense_apply", "tree_sum", "BatchDescent", "BatchCommands", "Groups",
@@ -156,11 +156,7 @@ class BatchDescent:
         h0 = self.h0[e]
         if cfg.shape == "exponential":
             lam = cfg.decay_rate_1ps
-            if cfg.soft_start_s <= 0.0:
-                s, ds, big_s = 1.0, 0.0, t
-            else:
-                ex = math.exp(-t / cfg.soft_start_s)
-                s, ds, big_s = 1.0 - ex, ex / cfg.soft_start_s, t - cfg.soft_start_s * (1.0 - ex)
+            s, ds, big_s = soft_start(t, cfg.soft_start_s)
             s_star = self._s_star[e]
             above = big_s <= s_star
             c = (h0 + vf / lam) * math.exp(-lam * big_s)
@@ -188,12 +184,8 @@ class BatchDescent:
             dt = 1e-3
             v0 = self.desired_velocity(t_s, h_m)
             return v0, (self.desired_velocity(t_s + dt, h_m + dt * v0) - v0) / dt
-        lam, vf, tsoft = cfg.decay_rate_1ps, cfg.final_speed_mps, cfg.soft_start_s
-        if tsoft > 0:
-            ex = math.exp(-max(t_s, 0.0) / tsoft)
-            s, ds = 1.0 - ex, ex / tsoft
-        else:
-            s, ds = 1.0, 0.0
+        lam, vf = cfg.decay_rate_1ps, cfg.final_speed_mps
+        s, ds, _ = soft_start(max(t_s, 0.0), cfg.soft_start_s)
         c = vf + lam * np.maximum(h_m, 0.0)
         v = -s * c
         return v, -ds * c + np.where(h_m > 0.0, s * s * lam * c, 0.0)

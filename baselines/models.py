@@ -45,7 +45,7 @@ import numpy as np
 import scipy.linalg
 
 from dockbench.dynamics import PlantParams, discretize
-from dockbench.reference import DescentReference, ReferenceConfig
+from dockbench.reference import DescentReference, ReferenceConfig, soft_start
 
 __all__ = ["augmented_model", "discretize", "DiscreteModel", "discrete_model", "DeckModel",
            "constant_velocity_deck", "oscillator_bank", "JointModel", "joint_model",
@@ -312,12 +312,8 @@ class Descent:
             dt = 1e-3
             v0 = cfg.desired_velocity(t_s, h_m)
             return v0, (cfg.desired_velocity(t_s + dt, h_m + dt * v0) - v0) / dt
-        lam, vf, tsoft = cfg.decay_rate_1ps, cfg.final_speed_mps, cfg.soft_start_s
-        if tsoft > 0:
-            e = math.exp(-max(t_s, 0.0) / tsoft)
-            s, ds = 1.0 - e, e / tsoft
-        else:
-            s, ds = 1.0, 0.0
+        lam, vf = cfg.decay_rate_1ps, cfg.final_speed_mps
+        s, ds, _ = soft_start(max(t_s, 0.0), cfg.soft_start_s)
         c = vf + lam * max(h_m, 0.0)
         v = -s * c
         return v, -ds * c + (s * s * lam * c if h_m > 0.0 else 0.0)

@@ -57,8 +57,9 @@ class ReferenceConfig:
         return -s * (self.final_speed_mps + self.decay_rate_1ps * h)
 
 
-def _soft(t: float, t_soft: float) -> tuple[float, float, float]:
-    """s(t), ds/dt and S(t) = integral of s."""
+def soft_start(t: float, t_soft: float) -> tuple[float, float, float]:
+    """The exponential shape's soft start at t >= 0: s(t) = 1 - exp(-t/T), ds/dt and
+    S(t) = integral of s (T <= 0: no soft start). Shared by the batched references."""
     if t_soft <= 0.0:
         return 1.0, 0.0, t
     e = math.exp(-t / t_soft)
@@ -98,7 +99,7 @@ class DescentReference:
         vf = cfg.final_speed_mps
         if cfg.shape == "exponential":
             lam = cfg.decay_rate_1ps
-            s, ds, big_s = _soft(t, cfg.soft_start_s)
+            s, ds, big_s = soft_start(t, cfg.soft_start_s)
             if big_s <= self._s_star:
                 c = (self.h0 + vf / lam) * math.exp(-lam * big_s)
                 return c - vf / lam, -s * lam * c, -ds * lam * c + (s * lam) ** 2 * c
@@ -121,5 +122,5 @@ class DescentReference:
         lo, hi = 0.0, self._s_star + self.cfg.soft_start_s + 1.0
         for _ in range(80):  # S(t) is monotone: bisection
             mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if _soft(mid, self.cfg.soft_start_s)[2] < self._s_star else (lo, mid)
+            lo, hi = (mid, hi) if soft_start(mid, self.cfg.soft_start_s)[2] < self._s_star else (lo, mid)
         return 0.5 * (lo + hi)
