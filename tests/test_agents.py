@@ -137,19 +137,24 @@ def test_pickled_sb3_zip_refused_without_trust_model(tmp_path):
         load_controller("ppo", z)
 
 
+def _replace_weights(path, blob: bytes) -> None:
+    """Put ``blob`` in the policy's .npz and its SHA-256 in the JSON, so the hash check passes
+    and what follows it is tested."""
+    import hashlib
+
+    path.with_suffix(".npz").write_bytes(blob)
+    meta = json.loads(path.read_text())
+    meta["weights"]["sha256"] = hashlib.sha256(blob).hexdigest()
+    path.write_text(json.dumps(meta))
+
+
 def test_sb3_zip_renamed_to_npz_is_refused(tmp_path):
     path = _random_policy(tmp_path, "ppo")
     fake = io.BytesIO()
     with zipfile.ZipFile(fake, "w") as zf:
         zf.writestr("data", "{}")
         zf.writestr("policy.pth", b"pickle")
-    blob = fake.getvalue()
-    path.with_suffix(".npz").write_bytes(blob)
-    meta = json.loads(path.read_text())
-    import hashlib
-
-    meta["weights"]["sha256"] = hashlib.sha256(blob).hexdigest()
-    path.write_text(json.dumps(meta))
+    _replace_weights(path, fake.getvalue())
     with pytest.raises(UnsafeFileError, match="stable-baselines3 model .* renamed"):
         read_policy(path)
 
@@ -158,13 +163,7 @@ def test_object_arrays_are_never_unpickled(tmp_path):
     path = _random_policy(tmp_path, "dqn")
     buf = io.BytesIO()
     np.savez(buf, **{"mlp.0.weight": np.array([{"evil": 1}], dtype=object)})
-    blob = buf.getvalue()
-    path.with_suffix(".npz").write_bytes(blob)
-    meta = json.loads(path.read_text())
-    import hashlib
-
-    meta["weights"]["sha256"] = hashlib.sha256(blob).hexdigest()
-    path.write_text(json.dumps(meta))
+    _replace_weights(path, buf.getvalue())
     with pytest.raises(UnsafeFileError, match="pickled"):
         read_policy(path)
 

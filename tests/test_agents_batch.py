@@ -15,12 +15,9 @@ import pytest
 
 from dockbench.agents.policy import SHIPPED_VARIANTS, shipped_policy_path
 from dockbench.agents.policyfile import AGENTS, read_policy
-from dockbench.batch import run_batch, supports_batch
-from dockbench.episode import run_episode
-from dockbench.registry import build_controller, resolve_controller
 from dockbench.scenarios import make_scenario
 from dockbench.suites import load_suite
-from tests.test_baselines_batch import _assert_same_law, harness_tables
+from tests.test_baselines_batch import _assert_same_law, batch_runs, harness_tables
 
 AGENT_IDS = ("dqn", "double-dqn", "dueling-dqn", "ppo")
 CASES = [(cid, "smoke") for cid in AGENT_IDS] + [
@@ -29,20 +26,8 @@ CASES = [(cid, "smoke") for cid in AGENT_IDS] + [
 
 def _runs(cid, suite_name):
     suite = load_suite(suite_name)
-    scenarios = [make_scenario(suite, c.name, i) for c in suite.conditions for i in range(12 // len(suite.conditions))]
-    spec = resolve_controller(cid)
-
-    def make():
-        return build_controller(spec)
-
-    assert supports_batch(make(), scenarios)
-    make().reset_batch([sc.episode_spec() for sc in scenarios])  # one batch, not batches of one
-    single = [run_episode(sc, make(), controller_id=cid) for sc in scenarios]
-    controller = make()  # one instance across batches, as the harness keeps it
-    whole = run_batch(scenarios, controller, controller_id=cid, controller_factory=make)
-    alone = [run_batch([sc], controller, controller_id=cid, controller_factory=make)[0] for sc in scenarios]
-    rev = run_batch(scenarios[::-1], make(), controller_id=cid, controller_factory=make)[::-1]
-    return single, whole, alone, rev
+    return batch_runs(cid, [make_scenario(suite, c.name, i) for c in suite.conditions
+                            for i in range(12 // len(suite.conditions))])
 
 
 @pytest.mark.parametrize("cid,suite_name", CASES)

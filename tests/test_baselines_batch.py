@@ -38,20 +38,22 @@ def _factory(cid):
     return lambda: build_controller(spec)
 
 
+def batch_runs(cid, scenarios):
+    """(one-episode rows, one batch of all, each scenario alone, reversed batch) of ``cid``."""
+    make = _factory(cid)
+    assert supports_batch(make(), scenarios)
+    make().reset_batch([sc.episode_spec() for sc in scenarios])  # one batch, not batches of one
+    single = [run_episode(sc, make(), controller_id=cid) for sc in scenarios]
+    controller = make()  # one instance across batches, as the harness keeps it
+    whole = run_batch(scenarios, controller, controller_id=cid, controller_factory=make)
+    alone = [run_batch([sc], controller, controller_id=cid, controller_factory=make)[0] for sc in scenarios]
+    rev = run_batch(scenarios[::-1], make(), controller_id=cid, controller_factory=make)[::-1]
+    return single, whole, alone, rev
+
+
 @pytest.fixture(scope="module")
 def runs(scenarios):
-    """Per id: (one-episode rows, one batch of all, each scenario alone, reversed batch)."""
-    out = {}
-    for cid in IDS:
-        make = _factory(cid)
-        assert supports_batch(make(), scenarios)
-        single = [run_episode(sc, make(), controller_id=cid) for sc in scenarios]
-        controller = make()  # one instance across batches, as the harness keeps it
-        whole = run_batch(scenarios, controller, controller_id=cid, controller_factory=make)
-        alone = [run_batch([sc], controller, controller_id=cid, controller_factory=make)[0] for sc in scenarios]
-        rev = run_batch(scenarios[::-1], make(), controller_id=cid, controller_factory=make)[::-1]
-        out[cid] = single, whole, alone, rev
-    return out
+    return {cid: batch_runs(cid, scenarios) for cid in IDS}
 
 
 def _assert_same_law(batched, single):
