@@ -14,8 +14,9 @@ Q(s, a) = V(s) + A(s, a) - mean_a' A(s, a').
 Speed: a decision is a handful of tiny matrix products, so the cost is numpy call overhead;
 weights are kept transposed and C-contiguous in float64 and nothing is allocated beyond the
 intermediate vectors (p50 ~ 5-10 us; ``benchmarks/bench_agents.py``). ``rows`` and
-``greedy_rows`` evaluate a batch of inputs (one row per episode, for ``act_batch``) in
-row-independent arithmetic instead of BLAS.
+``greedy_rows`` evaluate a batch of inputs (one row per episode, for ``act_batch``) with the
+very BLAS call a single input makes, row by row (``dockbench.rowwise.linear_rows``): a row's
+output is the one-episode path's, bit for bit, whatever the batch.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from dockbench.errors import ConfigError
-from dockbench.rowwise import ordered_linear_t
+from dockbench.rowwise import linear_rows
 
 __all__ = ["DenseStack", "NumpyNetwork", "NETWORK_KINDS", "stream_names"]
 
@@ -68,16 +69,16 @@ class DenseStack:
                 np.tanh(x, out=x)
         return x
 
-    def rows_t(self, xt: np.ndarray) -> np.ndarray:
-        """:meth:`__call__` for a batch in transposed layout, (n_in, rows) -> (n_out, rows), in
-        row-independent arithmetic (:func:`dockbench.rowwise.ordered_linear_t`): a row's
-        output is bit-identical in any batch and agrees with :meth:`__call__` (BLAS) to rounding."""
+    def rows(self, x: np.ndarray) -> np.ndarray:
+        """:meth:`__call__` for a batch (rows, 1, n_in) -> (rows, 1, n_out), row by row: each
+        layer is one :func:`dockbench.rowwise.linear_rows` (the BLAS call a single input makes),
+        so a row's output is bit-identical to :meth:`__call__` on that row, in any batch."""
         last = len(self.wt) - 1
         for k, (wt, b) in enumerate(zip(self.wt, self.b)):
-            xt = ordered_linear_t(xt, wt, b)
+            x = linear_rows(x, wt, b)
             if k < last or self.final_tanh:
-                np.tanh(xt, out=xt)
-        return xt
+                np.tanh(x, out=x)
+        return x
 
     @property
     def sizes(self) -> list[int]:
@@ -113,8 +114,8 @@ class _Pair:
     def __call__(self, x: np.ndarray) -> np.ndarray:
         return np.concatenate([self.value(x), self.adv(x)], axis=-1)
 
-    def rows_t(self, xt: np.ndarray) -> np.ndarray:
-        return np.concatenate([self.value.rows_t(xt), self.adv.rows_t(xt)], axis=0)
+    def rows(self, x: np.ndarray) -> np.ndarray:
+        return np.concatenate([self.value.rows(x), self.adv.rows(x)], axis=-1)
 
 
 class NumpyNetwork:
@@ -164,28 +165,26 @@ class NumpyNetwork:
         return int(self._heads(self.streams["trunk"](x))[1:].argmax())
 
     def rows(self, x: np.ndarray) -> np.ndarray:
-        """:meth:`__call__` for a batch (rows, n_in), row-independent (see :meth:`DenseStack.rows_t`)."""
-        out = self._rows_t(x)
+        """:meth:`__call__` for a batch (rows, n_in), each row bit-identical to ``self(row)``
+        whatever the batch (see :meth:`DenseStack.rows`)."""
+        out = self._rows(x)
         if self.kind == "mlp":
-            return out.T
-        v, adv = out[:1], out[1:]
-        total = adv[0].copy()
-        for a in adv[1:]:  # the mean over actions, summed in a fixed order
-            total += a
-        return (v + adv - total / adv.shape[0]).T
+            return out[:, 0]
+        v, adv = out[..., :1], out[..., 1:]
+        return (v + adv - adv.sum(axis=-1, keepdims=True) / adv.shape[-1])[:, 0]
 
     def greedy_rows(self, x: np.ndarray) -> np.ndarray:
         """:meth:`greedy` for every row of a batch (ties go to the first action, as argmax).
         Dueling: argmax of A alone, as :meth:`greedy`."""
-        out = self._rows_t(x)
-        return (out if self.kind == "mlp" else out[1:]).argmax(axis=0)
+        out = self._rows(x)[:, 0]
+        return (out if self.kind == "mlp" else out[:, 1:]).argmax(axis=-1)
 
-    def _rows_t(self, x: np.ndarray) -> np.ndarray:
-        """MLP outputs, or the dueling heads [V, A_1..A_n], transposed: (outputs, rows)."""
-        xt = np.ascontiguousarray(x.T, dtype=np.float64)
+    def _rows(self, x: np.ndarray) -> np.ndarray:
+        """MLP outputs, or the dueling heads [V, A_1..A_n], as (rows, 1, outputs)."""
+        x = np.asarray(x, dtype=np.float64)[:, None, :]
         if self.kind == "mlp":
-            return self._mlp.rows_t(xt)
-        return self._heads.rows_t(self.streams["trunk"].rows_t(xt))
+            return self._mlp.rows(x)
+        return self._heads.rows(self.streams["trunk"].rows(x))
 
     def describe(self) -> dict:
         return {"kind": self.kind, "activation": "tanh",

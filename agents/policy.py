@@ -10,7 +10,8 @@ trained on the ``paper`` suite (its dynamics differ: dt 0.1 s, +-1 m/s^2, 10 m).
 
 Nothing here imports torch: evaluation stays fast to start and ~10 us per decision.
 ``reset_batch`` / ``act_batch`` run many episodes at once (``dockbench.batch.run_batch``):
-the same pipeline over arrays, with the network in row-independent arithmetic.
+the same pipeline over arrays, the network evaluated row by row as for a single input, so a
+batched row is bit-identical to the one-episode path's.
 Decisions are deterministic -- the greedy action for the DQNs, the Gaussian mean for PPO.
 """
 
@@ -100,8 +101,8 @@ class AgentController:
 
     def act_batch(self, obs) -> np.ndarray:
         """:meth:`act` for every row of a ``BatchObservation``: the same encoder, scaling,
-        stack, network and action mapping, in elementwise or row-independent arithmetic
-        (``NumpyNetwork.rows``), so a row never depends on the rest of the batch."""
+        stack, network and action mapping, elementwise or row by row (``NumpyNetwork.rows``),
+        so a row equals the one-episode path's and never depends on the rest of the batch."""
         sp, e = self._bspec, obs.index
         x = self._bencoder.encode_rows(e, obs.height_m, obs.velocity_mps) * self._inv_scale
         if self._stack is not None:

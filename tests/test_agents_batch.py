@@ -1,11 +1,11 @@
 """The learned policies' batched path (``act_batch``): the one-episode pipeline, row by row.
 
-* ``run_batch`` rows equal ``run_episode`` rows (success, failure reason and steps exactly;
-  floats to 1e-6 relative -- the batched network sums in a fixed order, BLAS in its own);
+* ``run_batch`` rows equal ``run_episode`` rows, bit for bit (the batched network makes the
+  single input's BLAS call row by row);
 * a scenario's row is bit-identical alone, in a batch of twelve, or in reversed order;
 * through the harness, in-process and with two workers (different groupings), the rows are
   identical;
-* the network's row-independent forward pass agrees with the BLAS one and ignores the batch.
+* the network's batched forward pass equals the one-input pass row by row and ignores the batch.
 """
 
 from __future__ import annotations
@@ -35,8 +35,9 @@ def test_batched_agent_rows_equal_one_episode_rows_and_are_row_independent(cid, 
     single, whole, alone, rev = _runs(cid, suite_name)
     assert sum(r.success for r in single) >= len(single) // 2  # the episodes mean something
     assert all(r.error is None for r in whole)
-    _assert_same_law(whole, single)
+    _assert_same_law(whole, single)  # names the first differing field, if any
     rows = [r.comparable() for r in whole]
+    assert rows == [r.comparable() for r in single]
     assert rows == [r.comparable() for r in alone]
     assert rows == [r.comparable() for r in rev]
 
@@ -49,11 +50,14 @@ def test_harness_agent_rows_are_identical_in_process_and_with_two_workers(smoke_
 
 @pytest.mark.parametrize("agent", AGENTS)
 @pytest.mark.parametrize("variant", SHIPPED_VARIANTS)
-def test_network_rows_match_blas_and_ignore_the_batch(agent, variant):
+def test_network_rows_equal_single_inputs_and_ignore_the_batch(agent, variant):
     net = read_policy(shipped_policy_path(agent, variant)).network
     x = np.random.default_rng(1).standard_normal((41, net.n_in)).astype(np.float32)
     y = net.rows(x)
-    np.testing.assert_allclose(y, net(x), rtol=1e-12, atol=1e-13)
+    assert y.shape == (41, net.n_out)
+    for r in range(41):  # the one-episode path feeds one float64 row at a time
+        np.testing.assert_array_equal(y[r], net(x[r].astype(np.float64)))
+    np.testing.assert_allclose(y, net(x.astype(np.float64)), rtol=1e-12, atol=1e-13)  # 2-D BLAS: to rounding
     for r in (0, 17, 40):
         np.testing.assert_array_equal(net.rows(x[r:r + 1])[0], y[r])
     np.testing.assert_array_equal(net.rows(x[::-1])[::-1], y)
