@@ -6,7 +6,8 @@ sensors with latency, in-step touchdown location, per-episode termination) and
 interface ``reset_batch(specs)`` / ``act_batch(obs: BatchObservation) -> array``. Does not
 own the physics' definition: every number comes from the same functions as the one-episode
 path (``dynamics.zoh_step``, ``ExactPlant.locate/state_at``,
-``simulation.deck_block``), in the same order, so a test can demand identical tables.
+``simulation.deck_block``, or ``waves.DeckBatch`` which reproduces it for many decks at
+once), in the same order, so a test can demand identical tables.
 
 Inference time stays honest: ``act_batch`` amortizes work, so its time per row is not a
 per-decision latency. The per-decision columns of batched episodes are measured on single
@@ -31,6 +32,7 @@ from dockbench.episode import EpisodeResult, WallClock, finish_result, set_timin
 from dockbench.errors import EpisodeTimeoutError
 from dockbench.scenarios import Scenario
 from dockbench.simulation import DECK_BLOCK, Touchdown, deck_block, initial_state, plant_bounds
+from dockbench.waves import DeckBatch
 
 __all__ = ["BatchObservation", "BatchLandingSim", "run_batch", "supports_batch", "shared"]
 
@@ -99,6 +101,10 @@ class BatchLandingSim:
         self._noise = np.stack([sc.noise for sc in scenarios])  # (N, steps + 1, 3)
         self._u0 = np.array([sc.nominal.hover_thrust(0.0) for sc in scenarios])
         self.ns = ns
+        try:  # all decks at once (rows bit-identical to deck_block's); else one deck at a time
+            self._decks: DeckBatch | None = DeckBatch([sc.deck for sc in scenarios], self.dt)
+        except ValueError:
+            self._decks = None
 
     # -- state ---------------------------------------------------------------------------
     def reset(self) -> BatchObservation:
@@ -124,6 +130,9 @@ class BatchLandingSim:
         return int(self.ids.size)
 
     def _load_deck_block(self, b: int) -> None:
+        if self._decks is not None:  # deck_block's t0, evaluated the same way
+            self._zblk, self._ablk = self._decks.on_grid(self.ids, b * DECK_BLOCK * self.dt, DECK_BLOCK)
+            return
         blocks = [deck_block(self.scenarios[i].deck, b, self.dt) for i in self.ids]
         self._zblk = np.array([z for z, _, _ in blocks]).reshape(len(blocks), DECK_BLOCK)
         self._ablk = np.array([a for _, _, a in blocks]).reshape(len(blocks), DECK_BLOCK)

@@ -31,6 +31,7 @@ __all__ = [
     "spectrum_stats",
     "HeaveRAO",
     "DeckMotion",
+    "DeckBatch",
 ]
 
 G = 9.81
@@ -316,3 +317,60 @@ class DeckMotion:
     def variance_m2(self) -> float:
         """Ensemble variance of the heave, sum a_k^2 / 2, m^2."""
         return float(0.5 * np.sum(self.amplitudes_m**2))
+
+
+class DeckBatch:
+    """Records of one component count evaluated together on a grid, for the batched core.
+
+    :meth:`on_grid` gives, row by row and bit for bit, the position and acceleration of
+    :meth:`DeckMotion.on_grid`: the same start phasors, the same rotation steps and the same
+    BLAS products (``np.matmul`` over a stack makes one matrix-vector call per record, as
+    ``on_grid``'s ``re @ amplitudes`` does). The cumulative product is written out as real
+    arithmetic, (a + ib)(c + id) = (ac - bd) + i(ad + bc), which is how numpy multiplies
+    complex numbers, so it is cumprod's result -- but each step is one elementwise pass over a
+    chunk of records instead of a scalar loop per record (~0.6 vs ~1.3 us per episode-step
+    with 200 components; ``tests/test_batch.py`` holds the two paths to identical rows).
+    """
+
+    CHUNK = 16
+    """Records rotated together: the (steps, CHUNK, components) buffers stay in cache."""
+
+    def __init__(self, decks: list[DeckMotion], dt: float):
+        sizes = {d.freqs_hz.size for d in decks}
+        if len(sizes) != 1:
+            raise ValueError(f"DeckBatch needs records of one component count, got {sorted(sizes)}")
+        self.dt = float(dt)
+        self._w = np.array([d._w for d in decks])
+        self._ph = np.array([d.phases_rad for d in decks])
+        self._amp = np.array([d.amplitudes_m for d in decks])[:, :, None]
+        self._aw2 = np.array([d._aw2 for d in decks])[:, :, None]
+        rot = np.exp(1j * self._w * self.dt)
+        self._rr, self._ri = np.ascontiguousarray(rot.real), np.ascontiguousarray(rot.imag)
+
+    def on_grid(self, rows: np.ndarray, t0: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """(position, acceleration) of records ``rows`` at t0 + k dt, k = 0..n-1: (rows, n) each."""
+        m_all, k_comp = rows.size, self._w.shape[1]
+        z, acc = np.empty((m_all, n)), np.empty((m_all, n))
+        c = min(self.CHUNK, max(m_all, 1))
+        re, im = np.empty((n, c, k_comp)), np.empty((n, c, k_comp))
+        t1, t2 = np.empty((c, k_comp)), np.empty((c, k_comp))
+        for c0 in range(0, m_all, c):
+            r = rows[c0:c0 + c]
+            m = r.size
+            start = np.exp(1j * (self._w[r] * t0 + self._ph[r]))
+            re[0, :m], im[0, :m] = start.real, start.imag
+            rr, ri = self._rr[r], self._ri[r]
+            p, q = t1[:m], t2[:m]
+            for k in range(1, n):
+                pr, pi = re[k - 1, :m], im[k - 1, :m]
+                np.multiply(pr, rr, out=p)
+                np.multiply(pi, ri, out=q)
+                np.subtract(p, q, out=re[k, :m])
+                np.multiply(pr, ri, out=p)
+                np.multiply(pi, rr, out=q)
+                np.add(p, q, out=im[k, :m])
+            v = re[:, :m].transpose(1, 0, 2)
+            z[c0:c0 + m] = np.matmul(v, self._amp[r])[..., 0]
+            acc[c0:c0 + m] = np.matmul(v, self._aw2[r])[..., 0]
+        np.negative(acc, out=acc)
+        return z, acc

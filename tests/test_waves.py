@@ -10,6 +10,7 @@ import pytest
 
 from dockbench.errors import ConfigError
 from dockbench.waves import (
+    DeckBatch,
     DeckMotion,
     HeaveRAO,
     jonswap_alpha_spectrum,
@@ -168,3 +169,22 @@ def test_grid_sampling_by_rotation_matches_the_analytic_record():
     np.testing.assert_allclose(a, deck.acceleration(t), atol=1e-12, rtol=0)
     jerk = np.abs(np.gradient(deck.acceleration(np.linspace(0, 40, 40001)), 0.001))
     assert jerk.max() <= deck.jerk_bound()
+
+
+def test_deck_batch_equals_each_records_grid_bit_for_bit():
+    """The batched core's deck values are on_grid's, whatever rows, order or chunking."""
+    decks = [DeckMotion.from_jonswap(hs, tp, duration_s=30, seed=i)
+             for i, (hs, tp) in enumerate([(1.0, 6.0), (2.5, 8.0), (3.25, 9.5), (4.0, 11.0)] * 9)]
+    dt, n = 0.05, 64
+    bank = DeckBatch(decks, dt)
+    rows = np.array([35, 0, 7, 7, 20, 3, 19, 18, 17, 2, 1, 33, 4, 5, 6, 8, 9, 10, 11])  # > one chunk
+    for t0 in (0.0, 64 * dt, 3 * 64 * dt):
+        z, a = bank.on_grid(rows, t0, n)
+        for i, r in enumerate(rows):
+            zr, _, ar = decks[r].on_grid(t0, dt, n)
+            np.testing.assert_array_equal(z[i], zr)
+            np.testing.assert_array_equal(a[i], ar)
+    z1, _ = bank.on_grid(np.array([9]), 0.0, 5)
+    np.testing.assert_array_equal(z1[0], decks[9].on_grid(0.0, dt, 5)[0])
+    with pytest.raises(ValueError, match="one component count"):
+        DeckBatch([decks[0], DeckMotion.from_jonswap(1.0, 6.0, duration_s=30, seed=1, n_components=50)], dt)
