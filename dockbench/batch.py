@@ -110,6 +110,7 @@ class BatchLandingSim:
     def reset(self) -> BatchObservation:
         self.k, self.t = 0, 0.0
         self.ids = np.arange(self.n)
+        self._rc: dict | None = None
         self.x = [np.array(col) for col in zip(*[initial_state(sc) for sc in self.scenarios])]
         self.touchdown: list[Touchdown | None] = [None] * self.n
         self.reason: list[str | None] = [None] * self.n
@@ -151,7 +152,8 @@ class BatchLandingSim:
         """Advance every active episode with its command (rows as in the last observation)."""
         u = np.minimum(np.maximum(u_cmd, self.u_min), self.u_max)
         sat = u != u_cmd
-        d = u - self._u0[self.ids]
+        rc = self._rows_cache()
+        d = u - rc["u0"]
         self.effort_sq[self.ids] += d * d
         self.saturated[self.ids] += sat
         t0, k1 = self.t, self.k + 1
@@ -159,11 +161,9 @@ class BatchLandingSim:
         if k1 % DECK_BLOCK == 0:
             self._load_deck_block(k1 // DECK_BLOCK)
         zw1, aw1 = self._zblk[:, k1 % DECK_BLOCK], self._ablk[:, k1 % DECK_BLOCK]
-        phi = [[self._phi[self.ids, i, j] for j in range(self.ns)] for i in range(self.ns)]
-        gam = [[self._gam[self.ids, i, j] for j in range(2)] for i in range(self.ns)]
-        xn = zoh_step(phi, gam, self.x, u)
+        xn = zoh_step(rc["phi"], rc["gam"], self.x, u)
         h0 = self.x[0] - self.zw
-        search = np.minimum(h0, xn[0] - zw1) <= self._guard(self.x, u, self.aw, aw1)
+        search = np.minimum(h0, xn[0] - zw1) <= self._guard(rc, self.x, u, self.aw, aw1)
         landed = np.zeros(self.ids.size, dtype=bool)
         for r in np.flatnonzero(search):
             e = int(self.ids[r])
@@ -195,15 +195,28 @@ class BatchLandingSim:
             self._keep(~done)
         return self._observe() if self.ids.size else None
 
-    def _guard(self, x, u, aw0, aw1) -> np.ndarray:
+    def _rows_cache(self) -> dict:
+        """The active rows' constants (Phi and Gamma entries, guard terms), gathered once per
+        active set instead of every step."""
+        rc = self._rc
+        if rc is None:
+            i, n = self.ids, self.ns
+            rc = self._rc = {
+                "phi": [[self._phi[i, r, c] for c in range(n)] for r in range(n)],
+                "gam": [[self._gam[i, r, c] for c in range(2)] for r in range(n)],
+                "u0": self._u0[i], "b": self._b[i], "g": self._g[i], "cv": self._cv[i], "cz": self._cz[i],
+                "jerk_dt2": self._jerk_dt2[i]}
+        return rc
+
+    def _guard(self, rc: dict, x, u, aw0, aw1) -> np.ndarray:
         """ExactPlant.contact_guard per episode, elementwise."""
-        i, dt = self.ids, self.dt
-        b, g, cv = self._b[i], self._g[i], self._cv[i]
+        dt = self.dt
+        b, g, cv = rc["b"], rc["g"], rc["cv"]
         ua = x[2] if len(x) == 3 else u
         a_thrust = np.maximum(np.abs(b * u - g), np.abs(b * ua - g))
-        a_pos = self._cz[i] * (np.abs(x[0]) + np.abs(x[1]) * dt + 1.0)
+        a_pos = rc["cz"] * (np.abs(x[0]) + np.abs(x[1]) * dt + 1.0)
         v_max = np.abs(x[1]) + 2.0 * (a_thrust + a_pos + cv * np.abs(x[1])) * dt
-        a_deck = np.maximum(np.abs(aw0), np.abs(aw1)) + self._jerk_dt2[i]
+        a_deck = np.maximum(np.abs(aw0), np.abs(aw1)) + rc["jerk_dt2"]
         return 2.0 * (a_thrust + a_pos + cv * v_max + a_deck) * dt * dt / 8.0
 
     def drop(self, rows: np.ndarray) -> None:
@@ -216,6 +229,7 @@ class BatchLandingSim:
 
     def _keep(self, keep: np.ndarray) -> None:
         self.ids = self.ids[keep]
+        self._rc = None
         self.x = [c[keep] for c in self.x]
         self.zw, self.aw, self.h = self.zw[keep], self.aw[keep], self.h[keep]
         self._zblk, self._ablk = self._zblk[keep], self._ablk[keep]
