@@ -344,8 +344,6 @@ class DeckBatch:
         self._ph = np.array([d.phases_rad for d in decks])
         self._amp = np.array([d.amplitudes_m for d in decks])[:, :, None]
         self._aw2 = np.array([d._aw2 for d in decks])[:, :, None]
-        rot = np.exp(1j * self._w * self.dt)
-        self._rr, self._ri = np.ascontiguousarray(rot.real), np.ascontiguousarray(rot.imag)
 
     def on_grid(self, rows: np.ndarray, t0: float, n: int) -> tuple[np.ndarray, np.ndarray]:
         """(position, acceleration) of records ``rows`` at t0 + k dt, k = 0..n-1: (rows, n) each."""
@@ -359,7 +357,8 @@ class DeckBatch:
             m = r.size
             start = np.exp(1j * (self._w[r] * t0 + self._ph[r]))
             re[0, :m], im[0, :m] = start.real, start.imag
-            rr, ri = self._rr[r], self._ri[r]
+            rot = np.exp(1j * self._w[r] * self.dt)  # per chunk: no (records, components) copy kept
+            rr, ri = np.ascontiguousarray(rot.real), np.ascontiguousarray(rot.imag)
             p, q = t1[:m], t2[:m]
             for k in range(1, n):
                 pr, pi = re[k - 1, :m], im[k - 1, :m]
