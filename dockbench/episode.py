@@ -13,7 +13,7 @@ import math
 import signal
 import threading
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -65,9 +65,9 @@ class EpisodeResult:
     trajectory: dict[str, list[float]] | None = field(default=None, repr=False)
 
     def row(self) -> dict[str, Any]:
-        d = asdict(self)
-        d.pop("trajectory")
-        return d
+        """The store's columns (every field but the trajectory); the values are scalars, so no
+        deep copy (``dataclasses.asdict`` would copy a recorded trajectory only to drop it)."""
+        return {name: getattr(self, name) for name in _ROW_FIELDS}
 
     def comparable(self) -> dict[str, Any]:
         """The row without timing columns (what determinism tests compare)."""
@@ -75,6 +75,9 @@ class EpisodeResult:
         for k in TIMING_FIELDS:
             d.pop(k)
         return d
+
+
+_ROW_FIELDS = tuple(f.name for f in fields(EpisodeResult) if f.name != "trajectory")
 
 
 class WallClock:
