@@ -108,8 +108,10 @@ def _cmd_export(args: argparse.Namespace) -> int:
 
     path = export_episodes(args.run_dir, fmt=args.format, out=args.output)
     if args.format == "markdown" and args.output is None:
-        print(path.read_text(), end="")
-    print(f"wrote {path}")
+        print(path.read_text(), end="")  # stdout is the table (``> table.md``); the note goes to stderr
+        print(f"wrote {path}", file=sys.stderr)
+    else:
+        print(f"wrote {path}")
     return EXIT_OK
 
 

@@ -12,6 +12,7 @@ import io
 from pathlib import Path
 
 from dockbench.errors import ConfigError
+from dockbench.ranking import leaderboard_order
 from dockbench.rundir import atomic_write_text, read_manifest
 from dockbench.store import EPISODE_COLUMNS, ResultStore
 
@@ -34,8 +35,7 @@ def leaderboard_markdown(summary: dict) -> str:
     head = ("| controller | success % | impact median m/s | impact p95 m/s | time to land median s "
             "| inference p50 / p99 us |\n|---|---|---|---|---|---|")
     groups = summary["controllers"]
-    order = sorted(groups, key=lambda c: (groups[c]["privileged"], -groups[c]["success_rate"],
-                                          groups[c]["impact_velocity"].get("p95") or 1e9))
+    order = leaderboard_order(groups, list(groups))  # the ranking of the terminal and the reports
     rows = []
     for cid in order:
         g = groups[cid]

@@ -25,6 +25,8 @@ from rich.progress import (
 )
 from rich.table import Table
 
+from dockbench.ranking import leaderboard_order
+
 __all__ = ["RunProgress", "leaderboard_table", "print_leaderboard"]
 
 
@@ -47,8 +49,7 @@ def leaderboard_table(summary: dict[str, Any], title: str | None = None) -> Tabl
                 "time to land median s", "inference p50 us"):
         t.add_column(col, justify="left" if col == "controller" else "right")
     groups = summary["controllers"]
-    ordered = sorted(groups, key=lambda c: (groups[c]["privileged"], -groups[c]["success_rate"],
-                                            (groups[c]["impact_velocity"].get("median") or 1e9)))
+    ordered = leaderboard_order(groups, list(groups))
     for cid in ordered:
         g = groups[cid]
         lo, hi = g["success_ci95"]

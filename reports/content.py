@@ -10,10 +10,10 @@ the same content. Does not own: statistics (``summary.json``, ``analysis``), dra
 from __future__ import annotations
 
 import json
-import math
 from collections import Counter
 from typing import Any
 
+from dockbench.ranking import leaderboard_order
 from dockbench.reports import analysis
 from dockbench.reports.document import (
     Document,
@@ -38,17 +38,6 @@ LEADERBOARD_COLUMNS = ["controller", "kind", "episodes", "success % [95% CI]",
                        "failures"]
 METRIC_NAMES = ("success rate", "impact velocity", "time to land", "inference")
 """Metric names every report mentions (the PDF test looks for each)."""
-
-
-def leaderboard_order(groups: dict[str, dict[str, Any]], ids: list[str]) -> list[str]:
-    """Ranked: success rate (high first), then median impact velocity (low first); bounds last."""
-    def key(cid: str):
-        g = groups[cid]
-        med = (g.get("impact_velocity") or {}).get("median")
-        return (bool(g.get("privileged")), -float(g.get("success_rate") or 0.0),
-                med if med is not None else math.inf, cid)
-
-    return sorted((c for c in ids if c in groups), key=key)
 
 
 def _failures_text(g: dict[str, Any]) -> str:
@@ -131,7 +120,6 @@ def _example_wave(run: RunData) -> FigureBlock | None:
 
     def draw(fig):
         from dockbench.reports.plots import draw_wave
-
         from dockbench.seastate import synthesize_record
 
         if not memo:  # drawn for HTML and again for PDF: synthesize once
@@ -406,7 +394,7 @@ def _provenance(run: RunData) -> Section:
         if isinstance(r, dict):
             items.append(("resumed", f"{r.get('at', '?')} ({r.get('workers', '?')} workers, {r.get('backend', '?')})"))
     plat = m.get("platform") or {}
-    items += [(f"platform.{k}", str(v)) for k, v in plat.items()]
+    items += [(f"platform.{k}", "unknown" if v in (None, "") else str(v)) for k, v in plat.items()]
     items += [(f"version {k}", str(v) if v is not None else "not installed")
               for k, v in (m.get("versions") or {}).items()]
     ctrl_rows = []

@@ -204,3 +204,17 @@ def test_export_markdown_leaderboard(smoke_run, tmp_path):
     s = json.loads((out / "summary.json").read_text())["controllers"]["simple-pd"]
     row = next(line for line in lines if "`simple-pd`" in line)
     assert f"{s['impact_velocity']['median']:.3f}" in row
+
+
+def test_export_markdown_to_stdout_is_only_the_table_in_the_reports_order(smoke_run, tmp_path, capsys):
+    from dockbench.ranking import leaderboard_order
+
+    out, _ = smoke_run
+    assert main(["export", str(out), "--format", "markdown"]) == 0
+    captured = capsys.readouterr()
+    lines = captured.out.splitlines()
+    assert lines[0].startswith("| controller |") and all(line.startswith("|") for line in lines)
+    assert "wrote" in captured.err and "leaderboard.md" in captured.err
+    groups = json.loads((out / "summary.json").read_text())["controllers"]
+    listed = [line.split("|")[1].strip().split()[0].strip("`") for line in lines[2:]]
+    assert listed == leaderboard_order(groups, list(groups))
