@@ -89,6 +89,8 @@ def cmd_train(args: argparse.Namespace) -> int:
     result = train(recipe, suite, out=out, seed=args.seed, condition=args.condition,
                    timesteps=args.timesteps, eval_episodes=args.eval_episodes,
                    command=_command(args, recipe), progress=not args.no_progress, threads=args.threads)
+    evaluate = shlex.join(["dockbench", "run", "--suite", args.suite, "--controllers",
+                           f"{recipe.agent}={result.policy.with_suffix('.npz')}"])
     print(f"wrote {result.policy} ({result.timesteps} steps, {result.episodes} episodes); "
-          f"evaluate with: dockbench run --controllers {recipe.agent}={result.policy.with_suffix('.npz')}")
+          f"evaluate with: {evaluate}")
     return 0

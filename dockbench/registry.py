@@ -122,7 +122,12 @@ def resolve_controller(text: str, *, trust_model: bool = False) -> ControllerSpe
         cid, _, path = text.partition("=")
         cid = cid.strip()
         if cid not in registry:
-            raise _unknown(cid, registry)
+            hint = closest(cid, registry)
+            extra = f" (did you mean {hint!r}?)" if hint else ""
+            raise ControllerNotFoundError(
+                f"unknown controller {cid!r} in {text!r}: in ID=PATH, ID is the registered controller the "
+                f"policy file is for (e.g. ppo=runs/my-ppo/policy.npz; the run names it ID@<file stem>); "
+                f"available: {', '.join(registry)}{extra}")
         p = Path(path.strip())
         if not p.is_file():
             raise ControllerNotFoundError(f"policy file for {cid!r} not found: {p}")

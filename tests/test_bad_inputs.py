@@ -136,6 +136,8 @@ CLI_CASES = [
      "--controllers names 'simple-pd' twice"),
     ("missing-policy", ["run", "--suite", "smoke", "--controllers", "ppo=/nonexistent/p.npz"],
      "policy file for 'ppo' not found"),
+    ("policy-own-name", ["run", "--suite", "smoke", "--controllers", "myppo=/nonexistent/p.npz"],
+     "in ID=PATH, ID is the registered controller the policy file is for"),
     ("resume-without-out", ["run", "--suite", "smoke", "--resume"], "--resume needs --out DIR"),
     ("waves-duration", ["waves", "--hs-m", "2", "--tp-s", "8", "--duration-s", "1"], "--duration-s must be in [60, 36000]"),
     ("check-nothing", ["check", "."], "needs --thresholds FILE and/or --baseline DIR"),
