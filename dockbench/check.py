@@ -99,6 +99,16 @@ def _metric_value(group: dict[str, Any], metric: str) -> tuple[float | None, lis
     return group.get(metric), group.get(_CI_KEY.get(metric, ""))
 
 
+def _domain(metric: str) -> tuple[float, float]:
+    """The values a metric can take: rates in [0, 1], counts and magnitudes >= 0; the signed
+    touchdown velocity of the UAV is unbounded."""
+    if metric in ("success_rate", "landed_rate"):
+        return 0.0, 1.0
+    if metric.startswith("uav_velocity."):
+        return -math.inf, math.inf
+    return 0.0, math.inf
+
+
 def _has_ci(metric: str) -> bool:
     return metric in _CI_KEY or (metric.split(".", 1)[0] in ("impact_velocity", "time_to_land",
                                                               "uav_velocity", "control_effort"))
@@ -128,6 +138,11 @@ def _parse_bounds(where: str, table: dict[str, Any], controller: str, condition:
             v = rule[kind]
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ConfigError(f"{where}.{metric}.{kind} must be a finite number, got {v!r}")
+            lo, hi = _domain(metric)
+            if not lo <= v <= hi:
+                rule_txt = f"in [{lo:g}, {hi:g}]" if hi < math.inf else f">= {lo:g}"
+                raise ConfigError(f"{where}.{metric}.{kind} must be {rule_txt} (the values {metric} can "
+                                  f"take), got {v!r}")
             out.append(Bound(controller, condition, metric, kind, float(v), use_ci))
     return out
 

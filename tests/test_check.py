@@ -121,10 +121,10 @@ def test_use_ci_judges_the_pessimistic_end(runs, tmp_path):
 
 def test_github_format(runs, tmp_path):
     good, _ = runs
-    t = thresholds(tmp_path, "[simple-pd]\nsuccess_rate = { min = 1.01 }\n")
+    t = thresholds(tmp_path, '[simple-pd]\n"impact_velocity.median" = { max = 0.001 }\n')
     r = cli("check", str(good), "--thresholds", str(t), "--format", "github")
     assert r.returncode == 1
-    assert r.stdout.startswith("::error title=dockbench check fail::simple-pd success_rate min 1.01")
+    assert r.stdout.startswith("::error title=dockbench check fail::simple-pd impact_velocity.median max 0.001")
 
 
 @pytest.mark.parametrize("text,message", [
@@ -134,6 +134,9 @@ def test_github_format(runs, tmp_path):
     ("[simple-pd]\nsuccess_rate = { minimum = 0.5 }\n", "unknown key 'minimum' in [simple-pd].success_rate"),
     ("[simple-pd]\nsuccess_rate = { min = 'high' }\n", "[simple-pd].success_rate.min must be a finite number, got 'high'"),
     ("[simple-pd]\nsuccess_rate = 0.5\n", "[simple-pd].success_rate must be a table like { max = 0.4 }"),
+    ("[simple-pd]\nsuccess_rate = { min = 1.9 }\n", "[simple-pd].success_rate.min must be in [0, 1] (the values "
+     "success_rate can take), got 1.9"),
+    ('[simple-pd]\n"impact_velocity.p95" = { max = -0.1 }\n', "impact_velocity.p95.max must be >= 0"),
     ("[simple-pd.conditions.ss9]\nsuccess_rate = { min = 0.5 }\n", "unknown condition 'ss9' in [simple-pd.conditions]"),
     ("[simple-pd]\n\"inference_us.p99\" = { max = 1, use_ci = true }\n", "use_ci needs a metric with a 95 % CI"),
     ("[simple-pd\n", "is not valid TOML"),
@@ -160,7 +163,7 @@ def test_bad_cli_input(runs, tmp_path):
 
 
 def test_run_with_check_gates_in_one_command(tmp_path):
-    t = thresholds(tmp_path, "[simple-pd]\nsuccess_rate = { min = 1.01 }\n")
+    t = thresholds(tmp_path, '[simple-pd]\n"impact_velocity.median" = { max = 0.001 }\n')
     r = cli("run", "--suite", "smoke", "--controllers", f"{UC}:SimplePD", "--episodes", "2",
             "--workers", "0", "--out", str(tmp_path / "r"), "--no-report", "--check", str(t))
     assert r.returncode == 1 and "FAIL" in r.stdout
