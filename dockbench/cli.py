@@ -196,8 +196,16 @@ def _add_run_parser(sub) -> None:
     p.set_defaults(func=_cmd_export)
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (the usage block buried the message), exit status 2;
+    ``COMMAND --help`` still shows the usage."""
+
+    def error(self, message: str):  # noqa: D102 - argparse's hook
+        self.exit(EXIT_BAD_INPUT, f"dockbench: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="dockbench",
         description="Benchmark landing controllers for a VTOL UAV on a heaving offshore deck.")
     parser.add_argument("--version", action="version", version=f"dockbench {__version__}")

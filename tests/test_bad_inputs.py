@@ -139,6 +139,8 @@ CLI_CASES = [
     ("policy-own-name", ["run", "--suite", "smoke", "--controllers", "myppo=/nonexistent/p.npz"],
      "in ID=PATH, ID is the registered controller the policy file is for"),
     ("resume-without-out", ["run", "--suite", "smoke", "--resume"], "--resume needs --out DIR"),
+    ("episodes-not-int", ["run", "--suite", "smoke", "--episodes", "abc"],
+     "argument --episodes: invalid int value: 'abc'"),
     ("waves-duration", ["waves", "--hs-m", "2", "--tp-s", "8", "--duration-s", "1"], "--duration-s must be in [60, 36000]"),
     ("check-nothing", ["check", "."], "needs --thresholds FILE and/or --baseline DIR"),
     ("tolerance-text", ["check", ".", "--baseline", ".", "--tolerance", "lots"], "not a dockbench run directory"),
