@@ -122,3 +122,21 @@ def test_harness_uses_batches_and_gives_the_same_rows(smoke_suite, workers):
     assert len({(d["condition"], d["scenario"]) for d in rows}) == len(keys)
     if workers == 0:  # in this process we can see that the batched interface was used
         assert BatchPD.batches >= 1
+
+
+def test_batch_rows_equal_single_rows_when_the_decks_differ_in_size(tmp_path):
+    """Few components and a short-period sea: the decks of one batch have different component
+    counts, so the batch cannot use waves.DeckBatch and evaluates each deck on its own."""
+    from dockbench.suites import load_suite, shipped_suites
+
+    text = shipped_suites()["smoke"].read_text()
+    text = text.replace("n_components = 200", "n_components = 20").replace("tp_s = 6.5", "tp_s = 3.0")
+    (tmp_path / "mixed.toml").write_text(text)
+    suite = load_suite(tmp_path / "mixed.toml")
+    scs = _scenarios(suite, 3)
+    assert len({sc.deck.freqs_hz.size for sc in scs}) > 1
+    assert BatchLandingSim(scs)._decks is None
+    single = [run_episode(sc, BatchPD(), controller_id="pd") for sc in scs]
+    batch = run_batch(scs, BatchPD(), controller_id="pd", controller_factory=BatchPD)
+    assert [r.comparable() for r in batch] == [r.comparable() for r in single]
+    assert sum(r.landed for r in batch) >= len(batch) // 2
