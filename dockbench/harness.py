@@ -251,7 +251,11 @@ class _Pool:
             w.conn.close()
 
 
-MAX_BATCH = 256
+MAX_BATCH = 512
+"""Episodes per batched task at most: numpy's per-call cost is shared by more rows (an LQR
+batch: 4.4 us per episode-step at 256 rows, 4.0 at 512, 4.1 at 1024 --
+``benchmarks/bench_batch_controllers.py --episodes N --controllers lqr``), against more work
+redone when a batch faults."""
 
 
 def make_tasks(items: list[WorkItem], *, workers: int, batchable: set[int] | frozenset[int] = frozenset(),
