@@ -122,12 +122,9 @@ def resolve_controller(text: str, *, trust_model: bool = False) -> ControllerSpe
         cid, _, path = text.partition("=")
         cid = cid.strip()
         if cid not in registry:
-            hint = closest(cid, registry)
-            extra = f" (did you mean {hint!r}?)" if hint else ""
-            raise ControllerNotFoundError(
-                f"unknown controller {cid!r} in {text!r}: in ID=PATH, ID is the registered controller the "
-                f"policy file is for (e.g. ppo=runs/my-ppo/policy.npz; the run names it ID@<file stem>); "
-                f"available: {', '.join(registry)}{extra}")
+            raise _unknown(cid, registry, usage=(
+                f" in {text!r}: in ID=PATH, ID is the registered controller the policy file is for "
+                "(e.g. ppo=runs/my-ppo/policy.npz; the run names it ID@<file stem>)"))
         p = Path(path.strip())
         if not p.is_file():
             raise ControllerNotFoundError(f"policy file for {cid!r} not found: {p}")
@@ -149,9 +146,13 @@ def resolve_controller(text: str, *, trust_model: bool = False) -> ControllerSpe
     raise _unknown(text, registry)
 
 
-def _unknown(name: str, registry: dict[str, ControllerEntry]) -> ControllerNotFoundError:
+def _unknown(name: str, registry: dict[str, ControllerEntry], *, usage: str = "") -> ControllerNotFoundError:
+    """The unknown-id error with the closest registered id; ``usage`` (where the id was
+    given) replaces the default hint about module:attr."""
     hint = closest(name, registry)
     extra = f" (did you mean {hint!r}?)" if hint else ""
+    if usage:
+        return ControllerNotFoundError(f"unknown controller {name!r}{usage}; available: {', '.join(registry)}{extra}")
     return ControllerNotFoundError(
         f"unknown controller {name!r}; available: {', '.join(registry)}{extra}; "
         "or give module:attr of your own controller")
