@@ -218,3 +218,19 @@ def test_export_markdown_to_stdout_is_only_the_table_in_the_reports_order(smoke_
     groups = json.loads((out / "summary.json").read_text())["controllers"]
     listed = [line.split("|")[1].strip().split()[0].strip("`") for line in lines[2:]]
     assert listed == leaderboard_order(groups, list(groups))
+
+
+def test_markdown_ties_in_success_are_broken_by_the_median_like_the_reports():
+    """Two controllers with equal success: the softer median ranks first even with the worse p95."""
+    from dockbench.export import leaderboard_markdown
+
+    def group(median, p95):
+        return {"privileged": False, "success_rate": 1.0, "success_ci95": [0.9, 1.0],
+                "impact_velocity": {"median": median, "p95": p95, "median_ci95": [median, median],
+                                    "p95_ci95": [p95, p95]},
+                "time_to_land": {"median": 5.0, "median_ci95": [5.0, 5.0]},
+                "inference_us": {"p50": 10.0, "p99": 20.0}}
+
+    summary = {"controllers": {"tight-tail": group(0.30, 0.35), "soft-median": group(0.10, 0.60)}}
+    rows = leaderboard_markdown(summary).splitlines()[2:]
+    assert [r.split("|")[1].strip() for r in rows] == ["`soft-median`", "`tight-tail`"]
