@@ -89,7 +89,9 @@ class BatchLandingSim:
         self.u_min, self.u_max = s.dynamics.u_min_mps2, s.dynamics.u_max_mps2
         self.max_steps, self.max_height = s.max_steps, s.success.max_height_m
         self.latency = s.sensors.latency_steps
-        self.plants = [ExactPlant(sc.plant, self.dt, **plant_bounds(sc)) for sc in scenarios]
+        bounds = [plant_bounds(sc) for sc in scenarios]  # built together, each as ExactPlant(...)
+        self.plants = ExactPlant.many([sc.plant for sc in scenarios], self.dt,
+                                      **{key: [b[key] for b in bounds] for key in bounds[0]})
         self._jerk_dt2 = np.array([p._jerk_dt2 for p in self.plants])
         self._b = np.array([sc.plant.thrust_gain for sc in scenarios])
         self._g = np.array([sc.plant.g_mps2 for sc in scenarios])

@@ -110,6 +110,14 @@ def zoh_step(phi, gam, x, u):
             p2[0] * x[0] + p2[1] * x[1] + p2[2] * x[2] + g2[0] * u + g2[1]]
 
 
+def _taylor_matrices(m: np.ndarray, terms: int) -> np.ndarray:
+    """M^k / k! for k < ``terms``: shape (terms, n, n), or (N, terms, n, n) for a stack of M."""
+    t = [np.repeat(np.eye(m.shape[-1])[None], m.shape[0], axis=0) if m.ndim == 3 else np.eye(m.shape[-1])]
+    for k in range(1, terms):
+        t.append(np.matmul(m, t[-1]) / k)
+    return np.stack(t, axis=m.ndim - 2)
+
+
 def discretize(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH of x' = A x + B u: Phi = e^(A dt), Gamma = integral_0^dt e^(A s) ds B."""
     n, m = a.shape[0], b.shape[1]
@@ -134,6 +142,49 @@ class ExactPlant:
     def __init__(self, params: PlantParams, dt_s: float, *, deck_jerk_max: float = 0.0):
         """``deck_jerk_max`` bounds the deck's |d3z/dt3| (``DeckMotion.jerk_bound``); it only
         sizes the contact-search guard (see the module docstring)."""
+        self._setup(params, dt_s, deck_jerk_max)
+        e1 = scipy.linalg.expm(self._m * (self.dt_s / self._k))
+        powers = [np.eye(self._n + 2), e1]
+        for _ in range(self._k - 1):
+            powers.append(powers[-1] @ e1)
+        self._use_powers(np.array(powers))
+
+    @classmethod
+    def many(cls, params: list[PlantParams], dt_s: float, *,
+             deck_jerk_max: list[float] | None = None) -> list[ExactPlant]:
+        """``[ExactPlant(p, dt_s, deck_jerk_max=j) ...]`` bit for bit, built together.
+
+        The matrix exponentials, their powers and the Taylor matrices are stacked products:
+        scipy's ``expm`` and numpy's ``matmul`` treat each matrix of a stack as they treat a
+        single one (the same Pade order and scaling, the same BLAS call), so every plant
+        equals its one-at-a-time construction (``tests/test_dynamics.py``) at a fraction of
+        the cost -- the batched core builds hundreds at once.
+        """
+        jerks = [0.0] * len(params) if deck_jerk_max is None else list(deck_jerk_max)
+        if len(jerks) != len(params):
+            raise ValueError(f"deck_jerk_max needs one value per plant, got {len(jerks)} for {len(params)}")
+        plants = []
+        for p, j in zip(params, jerks):
+            plant = cls.__new__(cls)
+            plant._setup(p, dt_s, j)
+            plants.append(plant)
+        groups: dict[tuple[int, int], list[int]] = {}
+        for i, plant in enumerate(plants):
+            groups.setdefault((plant._k, plant._n), []).append(i)
+        for (k, n), rows in groups.items():
+            ms = np.array([plants[i]._m for i in rows])
+            e1 = scipy.linalg.expm(ms * (float(dt_s) / k))
+            powers = [np.repeat(np.eye(n + 2)[None], len(rows), axis=0), e1]
+            for _ in range(k - 1):
+                powers.append(np.matmul(powers[-1], e1))
+            stack = np.stack(powers, axis=1)  # (plants, k + 1, n + 2, n + 2)
+            taylor = _taylor_matrices(ms, cls._TAYLOR_TERMS)
+            for r, i in enumerate(rows):
+                plants[i]._use_powers(stack[r])
+                plants[i]._taylor_mats = taylor[r]
+        return plants
+
+    def _setup(self, params: PlantParams, dt_s: float, deck_jerk_max: float) -> None:
         self.params, self.dt_s = params, float(dt_s)
         self._a, self._b = params.continuous()
         n = self._a.shape[0]
@@ -141,12 +192,16 @@ class ExactPlant:
         m[:n, :n], m[:n, n:] = self._a, self._b
         self._m = m
         norm = float(np.abs(m).sum(axis=0).max()) * self.dt_s
-        k = max(TOUCHDOWN_SUBSAMPLES, int(math.ceil(4.0 * norm)))
-        e1 = scipy.linalg.expm(m * (self.dt_s / k))
-        powers = [np.eye(n + 2), e1]
-        for _ in range(k - 1):
-            powers.append(powers[-1] @ e1)
-        self._powers = np.array(powers)  # E^0 .. E^k, shape (k + 1, n + 2, n + 2)
+        self._k = max(TOUCHDOWN_SUBSAMPLES, int(math.ceil(4.0 * norm)))
+        self._jerk_dt2 = deck_jerk_max * self.dt_s / 2.0
+        self._b, self._g = params.thrust_gain, params.g_mps2
+        self._cv, self._cz = params.c_v, params.c_z
+        self._n = n
+
+    def _use_powers(self, powers: np.ndarray) -> None:
+        """Take E^0 .. E^k, shape (k + 1, n + 2, n + 2)."""
+        n, k = self._n, self._k
+        self._powers = powers
         self._h = self.dt_s / k
         self.sub_taus = self._h * np.arange(1, k + 1)
         e = powers[-1]
@@ -154,10 +209,6 @@ class ExactPlant:
         self._phi_rows = self.phi.tolist()
         self._gam_rows = self.gamma.tolist()
         self._sub_z = self._powers[1:, 0, :]  # rows giving z(tau_j) from [x, u, 1]: (k, n + 2)
-        self._jerk_dt2 = deck_jerk_max * self.dt_s / 2.0
-        self._b, self._g = params.thrust_gain, params.g_mps2
-        self._cv, self._cz = params.c_v, params.c_z
-        self._n = n
 
     def contact_guard(self, x, u: float, aw0: float, aw1: float) -> float:
         """2 x max|h''| dt^2/8 over the coming step from state ``x``, command ``u`` and the
@@ -191,11 +242,8 @@ class ExactPlant:
     def _taylor(self, y: np.ndarray) -> np.ndarray:
         """Coefficients c_k = M^k y / k!, shape (terms, n + 2)."""
         t = getattr(self, "_taylor_mats", None)
-        if t is None:  # M^k / k!, built on first use (most plants never search for contact)
-            t = [np.eye(self._m.shape[0])]
-            for k in range(1, self._TAYLOR_TERMS):
-                t.append(self._m @ t[-1] / k)
-            t = self._taylor_mats = np.array(t)
+        if t is None:  # built on first use (most plants never search for contact)
+            t = self._taylor_mats = _taylor_matrices(self._m, self._TAYLOR_TERMS)
         return t @ y
 
     def _split(self, tau: float) -> tuple[int, float]:

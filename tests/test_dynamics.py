@@ -109,3 +109,27 @@ def test_contact_inside_a_step_is_not_missed():
     zw0, zw1 = deck.position(0.0), deck.position(0.1)
     _, tau = plant.advance(x, p.hover_thrust(), 0.0, deck, zw0, zw1)
     assert tau is not None and 0 < tau < 0.1
+
+
+def test_plants_built_together_equal_plants_built_one_by_one():
+    """ExactPlant.many (the batched core's constructor) gives every plant bit for bit: stacked
+    expm/matmul must not change a single matrix entry, or batched rows would drift from the
+    one-episode path's. Mixed state sizes, drag models and sub-step counts in one call."""
+    params = [PlantParams(mass_kg=m, drag_coeff=k, drag_model=model, thrust_gain=1.5 / m,
+                          actuator_tau_s=tau)
+              for m, k, model, tau in [(1.2, 0.3, "velocity", 0.05), (1.7, 0.1, "velocity", 0.05),
+                                       (1.5, 0.2, "paper", 0.0), (1.4, 0.25, "velocity", 0.0),
+                                       (1.6, 0.3, "velocity", 0.004), (1.3, 0.15, "paper", 0.05)]]
+    jerks = [0.0, 1.5, 2.0, 0.3, 7.0, 4.0]
+    together = ExactPlant.many(params, 0.02, deck_jerk_max=jerks)
+    assert len({p._k for p in together}) > 1  # the short lag needs more sub-steps
+    y = np.linspace(0.3, 1.1, 5)
+    for p, j, many in zip(params, jerks, together):
+        one = ExactPlant(p, 0.02, deck_jerk_max=j)
+        for name in ("phi", "gamma", "_powers", "_sub_z", "sub_taus"):
+            assert np.array_equal(getattr(one, name), getattr(many, name)), name
+        assert one._phi_rows == many._phi_rows and one._gam_rows == many._gam_rows
+        assert one._jerk_dt2 == many._jerk_dt2
+        assert np.array_equal(one._taylor(y[:one._n + 2]), many._taylor(y[:one._n + 2]))
+    with pytest.raises(ValueError, match="one value per plant"):
+        ExactPlant.many(params, 0.02, deck_jerk_max=jerks[:2])
