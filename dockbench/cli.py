@@ -9,6 +9,7 @@ subcommand that needs them, so ``dockbench --help`` and ``dockbench suites`` sta
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from collections.abc import Callable, Sequence
 
@@ -199,6 +200,12 @@ def _add_run_parser(sub) -> None:
 class _Parser(argparse.ArgumentParser):
     """argparse with a one-line error (the usage block buried the message), exit status 2;
     ``COMMAND --help`` still shows the usage."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # a negative percentage ("--tolerance -5%") is a value, so that its own check can say
+        # what the allowed range is; Python < 3.12.7 took it for an unknown option
+        self._negative_number_matcher = re.compile(r"^-\d+%?$|^-\d*\.\d+%?$")
 
     def error(self, message: str):  # noqa: D102 - argparse's hook
         self.exit(EXIT_BAD_INPUT, f"dockbench: error: {message} (see {self.prog} --help)\n")

@@ -160,6 +160,8 @@ def test_bad_cli_input(runs, tmp_path):
     assert r.returncode == 2 and "not a dockbench run directory" in r.stderr
     r = cli("check", str(good), "--baseline", str(good), "--tolerance", "ten")
     assert r.returncode == 2 and "--tolerance must be a fraction" in r.stderr
+    r = cli("check", str(good), "--baseline", str(good), "--tolerance", "-5%")  # a value, not an option
+    assert r.returncode == 2 and "--tolerance must be in [0, 1000%], got '-5%'" in r.stderr
 
 
 def test_run_with_check_gates_in_one_command(tmp_path):
