@@ -55,6 +55,9 @@ class RunOptions:
     progress: bool = True
     trajectories: int = 3
     argv: list[str] | None = None
+    thresholds: str | None = None
+    """``--check FILE``: validated against the run's controllers and sea states before any
+    episode runs (the gate itself is judged after the summary, by ``dockbench.check``)."""
     _configs: dict[str, Any] = field(default_factory=dict, repr=False)
     _batchable: set[int] = field(default_factory=set, repr=False)
 
@@ -146,6 +149,14 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
             raise ConfigError(f"controller {spec.id!r} ({spec.target}) cannot be built: "
                               f"{type(exc).__name__}: {exc}") from None
     opts._configs, opts._batchable = configs, batchable
+    if opts.thresholds is not None:  # a bad gate file is bad input: say so before the run, not after
+        from dockbench.check import load_thresholds
+
+        try:
+            load_thresholds(opts.thresholds, {"controllers": {s.id: {} for s in specs},
+                                              "conditions": {c.name: {} for c in suite.conditions}})
+        except ConfigError as exc:
+            raise ConfigError(f"--check: {exc}") from None
     from dockbench.harness import default_workers
 
     workers = default_workers() if opts.workers is None else opts.workers

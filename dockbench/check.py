@@ -18,6 +18,7 @@ Threshold file::
 
 from __future__ import annotations
 
+import decimal
 import json
 import math
 import sys
@@ -211,14 +212,21 @@ def evaluate(summary: dict[str, Any], bounds: list[Bound]) -> list[CheckResult]:
     return out
 
 
-def parse_tolerance(text: str) -> float:
+def parse_tolerance(text: str, field: str = "--tolerance") -> float:
+    """A relative slack: a percentage in [0, 1000%] ("10%") or a fraction in [0, 1] ("0.1").
+
+    A bare number above 1 is refused rather than read as a fraction: "--tolerance 10" would
+    otherwise mean 1000 % and pass any regression."""
     t = text.strip()
     try:
         v = float(t[:-1]) / 100 if t.endswith("%") else float(t)
     except ValueError:
-        raise ConfigError(f"--tolerance must be a fraction (0.1) or percentage (10%), got {text!r}") from None
-    if not 0 <= v <= 10:
-        raise ConfigError(f"--tolerance must be in [0, 1000%], got {text!r}")
+        raise ConfigError(f"{field} must be a fraction (0.1) or percentage (10%), got {text!r}") from None
+    if t.endswith("%") and not 0 <= v <= 10:
+        raise ConfigError(f"{field} must be in [0, 1000%], got {text!r}")
+    if not t.endswith("%") and not 0 <= v <= 1:
+        raise ConfigError(f"{field} as a bare number is a fraction in [0, 1] (0.1 = 10%), got {text!r}; "
+                          f"write {t}% for a percentage")
     return v
 
 
@@ -227,15 +235,20 @@ def compare_to_baseline(current: dict[str, Any], baseline: dict[str, Any], toler
                         paired: dict[str, dict[str, Any]] | None = None) -> list[CheckResult]:
     """Fail where ``current`` is worse than ``baseline`` by more than ``tolerance`` (relative).
 
-    ``metrics`` maps controller -> metric paths (default: :data:`REGRESSION_METRICS` for every
-    controller in both runs). ``paired`` may carry a paired test per controller (noted only).
+    Every controller of both runs is compared on :data:`REGRESSION_METRICS`; ``metrics`` maps
+    controller -> further metric paths (e.g. ``inference_us.p50`` named in a threshold file).
+    A controller of the baseline that this run lacks fails: a gate must not pass because a
+    controller stopped being run. ``paired`` may carry a paired test per controller (noted only).
     """
     common = [c for c in current["controllers"] if c in baseline["controllers"]]
     if not common:
         raise ConfigError("--baseline: the two runs have no controller in common")
-    out = []
+    out = [CheckResult(cid, None, "episodes", "min", float(baseline["controllers"][cid].get("episodes", 0)),
+                       None, None, False, "fail", "in the baseline but not in this run", source="baseline")
+           for cid in baseline["controllers"] if cid not in current["controllers"]]
     for cid in common:
-        for metric in (metrics or {}).get(cid, REGRESSION_METRICS):
+        extra = [m for m in (metrics or {}).get(cid, ()) if m not in REGRESSION_METRICS]
+        for metric in REGRESSION_METRICS + tuple(extra):
             v, _ = _metric_value(current["controllers"][cid], metric)
             ref, _ = _metric_value(baseline["controllers"][cid], metric)
             if ref is None:
@@ -342,12 +355,10 @@ def check_run(run_dir: str | Path, *, thresholds: str | None = None, baseline: s
             bounds = [Bound(b.controller, b.condition, b.metric, b.kind, b.bound, _has_ci(b.metric) or b.use_ci)
                       for b in bounds]
         results += evaluate(summary, bounds)
-        metrics = {}
+        metrics = {}  # what the file gates beyond REGRESSION_METRICS is compared with the baseline too
         for b in bounds:
-            if b.condition is None and b.metric in REGRESSION_METRICS + ("inference_us.p50",):
-                metrics.setdefault(b.controller, [])
-                if b.metric not in metrics[b.controller]:
-                    metrics[b.controller].append(b.metric)
+            if b.condition is None and b.metric == "inference_us.p50":
+                metrics.setdefault(b.controller, [b.metric])
     if baseline is not None:
         base = _load_summary(Path(baseline))
         same = (suite_fingerprint(summary["_manifest"]["suite"]) == suite_fingerprint(base["_manifest"]["suite"]))
@@ -391,32 +402,41 @@ def suggest_thresholds(run_dir: str | Path, *, margin: str = "5%", inference_fac
     median (max), inference p99 (max); per sea state: success rate (min). Meant to be
     reviewed and committed as a regression gate: a later run that lands worse fails it.
     """
-    tol = parse_tolerance(margin)
+    tol = parse_tolerance(margin, "--margin")
     summary = _load_summary(Path(run_dir))
     lines = [f"# dockbench thresholds from {run_dir} (suite {summary['suite']!r}, seed {summary.get('seed')});",
              f"# landing-quality bounds have {100 * tol:g}% slack, inference time {inference_factor:g}x.",
              "# Regenerate with: dockbench check RUN --write-thresholds FILE", ""]
 
-    def fmt(v: float) -> str:
-        return f"{v:.4g}"
+    def lower(v: float) -> str:  # 4 significant digits, rounded so the run itself still passes
+        return _round4(v, decimal.ROUND_FLOOR)
+
+    def upper(v: float) -> str:
+        return _round4(v, decimal.ROUND_CEILING)
 
     for cid, g in summary["controllers"].items():
         lines.append(f"[{cid}]" if _bare(cid) else f'["{cid}"]')
-        lines.append(f"success_rate = {{ min = {fmt(max(0.0, g['success_rate'] * (1 - tol)))} }}")
+        lines.append(f"success_rate = {{ min = {lower(max(0.0, g['success_rate'] * (1 - tol)))} }}")
         for metric in ("impact_velocity.median", "impact_velocity.p95", "time_to_land.median"):
             v, _ = _metric_value(g, metric)
             if v is not None:
-                lines.append(f'"{metric}" = {{ max = {fmt(v * (1 + tol) + 1e-3)} }}')
+                lines.append(f'"{metric}" = {{ max = {upper(v * (1 + tol) + 1e-3)} }}')
         p99 = g["inference_us"].get("p99")
         if p99 is not None:
-            lines.append(f'"inference_us.p99" = {{ max = {fmt(max(p99 * inference_factor, 100.0))} }}')
+            lines.append(f'"inference_us.p99" = {{ max = {upper(max(p99 * inference_factor, 100.0))} }}')
         for cond, groups in summary["conditions"].items():
             if cid in groups:
                 key = cid if _bare(cid) else f'"{cid}"'
                 lines.append(f"\n[{key}.conditions.{cond}]")
-                lines.append(f"success_rate = {{ min = {fmt(max(0.0, groups[cid]['success_rate'] * (1 - tol)))} }}")
+                lines.append(f"success_rate = {{ min = {lower(max(0.0, groups[cid]['success_rate'] * (1 - tol)))} }}")
         lines.append("")
     return "\n".join(lines)
+
+
+def _round4(v: float, rounding: str) -> str:
+    """``v`` to 4 significant digits, rounded toward ``rounding`` (never across ``v``)."""
+    d = decimal.Context(prec=4, rounding=rounding).create_decimal(decimal.Decimal(v))
+    return f"{float(d):.4g}"
 
 
 def _bare(key: str) -> bool:

@@ -70,14 +70,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
                       workers=args.workers, out=args.out, resume=args.resume, force=args.force,
                       seed=args.seed, trust_model=args.trust_model, backend=args.backend,
                       ray_address=args.ray_address, progress=not args.no_progress,
-                      trajectories=args.trajectories, argv=sys.argv[1:] if argv_is_cli() else None)
-    if args.check is not None:
-        from pathlib import Path
-
-        from dockbench.errors import ConfigError
-
-        if not Path(args.check).is_file():
-            raise ConfigError(f"--check: thresholds file not found: {args.check}")
+                      trajectories=args.trajectories, argv=sys.argv[1:] if argv_is_cli() else None,
+                      thresholds=args.check)
     out, summary = run_benchmark(opts)
     print_leaderboard(summary)
     status = EXIT_OK

@@ -156,6 +156,24 @@ def test_bad_cli_arguments(tmp_path, name, args, message):
 
 
 
+@pytest.mark.parametrize("text,message", [
+    (None, "--check: thresholds file not found"),
+    ("[pidd]\nsuccess_rate = { min = 0.9 }\n", "--check: ") ,
+    ("[pid]\n\"impact_velocity.p97\" = { max = 0.5 }\n", "unknown metric"),
+    ("[pid.conditions.ss9]\nsuccess_rate = { min = 0.9 }\n", "unknown condition 'ss9'"),
+], ids=["missing", "controller", "metric", "condition"])
+def test_a_bad_check_file_stops_the_run_before_it_starts(tmp_path, text, message):
+    """run --check FILE validates the gate against the run's controllers and sea states first:
+    a typo must not cost a whole run and then exit 2 with nothing gated."""
+    if text is not None:
+        (tmp_path / "gate.toml").write_text(text)
+    r = run(["run", "--suite", "smoke", "--controllers", "pid", "--check", "gate.toml", "--out", "out"], tmp_path)
+    assert_clean_failure(r, message)
+    if text is not None and "pidd" in text:
+        assert "controller 'pidd' is not in this run" in r.stderr and "did you mean 'pid'" in r.stderr
+    assert not (tmp_path / "out").exists()
+
+
 # -- policy files given as ID=PATH -------------------------------------------------------------
 SHIPPED = ROOT / "agents" / "policies"
 MARKER = "UNPICKLED"  # created in the policy directory if a payload below is ever unpickled

@@ -184,3 +184,68 @@ def test_written_thresholds_pass_their_run_and_catch_a_degraded_one(runs, tmp_pa
     degraded.write_text(text.replace("simple-pd", "degraded-pd"))
     r = cli("check", str(bad), "--thresholds", str(degraded))
     assert r.returncode == 1 and "FAIL" in r.stdout
+
+
+def _summary(**controllers):
+    return {"controllers": {cid: {"episodes": 10, "success_rate": s, "impact_velocity": {"median": m, "p95": m},
+                                  "time_to_land": {"median": 5.0}, "inference_us": {"p50": 10.0}}
+                            for cid, (s, m) in controllers.items()}}
+
+
+def test_baseline_compares_every_regression_metric_even_for_controllers_a_threshold_file_names():
+    """A threshold file that gates only inference time must not switch off the baseline's
+    success-rate comparison for that controller."""
+    from dockbench.check import compare_to_baseline
+
+    base, cur = _summary(lqr=(1.0, 0.2)), _summary(lqr=(0.5, 0.2))
+    res = compare_to_baseline(cur, base, 0.1, metrics={"lqr": ["inference_us.p50"]})
+    verdicts = {r.metric: r.verdict for r in res}
+    assert verdicts["success_rate"] == "fail" and verdicts["impact_velocity.median"] == "pass"
+    assert "inference_us.p50" in verdicts  # the file's extra metric is compared as well
+
+
+def test_baseline_controller_missing_from_the_run_fails_the_gate():
+    from dockbench.check import compare_to_baseline
+
+    res = compare_to_baseline(_summary(pid=(1.0, 0.2)), _summary(pid=(1.0, 0.2), lqr=(1.0, 0.2)), 0.1)
+    missing = [r for r in res if r.controller == "lqr"]
+    assert [r.verdict for r in missing] == ["fail"] and "not in this run" in missing[0].note
+    assert all(r.verdict == "pass" for r in res if r.controller == "pid")
+
+
+@pytest.mark.parametrize("text,value", [("10%", 0.1), ("0.1", 0.1), ("1", 1.0), ("250%", 2.5), ("0", 0.0)])
+def test_tolerance_forms(text, value):
+    from dockbench.check import parse_tolerance
+
+    assert parse_tolerance(text) == pytest.approx(value)
+
+
+def test_a_bare_tolerance_above_one_is_refused_not_read_as_1000_percent(runs):
+    good, _ = runs
+    r = cli("check", str(good), "--baseline", str(good), "--tolerance", "10")
+    assert r.returncode == 2 and "bare number is a fraction in [0, 1]" in r.stderr and "10%" in r.stderr
+    r = cli("check", str(good), "--write-thresholds", "x.toml", "--margin", "5")
+    assert r.returncode == 2 and r.stderr.startswith("dockbench: error: --margin")
+
+
+def test_written_bounds_round_away_from_the_run(runs, tmp_path):
+    """4-digit bounds are rounded down for a min and up for a max, so a run passes the file
+    written from it even with no margin (2/3 must not become 0.6667)."""
+    import shutil
+
+    from dockbench.check import _round4
+
+    assert _round4(2 / 3, "ROUND_FLOOR") == "0.6666" and _round4(2 / 3, "ROUND_CEILING") == "0.6667"
+    assert float(_round4(0.123456, "ROUND_CEILING")) >= 0.123456
+    good, _ = runs
+    run = tmp_path / "third"
+    shutil.copytree(good, run)
+    doc = json.loads((run / "summary.json").read_text())
+    for group in [*doc["controllers"].values(), *(g for c in doc["conditions"].values() for g in c.values())]:
+        group["success_rate"] = 2 / 3
+    (run / "summary.json").write_text(json.dumps(doc))
+    t = tmp_path / "exact.toml"
+    assert cli("check", str(run), "--write-thresholds", str(t), "--margin", "0%").returncode == 0
+    assert "min = 0.6666" in t.read_text()
+    r = cli("check", str(run), "--thresholds", str(t))
+    assert r.returncode == 0, r.stdout
