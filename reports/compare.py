@@ -147,7 +147,9 @@ def _paired_row(ra: list[dict], rb: list[dict], seed: int) -> dict[str, Any]:
                if only_a + only_b else 1.0) if keys else math.nan
     di = stats.describe(dv, seed=seed, n_resamples=1000)
     dtt = stats.describe(dt, seed=seed + 1, n_resamples=1000)
-    return {"n_a": len(keys), "n_b": len(keys),
+    wins = sum(1 for x, y in zip(va, vb) if y < x)  # B softer, a failure ranking worst (as the test)
+    losses = sum(1 for x, y in zip(va, vb) if y > x)
+    return {"n_a": len(keys), "n_b": len(keys), "impact_direction": (wins > losses) - (wins < losses),
             "success_a": float(np.mean(sa)) if sa else None, "success_b": float(np.mean(sb)) if sb else None,
             "success_p": float(mcnemar),
             "impact_a": _median(va), "impact_b": _median(vb),
@@ -184,13 +186,19 @@ def _unpaired_row(ra: list[dict], rb: list[dict], seed: int) -> dict[str, Any]:
     worst = max(_finite(va) + _finite(vb) + [0.0]) * 10 + 1e6  # failures rank worst (as dockbench.stats)
     pa = [x if math.isfinite(x) else worst for x in va]
     pb = [x if math.isfinite(x) else worst for x in vb]
-    p = float(sps.mannwhitneyu(pb, pa, alternative="two-sided").pvalue) if pa and pb and len(set(pa + pb)) > 1 \
-        else 1.0
+    if pa and pb and len(set(pa + pb)) > 1:
+        mw = sps.mannwhitneyu(pb, pa, alternative="two-sided")
+        p = float(mw.pvalue)
+        share = float(mw.statistic) / (len(pa) * len(pb))  # P(B > A) + P(B = A)/2: B worse
+        direction = (share < 0.5) - (share > 0.5)
+    else:
+        p, direction = 1.0, 0
     sa, sb = sum(bool(r["success"]) for r in ra), sum(bool(r["success"]) for r in rb)
     fisher = float(sps.fisher_exact([[sa, len(ra) - sa], [sb, len(rb) - sb]]).pvalue) if ra and rb else math.nan
     di, di_ci = _median_diff_ci(_finite(va), _finite(vb), seed)
     dt, dt_ci = _median_diff_ci(_finite(_times(ra)), _finite(_times(rb)), seed + 1)
-    return {"n_a": len(ra), "n_b": len(rb), "success_a": sa / len(ra) if ra else None,
+    return {"n_a": len(ra), "n_b": len(rb), "impact_direction": direction,
+            "success_a": sa / len(ra) if ra else None,
             "success_b": sb / len(rb) if rb else None, "success_p": fisher,
             "impact_a": _median(va), "impact_b": _median(vb), "impact_diff": di, "impact_diff_ci95": di_ci,
             "impact_p": p, "time_diff": dt, "time_diff_ci95": dt_ci}
@@ -249,7 +257,10 @@ def _cells(r: dict[str, Any], paired: bool) -> list:
 
     holm = r.get("impact_holm_p")
     d = r.get("impact_diff")
-    tone = "" if holm is None or holm >= 0.05 or d is None else ("good" if d < 0 else "bad")
+    # the direction of the test's penalized comparison (failures worst), not the sign of the
+    # landed-only median difference, which can favour the run that fails more often
+    direction = r.get("impact_direction", 0)
+    tone = "" if holm is None or holm >= 0.05 or not direction else ("good" if direction > 0 else "bad")
     return [cell(r["controller"], r["controller"]), cell(r["condition"], r["condition"]),
             cell(str(r["n_a"]) if paired else f"{r['n_a']}/{r['n_b']}", r["n_a"]),
             cell(f"{pct(r['success_a'])}→{pct(r['success_b'])}",

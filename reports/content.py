@@ -294,8 +294,14 @@ def _paired_rows(res: dict[str, dict[str, Any]], cond: str, order: list[str]) ->
         holm = p.get("holm_p")
         d = p.get("median_difference_mps")
         poi = p.get("poi")
-        better = (d is not None and d < 0) or (d is None and poi is not None and poi > 0.5)
-        tone = "" if holm is None or holm >= 0.05 else ("good" if better else "bad")
+        # the direction of the significant difference comes from the same penalized comparison
+        # as the test (failures rank worst): PoI, not the median over scenarios both landed,
+        # which can favour a controller that fails more often
+        if poi is not None:
+            direction = (poi > 0.5) - (poi < 0.5)
+        else:
+            direction = (d is not None and d < 0) - (d is not None and d > 0)
+        tone = "" if holm is None or holm >= 0.05 or not direction else ("good" if direction > 0 else "bad")
         rows.append([
             cell(cid, cid), cell(cond, cond), cell(p.get("n"), p.get("n")),
             cell(fmt_ci(d, p.get("median_difference_ci95")), d, tone),

@@ -161,3 +161,42 @@ def test_cli_errors(runs, tmp_path, capsys):
     assert "run directory not found" in capsys.readouterr().err
     assert main(["compare", str(runs["a"]), str(runs["same"]), "--html", str(tmp_path / "no" / "x.html")]) == 2
     assert "--html must name a file in an existing directory" in capsys.readouterr().err
+
+
+def _episodes(impacts):
+    """Rows of one sea state: a float lands at that impact velocity, None fails."""
+    return [{"condition": "ss3", "scenario": i, "landed": v is not None, "success": v is not None,
+             "impact_velocity_mps": v, "time_to_land_s": 5.0 if v is not None else None}
+            for i, v in enumerate(impacts)]
+
+
+@pytest.mark.parametrize("paired", [True, False])
+def test_a_run_that_fails_more_is_not_shown_as_significantly_better(paired):
+    """B fails 20 of 30 scenarios and lands 0.01 m/s softer on the rest: the test (failures
+    rank worst) is significant, and its direction is 'worse' although the landed-only median
+    difference is negative."""
+    from dockbench.reports.compare import _cells, _paired_row, _unpaired_row
+
+    a = _episodes([0.30] * 30)
+    b = _episodes([0.29] * 10 + [None] * 20)
+    r = (_paired_row if paired else _unpaired_row)(a, b, 0)
+    assert r["impact_diff"] < 0 and r["impact_p"] < 0.05 and r["impact_direction"] == -1
+    r.update(controller="pid", condition="ss3", impact_holm_p=r["impact_p"])
+    tones = {c.tone for c in _cells(r, paired)} - {""}
+    assert tones == {"bad"}
+    # and the other way round: the run that fails less is the better one
+    r = (_paired_row if paired else _unpaired_row)(b, a, 0)
+    r.update(controller="pid", condition="ss3", impact_holm_p=r["impact_p"])
+    assert r["impact_direction"] == 1 and {c.tone for c in _cells(r, paired)} - {""} == {"good"}
+
+
+def test_report_paired_table_takes_its_direction_from_poi():
+    from dockbench.reports.content import _paired_rows
+
+    res = {"pid": {"n": 30, "wilcoxon_p": 2.5e-4, "holm_p": 2.5e-4, "median_difference_mps": -0.01,
+                   "median_difference_ci95": [-0.02, 0.0], "poi": 0.17, "poi_ci95": [0.1, 0.25]}}
+    (row,) = _paired_rows(res, "all", ["pid"])
+    assert {c.tone for c in row} - {""} == {"bad"}
+    res["pid"]["poi"] = 0.83
+    (row,) = _paired_rows(res, "all", ["pid"])
+    assert {c.tone for c in row} - {""} == {"good"}
