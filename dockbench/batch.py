@@ -287,6 +287,9 @@ def _describe(exc: BaseException) -> str:
 
 
 def _run_batch(scenarios, controller, controller_id, shadow, record):
+    """The batch's rows and the shadow's timings. A batch of one contains a controller fault
+    in its row (``controller_error``/``wall_timeout`` with the steps, effort and timings so
+    far, as ``run_episode`` records them); a bigger batch lets it propagate to be split."""
     sim = BatchLandingSim(scenarios)
     specs = [sc.episode_spec() for sc in scenarios]
     controller.reset_batch(specs)
@@ -295,10 +298,38 @@ def _run_batch(scenarios, controller, controller_id, shadow, record):
     except Exception:  # noqa: BLE001 - it only measures time
         shadow = None
     times_ns: list[int] = []
-    errors: dict[int, str] = {}
+    errors: dict[int, tuple[str, str]] = {}
     trajs = {i: {"t": [], "z": [], "deck": [], "h": [], "u": []} for i, r in enumerate(record) if r}
-    recorded = np.array(record, dtype=bool)
     obs = sim.reset()
+    if len(scenarios) > 1:
+        _loop(sim, obs, controller, shadow, times_ns, errors, trajs, record)
+    else:
+        try:
+            _loop(sim, obs, controller, shadow, times_ns, errors, trajs, record)
+        except EpisodeTimeoutError as exc:
+            errors[0] = ("wall_timeout", str(exc))
+        except Exception as exc:  # noqa: BLE001 - any controller fault fails only its episode
+            errors[0] = ("controller_error", _describe(exc))
+        if sim.active:  # the fault's episode ends where it stood
+            sim.drop(np.arange(sim.active))
+            _close(sim, trajs, [0])
+    out = []
+    for e, sc in enumerate(scenarios):
+        res = EpisodeResult(controller=controller_id, condition=sc.key.condition, scenario=sc.key.index,
+                            split=sc.key.split)
+        if e in errors:
+            res.failure_reason, res.error = errors[e]
+        finish_result(res, steps=int(sim.steps[e]), effort_sq=float(sim.effort_sq[e]),
+                      saturated=int(sim.saturated[e]), touchdown=sim.touchdown[e], end_reason=sim.reason[e],
+                      impact_limit_mps=sc.suite.success.impact_velocity_max_mps)
+        res.trajectory = trajs.get(e)
+        out.append(res)
+    return out, times_ns
+
+
+def _loop(sim, obs, controller, shadow, times_ns, errors, trajs, record) -> None:
+    """Step the batch until every episode has ended."""
+    recorded = np.array(record, dtype=bool)
     clock = time.perf_counter_ns
     while obs is not None:
         if shadow is not None and obs.index[0] == 0:  # the shadow follows episode 0 while it runs
@@ -317,7 +348,7 @@ def _run_batch(scenarios, controller, controller_id, shadow, record):
         if bad.any():
             for r in np.flatnonzero(bad):
                 e = int(obs.index[r])
-                errors[e] = f"act() returned {float(u[r])!r} at t = {obs.t_s:.2f} s"
+                errors[e] = ("nonfinite_action", f"act() returned {float(u[r])!r} at t = {obs.t_s:.2f} s")
             sim.drop(np.flatnonzero(bad))
             _close(sim, trajs, obs.index[bad])
             u = u[~bad]
@@ -337,18 +368,6 @@ def _run_batch(scenarios, controller, controller_id, shadow, record):
                 tr["u"].append(min(max(float(u[r]), sim.u_min), sim.u_max))
         obs = sim.step(u)
         _close(sim, trajs, sim.last_done_ids)
-    out = []
-    for e, sc in enumerate(scenarios):
-        res = EpisodeResult(controller=controller_id, condition=sc.key.condition, scenario=sc.key.index,
-                            split=sc.key.split)
-        if e in errors:
-            res.failure_reason, res.error = "nonfinite_action", errors[e]
-        finish_result(res, steps=int(sim.steps[e]), effort_sq=float(sim.effort_sq[e]),
-                      saturated=int(sim.saturated[e]), touchdown=sim.touchdown[e], end_reason=sim.reason[e],
-                      impact_limit_mps=sc.suite.success.impact_velocity_max_mps)
-        res.trajectory = trajs.get(e)
-        out.append(res)
-    return out, times_ns
 
 
 def _close(sim: BatchLandingSim, trajs: dict[int, dict], ended) -> None:

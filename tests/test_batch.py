@@ -140,3 +140,44 @@ def test_batch_rows_equal_single_rows_when_the_decks_differ_in_size(tmp_path):
     batch = run_batch(scs, BatchPD(), controller_id="pd", controller_factory=BatchPD)
     assert [r.comparable() for r in batch] == [r.comparable() for r in single]
     assert sum(r.landed for r in batch) >= len(batch) // 2
+
+
+class _RaisesAtStep3(BatchPD):
+    """act() and act_batch() both raise at step 3 on scenarios with an even controller seed."""
+
+    def reset(self, spec):
+        super().reset(spec)
+        self._bad = spec.seed % 2 == 0
+
+    def act(self, obs):
+        if self._bad and obs.step == 3:
+            raise RuntimeError("deliberate fault")
+        return super().act(obs)
+
+    def reset_batch(self, specs):
+        super().reset_batch(specs)
+        self._bads = [s.seed % 2 == 0 for s in specs]
+
+    def act_batch(self, obs):
+        if obs.step == 3 and any(self._bads[i] for i in obs.index):
+            raise RuntimeError("deliberate fault")
+        return super().act_batch(obs)
+
+
+def test_a_controller_fault_keeps_the_episode_metrics_so_far(smoke_suite):
+    """The faulty episode's row (re-run as a batch of one) is the one-episode path's row:
+    controller_error with the steps, effort and saturation up to the fault, and timings."""
+    scs = _scenarios(smoke_suite, 4)
+    record = [True] * len(scs)
+    single = [run_episode(sc, _RaisesAtStep3(), controller_id="r", record_trajectory=True) for sc in scs]
+    batch = run_batch(scs, _RaisesAtStep3(), controller_id="r", controller_factory=_RaisesAtStep3,
+                      record_trajectory=record)
+    assert [r.comparable() for r in batch] == [r.comparable() for r in single]
+    faulty = [r for r in batch if r.failure_reason == "controller_error"]
+    assert faulty and len(faulty) < len(batch)
+    for r in faulty:
+        assert r.steps == 3 and r.control_effort_mps2 is not None and r.inference_us_p50 is not None
+        assert "RuntimeError: deliberate fault" in r.error
+    for a, b in zip(batch, single):
+        for k in b.trajectory:
+            np.testing.assert_array_equal(a.trajectory[k], b.trajectory[k])
