@@ -149,6 +149,9 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
             raise ConfigError(f"controller {spec.id!r} ({spec.target}) cannot be built: "
                               f"{type(exc).__name__}: {exc}") from None
     opts._configs, opts._batchable = configs, batchable
+    if suite.initial.reference != "deck":  # a start below a wave crest is bad input: before writing
+        for key in scenario_keys(suite):
+            make_scenario(suite, key.condition, key.index)
     if opts.thresholds is not None:  # a bad gate file is bad input: say so before the run, not after
         from dockbench.check import load_thresholds
 

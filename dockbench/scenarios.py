@@ -143,7 +143,15 @@ def make_scenario(suite: Suite, condition: str, index: int, split: str = "eval")
     rng_init = _stream(suite, split, cond.name, index, "initial")
     lo, hi = suite.initial.height_m
     h0 = float(rng_init.uniform(lo, hi)) if hi > lo else float(lo)
-    z0 = h0 + (deck.position(0.0) if suite.initial.reference == "deck" else 0.0)
+    if suite.initial.reference == "deck":
+        z0 = h0 + deck.position(0.0)
+    else:  # above mean sea level: a high crest can be above the start, which is no landing problem
+        z0, deck0 = h0, deck.position(0.0)
+        if z0 <= deck0:
+            raise ConfigError(
+                f"scenario {cond.name}/{index}: initial.height_m = {h0:.3g} m above mean sea level is "
+                f"not above the deck, which is at {deck0:.3g} m at t = 0; raise initial.height_m "
+                f"(now [{lo:g}, {hi:g}]) or set initial.reference = \"deck\"")
 
     sigma = np.array([suite.sensors.height_noise_m, suite.sensors.altitude_noise_m,
                       suite.sensors.velocity_noise_mps])

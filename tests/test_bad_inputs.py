@@ -62,6 +62,9 @@ SUITE_CASES = [
     ("latency-negative", GOOD_SUITE + "\n[sensors]\nlatency_steps = -1\n", "sensors.latency_steps must be >= 0"),
     ("start-above-box", GOOD_SUITE + "\n[initial]\nheight_m = [40.0, 40.0]\n",
      "initial.height_m must stay below success.max_height_m"),
+    ("start-below-crest", _suite_with("episodes = 2", "episodes = 20")
+     + '\n[initial]\nheight_m = [0.01, 0.01]\nreference = "mean_sea_level"\n',
+     "is not above the deck, which is at"),
     ("wrong-type-table", GOOD_SUITE + "\n[dynamics]\nmass_kg = [1.0]\n", "dynamics.mass_kg must be a number, got list"),
 ]
 
