@@ -179,9 +179,9 @@ class DeckMotion:
     __slots__ = ("freqs_hz", "amplitudes_m", "phases_rad", "repeat_period_s", "_w", "_aw", "_aw2")
 
     def __init__(self, freqs_hz, amplitudes_m, phases_rad, *, repeat_period_s: float = math.inf):
-        self.freqs_hz = np.ascontiguousarray(freqs_hz, dtype=float)
-        self.amplitudes_m = np.ascontiguousarray(amplitudes_m, dtype=float)
-        self.phases_rad = np.ascontiguousarray(phases_rad, dtype=float)
+        self.freqs_hz = np.array(freqs_hz, dtype=float)  # own copies, made read-only below
+        self.amplitudes_m = np.array(amplitudes_m, dtype=float)
+        self.phases_rad = np.array(phases_rad, dtype=float)
         if not (self.freqs_hz.shape == self.amplitudes_m.shape == self.phases_rad.shape) \
                 or self.freqs_hz.ndim != 1:
             raise ConfigError(
@@ -191,6 +191,10 @@ class DeckMotion:
         self._w = 2 * math.pi * self.freqs_hz
         self._aw = self.amplitudes_m * self._w
         self._aw2 = self._aw * self._w
+        # read-only: one record is shared by every controller of a run (and handed to the
+        # privileged ones), so no controller can change the sea the next one lands on
+        for a in (self.freqs_hz, self.amplitudes_m, self.phases_rad, self._w, self._aw, self._aw2):
+            a.setflags(write=False)
 
     @classmethod
     def from_spectrum(

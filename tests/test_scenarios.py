@@ -76,3 +76,21 @@ def test_bad_keys(offshore_suite):
         make_scenario(offshore_suite, "ss4", 0, "test")
     with pytest.raises(ConfigError, match="scenario index must be an integer >= 0, got -1"):
         make_scenario(offshore_suite, "ss4", -1)
+
+
+def test_the_deck_record_is_read_only_but_the_callers_arrays_are_not(smoke_suite):
+    """Scenarios are shared by every controller of a run and the deck is handed to privileged
+    ones: none may change the sea the next controller lands on."""
+    import numpy as np
+    import pytest
+
+    from dockbench.waves import DeckMotion
+
+    sc = make_scenario(smoke_suite, "ss3", 0)
+    deck = sc.episode_spec(privileged=True).deck_oracle
+    for name in ("freqs_hz", "amplitudes_m", "phases_rad"):
+        with pytest.raises(ValueError, match="read-only"):
+            getattr(deck, name)[:] = 0.0
+    f = np.array([0.1, 0.2])
+    DeckMotion(f, [1.0, 2.0], [0.0, 1.0])
+    f[0] = 0.3  # the record took a copy
