@@ -132,7 +132,7 @@ def resolve_controller(text: str, *, trust_model: bool = False) -> ControllerSpe
         opts: tuple[tuple[str, Any], ...] = (("policy_path", str(p.resolve())),)
         if trust_model:
             opts += (("trust_model", True),)
-        return ControllerSpec(f"{cid}@{p.stem}", e.target, opts, e.privileged)
+        return ControllerSpec(f"{cid}@{p.stem}", e.target, opts, _privileged(e))
     if ":" in text:
         obj = _import_target(text)
         if not callable(obj):
@@ -142,8 +142,16 @@ def resolve_controller(text: str, *, trust_model: bool = False) -> ControllerSpe
         return ControllerSpec(cid, text, (), bool(getattr(obj, "privileged", False)))
     if text in registry:
         e = registry[text]
-        return ControllerSpec(e.id, e.target, (), e.privileged)
+        return ControllerSpec(e.id, e.target, (), _privileged(e))
     raise _unknown(text, registry)
+
+
+def _privileged(e: ControllerEntry) -> bool:
+    """A built-in's flag, or a plugin class's ``privileged`` attribute (as for module:attr):
+    a plugin oracle must be told the deck."""
+    if e.kind != "user":
+        return e.privileged
+    return bool(getattr(_import_target(e.target), "privileged", False))
 
 
 def _unknown(name: str, registry: dict[str, ControllerEntry], *, usage: str = "") -> ControllerNotFoundError:

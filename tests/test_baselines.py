@@ -193,3 +193,19 @@ def test_kf_mpc_aims_for_its_own_closing_speed(smoke_suite):
     assert soft.success and suite_vf.success
     assert soft.time_to_land_s > suite_vf.time_to_land_s  # a softer aim lands later
     assert KFMPCController().closing_speed == 0.13
+
+
+def test_a_plugin_controller_keeps_its_privileged_flag(monkeypatch):
+    """An entry-point controller is privileged when its class says so, as with module:attr:
+    otherwise a plugin oracle never gets the deck and fails every episode."""
+    import types
+
+    import dockbench.registry as registry
+
+    eps = [types.SimpleNamespace(name="my-oracle", value="dockbench.baselines.oracle:OracleMPCController",
+                                 dist=types.SimpleNamespace(name="my-plugin")),
+           types.SimpleNamespace(name="my-pd", value="tests.fixtures.user_controllers:SimplePD", dist=None)]
+    monkeypatch.setattr(registry, "entry_points", lambda group: eps)
+    assert registry.resolve_controller("my-oracle").privileged is True
+    assert registry.resolve_controller("my-pd").privileged is False
+    assert registry.resolve_controller("lqr").privileged is False
