@@ -48,6 +48,7 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 
 from dockbench.controller import EpisodeSpec, Observation
+from dockbench.errors import ConfigError
 
 from . import options
 from .models import (
@@ -96,6 +97,13 @@ class KalmanDeckPredictor:
         p = prefix
         self.deck_model = options.choice(f"{p}.deck_model", deck_model, ("oscillators", "constant-velocity"))
         self.ratios = options.number_tuple(f"{p}.ratios", ratios, gt=0.0)
+        # the bank is fitted on (0, 8] w_p (the wave band ends at 4 w_p); "band" weighting
+        # assigns variance between neighbours, so the order is the frequency order
+        if max(self.ratios) > 8.0:
+            raise ConfigError(f"{p}.ratios must each be in (0, 8] (multiples of the peak frequency), "
+                              f"got {list(ratios)!r}")
+        if any(b <= a for a, b in zip(self.ratios, self.ratios[1:])):
+            raise ConfigError(f"{p}.ratios must be strictly increasing, got {list(ratios)!r}")
         self.damping = options.number(f"{p}.damping", damping, gt=0.0, le=2.0)
         self.weights = options.choice(f"{p}.weights", weights, ("fit", "band", "equal"))
         self.deck_accel_noise = options.number(f"{p}.deck_accel_noise", deck_accel_noise, gt=0.0)
