@@ -58,7 +58,7 @@ def check_sea_state(hs_m: float, tp_s: float, gamma: float) -> None:
     """Raise :class:`ConfigError` naming the first invalid sea-state parameter."""
     _require("hs_m", hs_m, hs_m > 0, "> 0", "m")
     _require("tp_s", tp_s, tp_s > 0, "> 0", "s")
-    _require("gamma", gamma, 1.0 <= gamma <= 10.0, "in [1, 10]")
+    _require("gamma", gamma, 1.0 <= gamma <= 7.0, "in [1, 7]")
 
 
 def jonswap_spectrum(f_hz, hs_m: float, tp_s: float, gamma: float = 3.3) -> np.ndarray:
@@ -73,7 +73,8 @@ def jonswap_spectrum(f_hz, hs_m: float, tp_s: float, gamma: float = 3.3) -> np.n
         f_hz: frequencies, Hz, any shape, >= 0.
         hs_m: significant wave height H_m0, m, > 0.
         tp_s: peak period, s, > 0.
-        gamma: peak enhancement factor, 1 <= gamma <= 10.
+        gamma: peak enhancement factor, 1 <= gamma <= 7 (DNV-RP-C205's range; beyond it A_g
+            leaves Hs short, 3.5 % at gamma = 10).
     """
     check_sea_state(hs_m, tp_s, gamma)
     f = np.asarray(f_hz, dtype=float)
@@ -95,7 +96,7 @@ def jonswap_alpha_spectrum(f_hz, alpha: float, fp_hz: float, gamma: float = 3.3)
     """
     _require("alpha", alpha, alpha > 0, "> 0")
     _require("fp_hz", fp_hz, fp_hz > 0, "> 0", "Hz")
-    _require("gamma", gamma, 1.0 <= gamma <= 10.0, "in [1, 10]")
+    _require("gamma", gamma, 1.0 <= gamma <= 7.0, "in [1, 7]")
     f = np.asarray(f_hz, dtype=float)
     out = np.zeros_like(f)
     pos = f > 0

@@ -45,6 +45,8 @@ SUITE_CASES = [
     ("tp-nan", _suite_with("tp_s = 8.0", "tp_s = nan"), "conditions[ss4].tp_s must be a finite number s, got nan"),
     ("gamma-string", _suite_with("tp_s = 8.0", "tp_s = 8.0\ngamma = 'high'"),
      "conditions[ss4].gamma must be a number, got str 'high'"),
+    ("gamma-beyond-dnv", _suite_with("tp_s = 8.0", "tp_s = 8.0\ngamma = 10.0"),
+     "conditions[ss4].gamma must be <= 7"),
     ("episodes-huge", _suite_with("episodes = 2", "episodes = 1000000000"), "suite.episodes must be <= 1e+06"),
     ("typo-key", _suite_with("hs_m = 2.0", "hs = 2.0"), "unknown key 'hs' in conditions[ss4]"),
     ("typo-section", GOOD_SUITE + "\n[sensor]\nheight_noise_m = 0.1\n", "unknown section 'sensor'"),

@@ -41,7 +41,7 @@ def test_waves_prints_spectrum_and_record(tmp_path, capsys):
 @pytest.mark.parametrize("args,message", [
     (["waves", "--hs-m", "-1", "--tp-s", "8"], "dockbench: error: hs_m must be > 0 m, got -1.0"),
     (["waves", "--hs-m", "2", "--tp-s", "0"], "dockbench: error: tp_s must be > 0 s, got 0.0"),
-    (["waves", "--hs-m", "2", "--tp-s", "8", "--gamma", "0.9"], "dockbench: error: gamma must be in [1, 10], got 0.9"),
+    (["waves", "--hs-m", "2", "--tp-s", "8", "--gamma", "0.9"], "dockbench: error: gamma must be in [1, 7], got 0.9"),
     (["waves", "--hs-m", "2", "--tp-s", "8", "--plot", "x.gif"],
      "dockbench: error: --plot must name a .png, .svg or .pdf file, got 'x.gif'"),
 ])

@@ -63,7 +63,7 @@ def test_alpha_form_has_two_pi_to_the_minus_four():
 @pytest.mark.parametrize("field,args,msg", [
     ("hs_m", (0.0, 8.0, 3.3), "hs_m must be > 0 m, got 0.0"),
     ("tp_s", (2.0, -3.0, 3.3), "tp_s must be > 0 s, got -3.0"),
-    ("gamma", (2.0, 8.0, 0.5), "gamma must be in [1, 10], got 0.5"),
+    ("gamma", (2.0, 8.0, 0.5), "gamma must be in [1, 7], got 0.5"),
     ("hs_m", (float("nan"), 8.0, 3.3), "hs_m must be > 0 m, got nan"),
 ])
 def test_bad_parameters_name_the_field(field, args, msg):
