@@ -334,8 +334,13 @@ class LsodaPlant:
         sol = solve_ivp(rhs, (0.0, self.dt_s), x, method="LSODA", rtol=self.rtol,
                         atol=self.atol, events=contact, dense_output=False)
         x_end = sol.y[:, -1]
-        if sol.t_events[0].size:
-            return x_end, float(sol.t_events[0][0])
+        if sol.t_events[0].size:  # the event stopped the integration: carry on to the step's end
+            tau = float(sol.t_events[0][0])
+            if tau < self.dt_s:
+                rest = solve_ivp(rhs, (tau, self.dt_s), sol.y_events[0][0], method="LSODA",
+                                 rtol=self.rtol, atol=self.atol)
+                x_end = rest.y[:, -1]
+            return x_end, tau
         return x_end, None
 
     def state_at(self, x: np.ndarray, u: float, tau: float) -> np.ndarray:

@@ -73,6 +73,7 @@ def test_lsoda_and_exact_give_the_same_episode(smoke_suite, condition, index):
     assert a.reason == b.reason == "landed"
     assert a.touchdown.t_s == pytest.approx(b.touchdown.t_s, abs=1e-5)
     assert a.touchdown.relative_velocity_mps == pytest.approx(b.touchdown.relative_velocity_mps, abs=1e-5)
+    assert a.height_m == pytest.approx(b.height_m, abs=1e-5)  # the state at the step's end, past touchdown
 
 
 def test_touchdown_is_located_inside_the_step_to_a_millisecond(smoke_suite):
