@@ -206,8 +206,9 @@ class OracleMPCController:
         else:
             q, lo, hi = self.qp.vectors(*args)
             sol = self._conic(h=self._h, g=q, a=self._a, lba=lo, uba=hi)
-            if self._conic.stats()["success"]:
-                u = float(np.asarray(sol["x"]).reshape(-1)[self.qp.i_u]) + self.qp.u0
+            xs = np.asarray(sol["x"]).reshape(-1)
+            if self._conic.stats()["success"] and _violation(self.qp.A @ xs, lo, hi) <= 1e-6:
+                u = float(xs[self.qp.i_u]) + self.qp.u0
         if u is None:
             self.fallbacks += 1
             k = self._k_fallback
@@ -362,3 +363,9 @@ class _PlanNLP:
         self.solver = ca.nlpsol("oracle_plan", "ipopt", nlp, {
             "print_time": False, "error_on_fail": False,
             "ipopt": {"print_level": 0, "max_iter": 300, "tol": 1e-6, "sb": "yes"}})
+
+
+def _violation(ax: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
+    """Largest constraint violation of a QP solution (qrqp can report success on an
+    infeasible iterate: 0.27 was seen, with the thrust saturated)."""
+    return float(np.max(np.maximum(np.maximum(lo - ax, ax - hi), 0.0), initial=0.0))

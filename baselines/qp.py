@@ -112,7 +112,7 @@ class LandingQP:
         self.P, self.A = self._matrices()
         self._l, self._u = self._bounds()
         self.solver = None
-        self.fallbacks = 0
+        self.fallbacks = self.refinements = 0
         self.last_status = ""
 
     # -- structure (built once) ---------------------------------------------------------
@@ -189,7 +189,7 @@ class LandingQP:
         q = np.zeros(self.nv)
         self.solver.setup(self.P, q, self.A, self._l.copy(), self._u.copy(), **self.settings)
         self._solved = osqp.SolverStatus.OSQP_SOLVED
-        self.fallbacks = 0
+        self.fallbacks = self.refinements = 0
 
     def solve(self, r0: np.ndarray, deck_pos: np.ndarray, deck_vel: np.ndarray, d: float,
               h_ref: np.ndarray, v_ref: np.ndarray, u_ff: np.ndarray, u_prev: float,
@@ -209,12 +209,29 @@ class LandingQP:
                                  k_touch, v_touch)
         self.solver.update(q=q, l=lo, u=hi)
         res = self.solver.solve(raise_error=False)
+        if res.info.status_val == self._solved and res.info.status_polish == -1:
+            res = self._refine(res)
         self.last_status, self.last_iter = res.info.status, res.info.iter
         if res.info.status_val != self._solved:
             self.fallbacks += 1
             return None
         self.x = res.x
         return self.thrust(res.x)
+
+    REFINE_EPS = 1e-6
+
+    def _refine(self, res):
+        """A solve whose polishing failed, continued from its iterate at a tighter tolerance:
+        unpolished at eps 1e-3 the first input -- the one applied -- can be ~1 m/s^2 off the
+        optimum. Keeps ``res`` if the refinement does not converge."""
+        eps_abs, eps_rel = self.settings["eps_abs"], self.settings["eps_rel"]
+        self.solver.update_settings(eps_abs=min(eps_abs, self.REFINE_EPS), eps_rel=min(eps_rel, self.REFINE_EPS))
+        try:
+            refined = self.solver.solve(raise_error=False)
+        finally:
+            self.solver.update_settings(eps_abs=eps_abs, eps_rel=eps_rel)
+        self.refinements += 1
+        return refined if refined.info.status_val == self._solved else res
 
     def thrust(self, x: np.ndarray) -> np.ndarray:
         """The thrust plan U_0..U_(N-1) inside a solution vector."""

@@ -183,3 +183,35 @@ def test_kalman_predictor_forecasts_a_pure_sinusoid(offshore_suite):
     for steps in (20, 40, 100):  # 1, 2 and 5 s ahead
         assert fc.position_m[steps] == pytest.approx(amp * math.cos(w * t[steps]), abs=0.03 * amp)
         assert fc.velocity_mps[steps] == pytest.approx(-amp * w * math.sin(w * t[steps]), abs=0.03 * amp * w)
+
+
+def test_oracle_on_osqp_lands_as_on_highs(smoke_suite):
+    """OSQP at eps 1e-3 can report 'solved' with polishing failed, the applied first input
+    ~1 m/s^2 off; LandingQP then refines the solve, so the oracle's episodes match those on
+    HiGHS (an interior-point/simplex QP solver) to a few mm/s. Unrefined, scenario 0 landed
+    at 0.118 vs 0.126 m/s."""
+    from dockbench.baselines.oracle import OracleMPCController
+    from dockbench.episode import run_episode
+
+    refinements = 0
+    for i in (0, 2):
+        sc = make_scenario(smoke_suite, "ss5", i)
+        osqp_ctrl = OracleMPCController(qp_solver="osqp")
+        a = run_episode(sc, osqp_ctrl, privileged=True)
+        refinements += osqp_ctrl.qp.refinements
+        b = run_episode(sc, OracleMPCController(qp_solver="highs"), privileged=True)
+        assert a.landed and b.landed
+        assert abs(a.impact_velocity_mps - b.impact_velocity_mps) <= 2e-3, i
+    assert refinements > 0  # the case this guards against does occur here
+
+
+def test_an_infeasible_qrqp_result_is_not_applied(smoke_suite):
+    """qrqp can report success on an iterate violating the constraints (0.27 seen): the
+    oracle checks the residual and counts a fallback instead of applying it."""
+    from dockbench.baselines.oracle import OracleMPCController, _violation
+    from dockbench.episode import run_episode
+
+    assert _violation(np.array([0.0, 2.0]), np.array([-1.0, -np.inf]), np.array([1.0, 1.5])) == 0.5
+    assert _violation(np.array([0.5]), np.array([0.0]), np.array([1.0])) == 0.0
+    res = run_episode(make_scenario(smoke_suite, "ss5", 3), OracleMPCController(qp_solver="qrqp"), privileged=True)
+    assert res.solver_fallbacks > 0
