@@ -101,12 +101,10 @@ def _metric_value(group: dict[str, Any], metric: str) -> tuple[float | None, lis
 
 
 def _domain(metric: str) -> tuple[float, float]:
-    """The values a metric can take: rates in [0, 1], counts and magnitudes >= 0; the signed
-    touchdown velocity of the UAV is unbounded."""
+    """The values a metric can take: rates in [0, 1], everything else >= 0 (counts, times,
+    magnitudes -- the summary's uav_velocity is the UAV's speed at touchdown, |v|)."""
     if metric in ("success_rate", "landed_rate"):
         return 0.0, 1.0
-    if metric.startswith("uav_velocity."):
-        return -math.inf, math.inf
     return 0.0, math.inf
 
 
@@ -366,7 +364,11 @@ def check_run(run_dir: str | Path, *, thresholds: str | None = None, baseline: s
             raise ConfigError(f"--baseline {baseline} ran suite {base.get('suite')!r}, this run "
                               f"{summary.get('suite')!r}; compare runs of the same suite")
         paired = _paired_between(run_dir, Path(baseline)) if same else None
-        results += compare_to_baseline(summary, base, tol, metrics or None, paired)
+        found = compare_to_baseline(summary, base, tol, metrics or None, paired)
+        if not same:  # other seed, episodes or settings: other scenarios, so say so on every line
+            for r in found:
+                r.note += ("; " if r.note else "") + "baseline ran other suite settings (seed, episodes, ...)"
+        results += found
     doc = check_document(results, str(thresholds) if thresholds else None, str(baseline) if baseline else None)
     write_json(run_dir / "check.json", doc)
     return results, doc

@@ -137,6 +137,7 @@ def test_github_format(runs, tmp_path):
     ("[simple-pd]\nsuccess_rate = { min = 1.9 }\n", "[simple-pd].success_rate.min must be in [0, 1] (the values "
      "success_rate can take), got 1.9"),
     ('[simple-pd]\n"impact_velocity.p95" = { max = -0.1 }\n', "impact_velocity.p95.max must be >= 0"),
+    ('[simple-pd]\n"uav_velocity.median" = { max = -0.5 }\n', "uav_velocity.median.max must be >= 0"),
     ("[simple-pd.conditions.ss9]\nsuccess_rate = { min = 0.5 }\n", "unknown condition 'ss9' in [simple-pd.conditions]"),
     ("[simple-pd]\n\"inference_us.p99\" = { max = 1, use_ci = true }\n", "use_ci needs a metric with a 95 % CI"),
     ("[simple-pd\n", "is not valid TOML"),
@@ -249,3 +250,16 @@ def test_written_bounds_round_away_from_the_run(runs, tmp_path):
     assert "min = 0.6666" in t.read_text()
     r = cli("check", str(run), "--thresholds", str(t))
     assert r.returncode == 0, r.stdout
+
+
+def test_a_baseline_of_other_suite_settings_is_compared_with_a_note(runs, tmp_path):
+    good, _ = runs
+    other = tmp_path / "seed5"
+    r = cli("run", "--suite", "smoke", "--controllers", f"{UC}:SimplePD", "--out", str(other), "--seed", "5",
+            "--workers", "0", "--no-report", "--episodes", "6")
+    assert r.returncode == 0, r.stderr
+    r = cli("check", str(good), "--baseline", str(other), "--tolerance", "1000%", "--format", "json")
+    notes = [c["note"] for c in json.loads(r.stdout)["checks"]]
+    assert notes and all("baseline ran other suite settings" in n for n in notes)
+    r = cli("check", str(good), "--baseline", str(good), "--format", "json")
+    assert not any("other suite settings" in c["note"] for c in json.loads(r.stdout)["checks"])
