@@ -278,6 +278,7 @@ def run_batch(scenarios: list[Scenario], controller: Any, *, controller_id: str,
         res.inference_us_p50, res.inference_us_p99 = timing.inference_us_p50, timing.inference_us_p99
         res.inference_us_max, res.inference_us_mean = timing.inference_us_max, timing.inference_us_mean
         res.wall_time_s = share
+    rows[0].decision_us = timing.decision_us  # the episode the shadow followed owns the samples
     return rows
 
 

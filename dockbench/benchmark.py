@@ -240,7 +240,7 @@ def _run(store: ResultStore, suite: Suite, specs: list[ControllerSpec], workers:
     progress = RunProgress(total, total - len(items), enabled=opts.progress)
 
     def sink(res) -> None:
-        store.add_episode(res.row(), res.trajectory)
+        store.add_episode(res.row(), res.trajectory, res.decision_us)
         progress.update(res)
 
     with progress:

@@ -183,6 +183,12 @@ def load_thresholds(path: str | Path, summary: dict[str, Any]) -> list[Bound]:
     return bounds
 
 
+def _ci_in(summary: dict[str, Any], b: Bound) -> bool:
+    groups = summary["controllers"] if b.condition is None else summary["conditions"].get(b.condition, {})
+    group = groups.get(b.controller)
+    return group is not None and bool(_metric_value(group, b.metric)[1])
+
+
 def _judge(bound: Bound, value: float | None, ci: list[float] | None) -> tuple[str, str]:
     if value is None:
         return "fail", "no value (no episode landed)"
@@ -349,8 +355,9 @@ def check_run(run_dir: str | Path, *, thresholds: str | None = None, baseline: s
     metrics: dict[str, list[str]] | None = None
     if thresholds is not None:
         bounds = load_thresholds(thresholds, summary)
-        if use_ci:
-            bounds = [Bound(b.controller, b.condition, b.metric, b.kind, b.bound, _has_ci(b.metric) or b.use_ci)
+        if use_ci:  # every bound that has an interval in this run (one batch's timing has none)
+            bounds = [Bound(b.controller, b.condition, b.metric, b.kind, b.bound,
+                            b.use_ci or (_has_ci(b.metric) and _ci_in(summary, b)))
                       for b in bounds]
         results += evaluate(summary, bounds)
         metrics = {}  # what the file gates beyond REGRESSION_METRICS is compared with the baseline too

@@ -63,6 +63,10 @@ class EpisodeResult:
     inference_us_mean: float | None = None
     wall_time_s: float | None = None
     trajectory: dict[str, list[float]] | None = field(default=None, repr=False)
+    decision_us: np.ndarray | None = field(default=None, repr=False)
+    """The per-decision latencies this row measured (us, float32), stored beside the row so
+    the summary can pool them; None where the timing columns are another row's (the other
+    episodes of a batch share the one measurement its shadow controller made)."""
 
     def row(self) -> dict[str, Any]:
         """The store's columns (every field but the trajectory); the values are scalars, so no
@@ -77,7 +81,7 @@ class EpisodeResult:
         return d
 
 
-_ROW_FIELDS = tuple(f.name for f in fields(EpisodeResult) if f.name != "trajectory")
+_ROW_FIELDS = tuple(f.name for f in fields(EpisodeResult) if f.name not in ("trajectory", "decision_us"))
 
 
 class WallClock:
@@ -208,6 +212,7 @@ def set_timing(res: EpisodeResult, times_ns: list[int]) -> None:
         res.inference_us_p99 = float(np.percentile(us, 99))
         res.inference_us_max = float(us.max())
         res.inference_us_mean = float(us.mean())
+        res.decision_us = us.astype(np.float32)
 
 
 def finish_result(res: EpisodeResult, *, steps: int, effort_sq: float, saturated: int,

@@ -54,8 +54,9 @@ def leaderboard_table(summary: dict[str, Any], title: str | None = None) -> Tabl
         g = groups[cid]
         lo, hi = g["success_ci95"]
         inf = g["inference_us"]
-        inf_txt = "-" if inf["p50"] is None else (
-            f"{inf['p50']:.1f} [{inf['p50_ci95'][0]:.1f}, {inf['p50_ci95'][1]:.1f}]")
+        ci = inf.get("p50_ci95")
+        inf_txt = "-" if inf["p50"] is None else f"{inf['p50']:.1f}" + (
+            f" [{ci[0]:.1f}, {ci[1]:.1f}]" if ci else "")
         name = f"{cid} (privileged bound)" if g["privileged"] else cid
         t.add_row(name, str(g["episodes"]), f"{100 * g['success_rate']:.1f} [{100 * lo:.0f}, {100 * hi:.0f}]",
                   _ci(g, "impact_velocity", "median"), _ci(g, "impact_velocity", "p95"),

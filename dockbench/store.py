@@ -1,7 +1,9 @@
 """The results store: one SQLite file per run directory (stdlib ``sqlite3``, WAL mode).
 
 Owns: the schema (versioned), appending episode records one committed transaction at a time,
-the scenario facts and selected trajectories, and reading them back. Does not own: what the
+the scenario facts, selected trajectories and the per-decision latencies of timed episodes
+(table ``timings``, added within schema 1: a store without it reads as having no samples),
+and reading them back. Does not own: what the
 numbers mean (``dockbench.stats``, ``dockbench.summary``) or who computes them (only the
 harness's driver process writes; workers return records).
 
@@ -18,6 +20,8 @@ import sqlite3
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from dockbench.errors import RunDirectoryError
 
@@ -63,6 +67,11 @@ CREATE TABLE IF NOT EXISTS scenarios (
     hs_m REAL, tp_s REAL, gamma REAL, mass_kg REAL, drag_coeff REAL, h0_m REAL,
     deck_sigma_m REAL, deck_rate_sigma_mps REAL,
     PRIMARY KEY (condition, scenario, split)
+);
+CREATE TABLE IF NOT EXISTS timings (
+    controller TEXT NOT NULL, condition TEXT NOT NULL, scenario INTEGER NOT NULL, split TEXT NOT NULL,
+    decision_us BLOB NOT NULL,
+    PRIMARY KEY (controller, condition, scenario, split)
 );
 CREATE TABLE IF NOT EXISTS trajectories (
     controller TEXT NOT NULL, condition TEXT NOT NULL, scenario INTEGER NOT NULL,
@@ -144,8 +153,10 @@ class ResultStore:
         row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
         return None if row is None else row[0]
 
-    def add_episode(self, row: dict[str, Any], trajectory: dict | None = None) -> bool:
-        """Insert one episode (committed at once). False if it was already stored."""
+    def add_episode(self, row: dict[str, Any], trajectory: dict | None = None,
+                    decision_us: np.ndarray | None = None) -> bool:
+        """Insert one episode (committed at once) with its trajectory and the per-decision
+        latencies it measured, if any. False if it was already stored."""
         values = [_clean(row.get(k)) for k in EPISODE_COLUMNS]
         for name in _BOOL_COLUMNS:
             values[list(EPISODE_COLUMNS).index(name)] = int(bool(row.get(name)))
@@ -157,6 +168,10 @@ class ResultStore:
                 data = json.dumps({k: [_clean(x) for x in v] for k, v in trajectory.items()})
                 self.db.execute("INSERT OR REPLACE INTO trajectories VALUES (?, ?, ?, ?)",
                                 (row["controller"], row["condition"], row["scenario"], data))
+            if decision_us is not None and len(decision_us) and cur.rowcount:
+                self.db.execute("INSERT OR REPLACE INTO timings VALUES (?, ?, ?, ?, ?)",
+                                (row["controller"], row["condition"], row["scenario"], row.get("split", "eval"),
+                                 np.asarray(decision_us, dtype="<f4").tobytes()))
         return bool(cur.rowcount)
 
     def add_scenarios(self, rows: Iterable[dict[str, Any]]) -> None:
@@ -186,6 +201,16 @@ class ResultStore:
                 d[name] = bool(d[name])
             out.append(d)
         return out
+
+    def decision_times(self, split: str = "eval") -> dict[tuple[str, str, int], np.ndarray]:
+        """(controller, condition, scenario) -> the per-decision latencies (us) that episode
+        measured. Empty for a store written before dockbench kept them (no timings table)."""
+        try:
+            cur = self.db.execute("SELECT controller, condition, scenario, decision_us FROM timings "
+                                  "WHERE split = ?", (split,))
+        except sqlite3.OperationalError:
+            return {}
+        return {(r[0], r[1], r[2]): np.frombuffer(r[3], dtype="<f4") for r in cur}
 
     def iter_trajectories(self) -> Iterator[tuple[str, str, int, dict[str, list[float]]]]:
         for r in self.db.execute("SELECT * FROM trajectories ORDER BY condition, scenario, controller"):

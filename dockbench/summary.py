@@ -11,7 +11,8 @@ contract that reports and ``dockbench check`` rely on::
     GROUP = {"privileged": bool, "episodes": int, "success_rate": float,
              "success_ci95": [lo, hi], "landed_rate": float, "failures": {reason: n},
              "impact_velocity": STATS, "time_to_land": STATS, "uav_velocity": STATS,
-             "control_effort": STATS, "inference_us": {"p50", "p99", "max", "p50_ci95"},
+             "control_effort": STATS,
+             "inference_us": {"p50", "p50_ci95", "p99", "max", "measurements", "decisions"},
              "solver_fallbacks": int}
     STATS = {"n", "median", "mean", "iqm", "p95", "ci95" (of the median), "<stat>_ci95"}
 
@@ -56,8 +57,12 @@ def _seed(base: int, *parts: str) -> int:
     return (base + zlib.crc32("/".join(parts).encode())) % (2**32)
 
 
-def group_stats(rows: list[dict[str, Any]], *, privileged: bool, seed: int) -> dict[str, Any]:
-    """Statistics of one group of episode rows (one controller, one or all conditions)."""
+def group_stats(rows: list[dict[str, Any]], *, privileged: bool, seed: int,
+                timings: dict[tuple[str, str, int], np.ndarray] | None = None) -> dict[str, Any]:
+    """Statistics of one group of episode rows (one controller, one or all conditions).
+
+    ``timings`` (``ResultStore.decision_times``) holds the per-decision latencies of the rows
+    that measured them; see :func:`inference_stats`."""
     n = len(rows)
     succ = sum(1 for r in rows if r["success"])
     out: dict[str, Any] = {
@@ -73,19 +78,45 @@ def group_stats(rows: list[dict[str, Any]], *, privileged: bool, seed: int) -> d
         values = [abs(r[col]) if name == "uav_velocity" else r[col]
                   for r in rows if r["landed"] or name == "control_effort"]
         out[name] = stats.describe([v for v in values if v is not None], seed=seed + i)
+    out["inference_us"] = inference_stats(rows, timings or {}, seed=seed + 17)
+    return out
+
+
+def inference_stats(rows: list[dict[str, Any]], timings: dict[tuple[str, str, int], np.ndarray], *,
+                    seed: int) -> dict[str, Any]:
+    """Per-decision latency of a group.
+
+    Each timed episode is one measurement -- a batch's episodes share the one its shadow
+    controller made, so only the episode that owns samples in ``timings`` counts:
+    ``p50`` is the median over measurements of their median decision (its CI bootstraps
+    measurements, not copies); ``p99`` and ``max`` pool every timed decision of the group.
+    ``measurements`` and ``decisions`` say how much went in (no CI from one measurement). A
+    store without samples (written
+    before they were kept) falls back to the rows' columns: the median of the per-episode
+    p99s, over every row.
+    """
+    owned = [(r, timings[(r["controller"], r["condition"], r["scenario"])]) for r in rows
+             if (r["controller"], r["condition"], r["scenario"]) in timings]
+    if owned:
+        p50s = np.array([float(np.median(us)) for _, us in owned])
+        pooled = np.concatenate([us for _, us in owned]).astype(float)
+        return {"p50": float(np.median(p50s)), "p50_ci95": _median_ci(p50s, seed),
+                "p99": float(np.percentile(pooled, 99)), "max": float(pooled.max()),
+                "measurements": len(owned), "decisions": int(pooled.size)}
     p50s = np.array([r["inference_us_p50"] for r in rows if r["inference_us_p50"] is not None])
-    if p50s.size:
-        inf_desc = stats.describe(p50s, seed=seed + 17)
-        out["inference_us"] = {
-            "p50": float(np.median(p50s)),
-            "p50_ci95": inf_desc["median_ci95"],
+    if not p50s.size:
+        return {"p50": None, "p50_ci95": None, "p99": None, "max": None, "measurements": 0, "decisions": 0}
+    return {"p50": float(np.median(p50s)), "p50_ci95": _median_ci(p50s, seed),
             "p99": float(np.percentile([r["inference_us_p99"] for r in rows
                                         if r["inference_us_p99"] is not None], 50)),
             "max": float(max(r["inference_us_max"] for r in rows if r["inference_us_max"] is not None)),
-        }
-    else:
-        out["inference_us"] = {"p50": None, "p50_ci95": None, "p99": None, "max": None}
-    return out
+            "measurements": int(p50s.size), "decisions": None}
+
+
+def _median_ci(values: np.ndarray, seed: int) -> list[float] | None:
+    """Bootstrap 95 % CI of the median; None from fewer than two measurements (one batch is
+    one measurement: an interval of width 0 would claim a certainty nobody has)."""
+    return stats.describe(values, seed=seed)["median_ci95"] if values.size >= 2 else None
 
 
 def _paired(by_ctrl: dict[str, list[dict]], reference: str, seed: int) -> dict[str, Any]:
@@ -131,6 +162,7 @@ def build_summary(store: ResultStore, manifest: dict[str, Any], *, reference: st
     privileged = {c["id"]: bool(c.get("privileged")) for c in manifest["controllers"]}
     order = [c["id"] for c in manifest["controllers"]]
     rows = store.episodes()
+    timings = store.decision_times()
     by_ctrl: dict[str, list[dict]] = defaultdict(list)
     by_cond: dict[str, dict[str, list[dict]]] = defaultdict(lambda: defaultdict(list))
     for r in rows:
@@ -142,14 +174,14 @@ def build_summary(store: ResultStore, manifest: dict[str, Any], *, reference: st
         "conditions_meta": {c["name"]: {k: c[k] for k in ("hs_m", "tp_s", "gamma", "description")}
                             for c in suite["conditions"]},
         "controllers": {cid: group_stats(by_ctrl[cid], privileged=privileged.get(cid, False),
-                                         seed=_seed(seed, cid)) for cid in present},
+                                         seed=_seed(seed, cid), timings=timings) for cid in present},
         "conditions": {},
     }
     cond_order = [c["name"] for c in suite["conditions"]]
     for cond in [c for c in cond_order if c in by_cond]:
         summary["conditions"][cond] = {
             cid: group_stats(by_cond[cond][cid], privileged=privileged.get(cid, False),
-                             seed=_seed(seed, cid, cond))
+                             seed=_seed(seed, cid, cond), timings=timings)
             for cid in present if cid in by_cond[cond]}
     reference = reference or _default_reference(present, privileged)
     summary["reference"] = reference
