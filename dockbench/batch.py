@@ -100,7 +100,6 @@ class BatchLandingSim:
         ns = self.plants[0].phi.shape[0]
         self._phi = np.array([p.phi for p in self.plants])   # (N, n, n)
         self._gam = np.array([p.gamma for p in self.plants])  # (N, n, 2)
-        self._noise = np.stack([sc.noise for sc in scenarios])  # (N, steps + 1, 3)
         self._u0 = np.array([sc.nominal.hover_thrust(0.0) for sc in scenarios])
         self.ns = ns
         try:  # all decks at once (rows bit-identical to deck_block's); else one deck at a time
@@ -133,6 +132,8 @@ class BatchLandingSim:
         return int(self.ids.size)
 
     def _load_deck_block(self, b: int) -> None:
+        """The deck and the sensor noise of the active episodes over steps [b, b + 1) x DECK_BLOCK."""
+        self._nblk = np.stack([self.scenarios[i].sensor_noise.block(b * DECK_BLOCK, DECK_BLOCK) for i in self.ids])
         if self._decks is not None:  # deck_block's t0, evaluated the same way
             self._zblk, self._ablk = self._decks.on_grid(self.ids, b * DECK_BLOCK * self.dt, DECK_BLOCK)
             return
@@ -142,7 +143,7 @@ class BatchLandingSim:
 
     def _observe(self) -> BatchObservation:
         z, vz, h = self._hist[max(len(self._hist) - 1 - self.latency, 0)]
-        n = self._noise[self.ids, min(self.k, self.max_steps)]
+        n = self._nblk[:, self.k % DECK_BLOCK]  # the block of step k (k < max_steps here)
         return BatchObservation(t_s=self.t, index=self.ids.copy(), height_m=h + n[:, 0],
                                 altitude_m=z + n[:, 1], velocity_mps=vz + n[:, 2], step=self.k)
 
@@ -234,7 +235,7 @@ class BatchLandingSim:
         self._rc = None
         self.x = [c[keep] for c in self.x]
         self.zw, self.aw, self.h = self.zw[keep], self.aw[keep], self.h[keep]
-        self._zblk, self._ablk = self._zblk[keep], self._ablk[keep]
+        self._zblk, self._ablk, self._nblk = self._zblk[keep], self._ablk[keep], self._nblk[keep]
         self._hist = [tuple(a[keep] for a in entry) for entry in self._hist]
 
 

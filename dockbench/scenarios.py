@@ -27,7 +27,7 @@ from dockbench.errors import ConfigError
 from dockbench.suites import Condition, Suite
 from dockbench.waves import DeckMotion, HeaveRAO, jonswap_spectrum
 
-__all__ = ["ScenarioKey", "Scenario", "make_scenario", "scenario_keys", "STREAMS", "SPLITS"]
+__all__ = ["ScenarioKey", "Scenario", "SensorNoise", "make_scenario", "scenario_keys", "STREAMS", "SPLITS"]
 
 SPLITS = {"eval": 0, "train": 1}
 STREAMS = {"waves": 0, "sensors": 1, "initial": 2, "dynamics": 3, "controller": 4}
@@ -51,6 +51,44 @@ class ScenarioKey:
         return base if self.split == "eval" else f"{self.split}:{base}"
 
 
+class SensorNoise:
+    """A scenario's measurement errors, drawn from its sensors stream as far as they are used.
+
+    Row k (step k) is [height, altitude, velocity] errors, standard normal times the suite's
+    sigmas. numpy fills a standard-normal array value after value from the stream, so the
+    first n rows are the same whether n or all max_steps + 1 rows are drawn (tested); an
+    episode that lands after 100 steps draws ~128 rows, not 601.
+    """
+
+    __slots__ = ("rows", "_rng", "_sigma", "_drawn")
+
+    def __init__(self, rng: np.random.Generator, sigma: np.ndarray, rows: int):
+        self.rows, self._rng, self._sigma = int(rows), rng, sigma
+        self._drawn = np.empty((0, 3))
+
+    def head(self, n: int) -> np.ndarray:
+        """Rows 0 .. min(n, rows) - 1 (read-only)."""
+        n = min(int(n), self.rows)
+        have = self._drawn.shape[0]
+        if n > have:
+            m = min(self.rows, max(n, 2 * have, 128)) - have
+            more = self._rng.standard_normal((m, 3))
+            more *= self._sigma
+            drawn = np.concatenate([self._drawn, more]) if have else more
+            drawn.setflags(write=False)
+            self._drawn = drawn
+        return self._drawn[:n]
+
+    def block(self, start: int, n: int) -> np.ndarray:
+        """Rows start .. start + n - 1, NaN past the last row: shape (n, 3)."""
+        rows = self.head(start + n)[start:]
+        if rows.shape[0] == n:
+            return rows
+        out = np.full((n, 3), np.nan)
+        out[:rows.shape[0]] = rows
+        return out
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One landing problem. Build with :func:`make_scenario`."""
@@ -65,9 +103,15 @@ class Scenario:
     z0_m: float
     vz0_mps: float
     deck: DeckMotion
-    noise: np.ndarray
-    """(max_steps + 1, 3) measurement errors for [height, altitude, velocity]."""
+    sensor_noise: SensorNoise
+    """The measurement errors, drawn as the episode reaches them (see :attr:`noise`)."""
     controller_seed: int
+
+    @property
+    def noise(self) -> np.ndarray:
+        """(max_steps + 1, 3) measurement errors for [height, altitude, velocity] (row k at
+        step k), read-only."""
+        return self.sensor_noise.head(self.sensor_noise.rows)
 
     @property
     def dt_s(self) -> float:
@@ -155,13 +199,11 @@ def make_scenario(suite: Suite, condition: str, index: int, split: str = "eval")
 
     sigma = np.array([suite.sensors.height_noise_m, suite.sensors.altitude_noise_m,
                       suite.sensors.velocity_noise_mps])
-    noise = _stream(suite, split, cond.name, index, "sensors").standard_normal((suite.max_steps + 1, 3))
-    noise *= sigma
-    noise.setflags(write=False)
+    noise = SensorNoise(_stream(suite, split, cond.name, index, "sensors"), sigma, suite.max_steps + 1)
     ctrl_seed = int(_stream(suite, split, cond.name, index, "controller").integers(0, 2**31 - 1))
     return Scenario(suite=suite, key=ScenarioKey(cond.name, index, split), condition=cond,
                     plant=plant, nominal=nominal, z0_m=z0, vz0_mps=suite.initial.velocity_mps,
-                    deck=deck, noise=noise, controller_seed=ctrl_seed)
+                    deck=deck, sensor_noise=noise, controller_seed=ctrl_seed)
 
 
 def scenario_keys(suite: Suite, split: str = "eval", episodes: int | None = None) -> list[ScenarioKey]:

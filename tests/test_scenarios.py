@@ -94,3 +94,27 @@ def test_the_deck_record_is_read_only_but_the_callers_arrays_are_not(smoke_suite
     f = np.array([0.1, 0.2])
     DeckMotion(f, [1.0, 2.0], [0.0, 1.0])
     f[0] = 0.3  # the record took a copy
+
+
+def test_sensor_noise_drawn_as_needed_equals_drawing_it_all(smoke_suite):
+    """Rows drawn a block at a time are the rows of one full draw from the sensors stream,
+    and a short episode draws a fraction of them."""
+    import numpy as np
+
+    from dockbench.episode import run_episode
+    from dockbench.scenarios import _stream
+    from tests.fixtures.user_controllers import SimplePD
+
+    sc = make_scenario(smoke_suite, "ss5", 1)
+    s = smoke_suite.sensors
+    full = _stream(smoke_suite, "eval", "ss5", 1, "sensors").standard_normal((smoke_suite.max_steps + 1, 3))
+    full *= np.array([s.height_noise_m, s.altitude_noise_m, s.velocity_noise_mps])
+    lazy = make_scenario(smoke_suite, "ss5", 1).sensor_noise
+    parts = [lazy.block(0, 5), lazy.block(5, 200), lazy.head(smoke_suite.max_steps + 1)[205:]]
+    assert np.array_equal(np.concatenate(parts), full)
+    assert np.array_equal(sc.noise, full) and not sc.noise.flags.writeable
+    tail = lazy.block(smoke_suite.max_steps - 1, 4)
+    assert np.array_equal(tail[:2], full[-2:]) and np.isnan(tail[2:]).all()
+    fresh = make_scenario(smoke_suite, "ss5", 1)
+    res = run_episode(fresh, SimplePD())
+    assert res.landed and fresh.sensor_noise._drawn.shape[0] < smoke_suite.max_steps + 1
