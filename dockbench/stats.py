@@ -160,13 +160,14 @@ def paired_wilcoxon(a: Sequence[float], b: Sequence[float]) -> tuple[float, floa
 
 
 def holm(pvalues: Sequence[float]) -> list[float]:
-    """Holm-Bonferroni adjusted p-values (step-down, monotone, capped at 1)."""
+    """Holm-Bonferroni adjusted p-values (step-down, monotone, capped at 1). A NaN (no test
+    possible) stays NaN and is not counted in the family."""
     p = np.asarray(pvalues, dtype=float)
-    m = p.size
-    order = np.argsort(p)
-    adjusted = np.empty(m)
+    valid = np.flatnonzero(~np.isnan(p))
+    m = valid.size
+    adjusted = np.full(p.size, np.nan)
     running = 0.0
-    for rank, idx in enumerate(order):
+    for rank, idx in enumerate(valid[np.argsort(p[valid], kind="stable")]):
         running = max(running, (m - rank) * p[idx])
         adjusted[idx] = min(1.0, running)
     return adjusted.tolist()

@@ -72,6 +72,12 @@ def test_holm_hand_worked():
     assert stats.holm([0.5, 0.9]) == pytest.approx([1.0, 1.0])
 
 
+def test_holm_leaves_nan_out_of_the_family():
+    adj = stats.holm([0.01, math.nan, 0.03])
+    assert adj[0] == pytest.approx(0.02) and math.isnan(adj[1]) and adj[2] == pytest.approx(0.03)
+    assert stats.holm([0.01, 0.03]) == pytest.approx([0.02, 0.03])
+
+
 def test_paired_wilcoxon_matches_scipy_and_ranks_failures_worst():
     a = [0.2, 0.25, 0.3, 0.22, 0.5, 0.21]
     b = [0.3, 0.35, 0.31, 0.4, 0.6, 0.2]
