@@ -98,8 +98,12 @@ class DeckLandingEnv(gym.Env):
 
     def _thrust(self, action) -> float:
         if self.action_kind == "discrete":
+            a = np.asarray(action)
+            if a.size != 1 or not np.issubdtype(a.dtype, np.integer) or not 0 <= int(a.reshape(-1)[0]) <= 2:
+                raise ValueError(f"a discrete action is one integer in {{0, 1, 2}} (U0 + dU, U0, U0 - dU), "
+                                 f"got {action!r}")
             u0 = self.spec_.plant.hover_thrust(self._obs.altitude_m)
-            return discrete_thrust(int(action), u0, self.spec_.delta_u_mps2)
+            return discrete_thrust(int(a.reshape(-1)[0]), u0, self.spec_.delta_u_mps2)
         return float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
 
     def step(self, action):

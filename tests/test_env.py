@@ -94,3 +94,17 @@ def test_bad_arguments():
         DeckLandingEnv(suite="smoke", condition="ss9")
     with pytest.raises(ConfigError, match="unknown reset option"):
         DeckLandingEnv(suite="smoke").reset(options={"sea": 1})
+
+
+def test_a_discrete_action_outside_the_three_is_refused():
+    """step(7) used to extrapolate the thrust to U0 - 6 dU (then clipped); a size-1 array
+    (what SB3 hands over) is an action like its integer."""
+    import numpy as np
+
+    env = DeckLandingEnv(suite="smoke", action="discrete")
+    env.reset(seed=0)
+    for bad in (7, -1, 1.5, np.array([0, 1]), "0"):
+        with pytest.raises(ValueError, match="one integer in"):
+            env.step(bad)
+    env.step(np.array([1]))
+    env.step(np.int64(2))
