@@ -2,7 +2,8 @@
 
 Owns: the ``train`` parser and its validation -- unknown agent (valid ids listed, closest
 suggested), bad preset, unknown suite or condition, ``--timesteps`` <= 0, an existing
-non-empty ``--out`` without ``--force`` -- all raised as :class:`ConfigError` before anything
+non-empty ``--out`` without ``--force``, an ``--out`` that cannot be created, ``--threads``
+outside [1, cores] -- all raised as :class:`ConfigError` before anything
 is written or torch is imported. Does not own: training (``dockbench.agents.train``).
 
 Light at import: ``dockbench --help`` builds this parser, so nothing heavy is imported here.
@@ -11,6 +12,7 @@ Light at import: ``dockbench --help`` builds this parser, so nothing heavy is im
 from __future__ import annotations
 
 import argparse
+import os
 import shlex
 from pathlib import Path
 
@@ -55,14 +57,38 @@ def _validate(args: argparse.Namespace):
         raise ConfigError(f"--seed must be an integer in [0, 2^32-1], got {args.seed}")
     if args.eval_episodes is not None and args.eval_episodes < 0:
         raise ConfigError(f"--eval-episodes must be >= 0, got {args.eval_episodes}")
-    if args.threads < 1:
-        raise ConfigError(f"--threads must be >= 1, got {args.threads}")
+    cores = os.cpu_count() or 1
+    if not 1 <= args.threads <= cores:
+        raise ConfigError(f"--threads must be in [1, {cores}] (this machine's cores), got {args.threads}")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out} exists and is not a directory")
     if out.is_dir() and any(out.iterdir()) and not args.force:
         raise ConfigError(f"--out {out} is not empty; choose a new directory or pass --force to write into it")
+    base = out  # the directory that would hold it must be one we can write in
+    while not base.exists():
+        base = base.parent
+    if not base.is_dir() or not os.access(base, os.W_OK | os.X_OK):
+        raise ConfigError(f"--out {out}: cannot create it in {base} "
+                          f"({'not a directory' if not base.is_dir() else 'not writable'})")
     return recipe, suite, out
+
+
+TRAIN_OUTPUTS = ("policy.npz", "policy.json", "model.zip", "episodes.csv", "progress.csv", "evaluation.json",
+                 "checkpoints")
+"""What ``train`` writes into --out: ``--force`` removes them first, so an earlier run's
+evaluation or checkpoints are never mistaken for this one's."""
+
+
+def _clear_outputs(out: Path) -> None:
+    import shutil
+
+    for name in TRAIN_OUTPUTS:
+        p = out / name
+        if p.is_dir() and not p.is_symlink():
+            shutil.rmtree(p)
+        elif p.exists() or p.is_symlink():
+            p.unlink()
 
 
 def _command(args: argparse.Namespace, recipe) -> str:
@@ -86,6 +112,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         if exc.name in ("torch", "stable_baselines3"):
             raise ConfigError(f"dockbench train needs {exc.name}: pip install 'dockbench[rl]'") from None
         raise
+    if args.force and out.is_dir():
+        _clear_outputs(out)
     result = train(recipe, suite, out=out, seed=args.seed, condition=args.condition,
                    timesteps=args.timesteps, eval_episodes=args.eval_episodes,
                    command=_command(args, recipe), progress=not args.no_progress, threads=args.threads)

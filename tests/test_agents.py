@@ -303,6 +303,7 @@ def test_every_recipe_serializes():
     (["train", "ppo", "--condition", "ss9"], "unknown condition 'ss9'"),
     (["train", "ppo", "--suite", "ofshore"], "unknown suite 'ofshore'"),
     (["train", "ppo", "--eval-episodes", "-1"], "--eval-episodes must be >= 0, got -1"),
+    (["train", "ppo", "--threads", "100000"], "--threads must be in [1, "),
 ])
 def test_train_bad_input_exits_2_with_one_line(tmp_path, capsys, argv, message):
     out = tmp_path / "out"
@@ -318,3 +319,24 @@ def test_train_refuses_a_non_empty_out(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "is not empty; choose a new directory or pass --force" in err and err.count("\n") == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.txt"]
+
+
+def test_train_refuses_an_out_it_cannot_create(tmp_path, capsys):
+    (tmp_path / "afile").write_text("x")
+    assert main(["train", "ppo", "--out", str(tmp_path / "afile" / "sub")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot create it in" in err and "not a directory" in err
+
+
+def test_force_clears_what_an_earlier_training_left(tmp_path):
+    """--force must not leave an earlier run's evaluation or checkpoints beside the new run's."""
+    from dockbench.agents.cli import TRAIN_OUTPUTS, _clear_outputs
+
+    (tmp_path / "checkpoints").mkdir()
+    (tmp_path / "checkpoints" / "step_000003000.npz").write_bytes(b"old")
+    for name in ("evaluation.json", "policy.npz", "policy.json", "model.zip", "episodes.csv", "progress.csv"):
+        (tmp_path / name).write_text("old")
+    (tmp_path / "notes.txt").write_text("mine")
+    _clear_outputs(tmp_path)
+    assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]
+    assert "checkpoints" in TRAIN_OUTPUTS and "evaluation.json" in TRAIN_OUTPUTS
