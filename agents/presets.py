@@ -199,10 +199,10 @@ def _tuned(agent: str) -> Recipe:
                       observation_stack=4, action_center="hover", action_half_range_mps2=0.0,
                       reward=_TUNED_REWARD, timesteps=2_000_000,
                       notes="extended observation (relative-velocity estimate), scaled; action centred on "
-                            "hover; offshore terminal reward terms; 8 envs x 256 steps, 10 epochs.")
+                            "hover; terminal reward terms (bonus 20, impact 60|v|, failure 40); 8 envs x 256 steps, 10 epochs.")
     return Recipe(agent, "tuned", _TUNED_DQN, observation="extended", observation_scale="suite",
                   observation_stack=4, reward=_TUNED_REWARD, timesteps=600_000,
-                  notes="extended observation, scaled; offshore terminal reward terms; SB3-zoo-like DQN "
+                  notes="extended observation, scaled; terminal reward terms (bonus 20, impact 60|v|, failure 40); SB3-zoo-like DQN "
                         "settings (hard target updates every 1000 steps, train every 4, Huber loss).")
 
 
