@@ -4,8 +4,9 @@ Owns: the small, single-process evaluation loop used by ``dockbench train`` (hel
 at the end of training) and the agents' benchmark scripts -- ``run_episode`` over (condition,
 index) of one split -- and its summary: success rate with a Wilson 95 % interval; median and
 mean impact velocity and time to land (touched-down episodes) with seeded percentile-
-bootstrap 95 % intervals; inference p50/p99. Does not own: the parallel harness, the store or
-the report statistics (``dockbench.harness`` / ``dockbench.stats``); this is numpy only.
+bootstrap 95 % intervals; inference p50 (median over episodes) and p99 (over every
+decision). Does not own: the parallel harness, the store or the report statistics
+(``dockbench.harness`` / ``dockbench.stats``); this is numpy only.
 """
 
 from __future__ import annotations
@@ -82,8 +83,13 @@ def _group(results: Sequence[EpisodeResult], seed: int) -> dict[str, Any]:
     for r in results:
         if r.failure_reason:
             reasons[r.failure_reason] = reasons.get(r.failure_reason, 0) + 1
-    p50 = [r.inference_us_p50 for r in results if r.inference_us_p50 is not None]
-    p99 = [r.inference_us_p99 for r in results if r.inference_us_p99 is not None]
+    # as summary.json: p50 the median over timed episodes, p99 over every timed decision
+    timed = [r for r in results if r.decision_us is not None and len(r.decision_us)]
+    p50 = [r.inference_us_p50 for r in (timed or results) if r.inference_us_p50 is not None]
+    if timed:
+        p99 = [float(np.percentile(np.concatenate([r.decision_us for r in timed]).astype(float), 99))]
+    else:
+        p99 = [r.inference_us_p99 for r in results if r.inference_us_p99 is not None]
     return {
         "episodes": n, "success_rate": k / n if n else None, "success_ci": list(wilson_interval(k, n)),
         "landed_rate": len(landed) / n if n else None,
