@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,6 +61,8 @@ class RunOptions:
     episode runs (the gate itself is judged after the summary, by ``dockbench.check``)."""
     _configs: dict[str, Any] = field(default_factory=dict, repr=False)
     _batchable: set[int] = field(default_factory=set, repr=False)
+    warnings: list[str] = field(default_factory=list, repr=False)
+    """Filled by validation: things worth saying that are not errors (the CLI prints them)."""
 
 
 def _spec_dict(spec: ControllerSpec) -> dict[str, Any]:
@@ -143,6 +146,7 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
             configs[spec.id] = controller_config(controller)
             if callable(getattr(controller, "act_batch", None)) and not spec.privileged:
                 batchable.add(i)
+            opts.warnings += _trained_elsewhere(spec.id, controller, suite)
         except DockbenchError:  # already one clear line (bad option, unsafe policy file, ...)
             raise
         except Exception as exc:  # noqa: BLE001
@@ -164,6 +168,22 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
 
     workers = default_workers() if opts.workers is None else opts.workers
     return suite, specs, out, manifest, workers
+
+
+def _trained_elsewhere(cid: str, controller: Any, suite: Suite) -> list[str]:
+    """A learned policy run on dynamics other than those it was trained on (control period,
+    thrust step or range): allowed -- transfer is a question one may ask -- but said."""
+    policy = getattr(controller, "policy", None)
+    trained = (getattr(policy, "metadata", None) or {}).get("suite") or {}
+    d = suite.dynamics
+    diff = [f"{name} {trained[key]:g} vs {getattr(d, key):g}"
+            for key, name in (("dt_s", "dt_s"), ("delta_u_mps2", "delta_u_mps2"),
+                              ("u_min_mps2", "u_min_mps2"), ("u_max_mps2", "u_max_mps2"))
+            if isinstance(trained.get(key), (int, float)) and trained[key] != getattr(d, key)]
+    if not diff:
+        return []
+    return [f"{cid}'s policy was trained on suite {trained.get('name', '?')!r}, with other dynamics than "
+            f"suite {suite.name!r} (trained vs here: {', '.join(diff)}); its results measure transfer"]
 
 
 def _prepare_dir(out: Path, force: bool) -> None:
@@ -195,12 +215,16 @@ def write_summary(out: Path, store: ResultStore, manifest: dict[str, Any]) -> di
 def run_benchmark(opts: RunOptions) -> tuple[Path, dict[str, Any]]:
     """Run (or resume) a benchmark; return (run directory, summary)."""
     suite, specs, out, manifest, workers = _validate(opts)
+    for text in opts.warnings:
+        print(f"dockbench: warning: {text}", file=sys.stderr)
     # -- from here on, files are written -------------------------------------------------
     _prepare_dir(out, opts.force and not opts.resume)
     if manifest is None:
         controllers = [{**_spec_dict(s), "config": opts._configs.get(s.id, {})} for s in specs]
         manifest = make_manifest(suite_dict=suite_to_dict(suite), controllers=controllers,
                                  workers=workers, backend=opts.backend, argv=opts.argv)
+        if opts.warnings:
+            manifest["warnings"] = list(opts.warnings)
     else:
         manifest.setdefault("resumed", []).append(
             {"at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "workers": workers, "backend": opts.backend})

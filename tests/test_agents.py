@@ -340,3 +340,20 @@ def test_force_clears_what_an_earlier_training_left(tmp_path):
     _clear_outputs(tmp_path)
     assert [p.name for p in tmp_path.iterdir()] == ["notes.txt"]
     assert "checkpoints" in TRAIN_OUTPUTS and "evaluation.json" in TRAIN_OUTPUTS
+
+
+def test_running_a_policy_on_other_dynamics_is_said(tmp_path, capsys):
+    """The offshore-trained ppo on the paper suite (another control period and thrust step)
+    runs -- transfer is a fair question -- with a warning and a note in the manifest."""
+    out = tmp_path / "run"
+    assert main(["run", "--suite", "paper", "--controllers", "ppo,lqr", "--episodes", "1", "--workers", "0",
+                 "--out", str(out), "--no-report", "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert "dockbench: warning: ppo's policy was trained on suite 'offshore'" in err and "dt_s 0.05 vs 0.1" in err
+    assert "lqr" not in err.split("warning:", 1)[1].split("\n")[0].split("(")[0]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert len(manifest["warnings"]) == 1
+    capsys.readouterr()
+    assert main(["run", "--suite", "offshore", "--controllers", "ppo", "--episodes", "1", "--workers", "0",
+                 "--out", str(tmp_path / "same"), "--no-report", "--no-progress"]) == 0
+    assert "warning" not in capsys.readouterr().err
