@@ -23,9 +23,9 @@ from dockbench.registry import (
     parse_controller_list,
 )
 from dockbench.rundir import (
-    RUN_FILES,
     check_out_dir,
     default_out_dir,
+    foreign_files,
     make_manifest,
     read_manifest,
     suite_fingerprint,
@@ -191,17 +191,16 @@ def _prepare_dir(out: Path, force: bool) -> None:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise RunDirectoryError(f"cannot create --out {out}: {exc.strerror or exc}") from None
-    if force:
-        for name in (*RUN_FILES, "results.sqlite-wal", "results.sqlite-shm", "check.json"):
-            p = out / name
-            if p.is_dir():
+    if force:  # check_out_dir has made sure that dockbench wrote everything here
+        if foreign_files(out):
+            raise RunDirectoryError(f"--force: {out} changed since it was checked; choose another --out")
+        for p in out.iterdir():
+            if p.name == ".lock":
+                continue
+            if p.is_dir() and not p.is_symlink():
                 shutil.rmtree(p)
-            elif p.exists():
+            else:
                 p.unlink()
-        leftovers = sorted(p.name for p in out.iterdir())
-        if leftovers:
-            raise RunDirectoryError(f"--force replaces a dockbench run, but {out} also holds "
-                                    f"{', '.join(leftovers[:5])}; choose another --out")
 
 
 def write_summary(out: Path, store: ResultStore, manifest: dict[str, Any]) -> dict[str, Any]:

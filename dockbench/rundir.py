@@ -23,9 +23,19 @@ from dockbench import __version__
 from dockbench.errors import RunDirectoryError
 
 __all__ = ["atomic_write_text", "atomic_write_bytes", "write_json", "read_manifest", "make_manifest",
-           "check_out_dir", "default_out_dir", "RUN_FILES", "suite_fingerprint"]
+           "check_out_dir", "default_out_dir", "RUN_FILES", "RUN_DIR_FILES", "foreign_files",
+           "suite_fingerprint"]
 
 RUN_FILES = ("manifest.json", "results.sqlite", "summary.json", "report.html", "report.pdf")
+RUN_DIR_FILES = (*RUN_FILES, "results.sqlite-wal", "results.sqlite-shm", "check.json", "leaderboard.md",
+                 "episodes.csv", "episodes.parquet", ".lock")
+"""Everything dockbench itself puts in a run directory (``--force`` removes exactly these)."""
+
+
+def foreign_files(out: Path) -> list[str]:
+    """Names in ``out`` that dockbench did not write (its own temporary files are ``.*.tmp``)."""
+    return sorted(p.name for p in out.iterdir()
+                  if p.name not in RUN_DIR_FILES and not (p.name.startswith(".") and p.name.endswith(".tmp")))
 _DEPENDENCIES = ("numpy", "scipy", "gymnasium", "control", "casadi", "osqp", "filterpy", "matplotlib",
                  "jinja2", "torch", "stable-baselines3", "ray")
 
@@ -141,6 +151,12 @@ def check_out_dir(out: Path, *, resume: bool, force: bool) -> None:
     if non_empty and not force:
         raise RunDirectoryError(f"--out {out} exists and is not empty; use --resume to continue "
                                 "that run or --force to replace it")
+    if non_empty:  # --force: only a dockbench run, and only what dockbench wrote, is replaced
+        read_manifest(out)
+        others = foreign_files(out)
+        if others:
+            raise RunDirectoryError(f"--force replaces a dockbench run, but {out} also holds "
+                                    f"{', '.join(others[:5])}; choose another --out")
     parent = out if out.is_dir() else next((p for p in out.parents if p.exists()), Path("."))
     if not os.access(parent, os.W_OK):
         raise RunDirectoryError(f"--out {out}: {parent} is not writable")

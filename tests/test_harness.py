@@ -234,3 +234,30 @@ def test_markdown_ties_in_success_are_broken_by_the_median_like_the_reports():
     summary = {"controllers": {"tight-tail": group(0.30, 0.35), "soft-median": group(0.10, 0.60)}}
     rows = leaderboard_markdown(summary).splitlines()[2:]
     assert [r.split("|")[1].strip() for r in rows] == ["`soft-median`", "`tight-tail`"]
+
+
+def test_force_refuses_before_it_deletes_anything(smoke_run, tmp_path):
+    """--force replaces a dockbench run -- only one, and only what dockbench wrote there: a
+    directory holding anything else is refused with every file still in place."""
+    import shutil
+
+    out, _ = smoke_run
+    run = tmp_path / "run"
+    shutil.copytree(out, run)
+    assert main(["export", str(run), "--format", "markdown"]) == 0  # dockbench's own leaderboard.md
+    (run / "notes.txt").write_text("mine")
+    before = sorted(p.name for p in run.iterdir())
+    r = cli("run", "--suite", "smoke", "--controllers", f"{UC}:SimplePD", "--out", str(run), "--force",
+            "--episodes", "1", "--workers", "0", "--no-report")
+    assert r.returncode == 2 and "also holds notes.txt" in r.stderr
+    assert sorted(p.name for p in run.iterdir()) == before
+    other = tmp_path / "not-a-run"
+    other.mkdir()
+    (other / "summary.json").write_text("{}")
+    r = cli("run", "--suite", "smoke", "--controllers", f"{UC}:SimplePD", "--out", str(other), "--force")
+    assert r.returncode == 2 and "no manifest.json" in r.stderr and (other / "summary.json").exists()
+    (run / "notes.txt").unlink()  # a dockbench run and its exports alone: replaced
+    r = cli("run", "--suite", "smoke", "--controllers", f"{UC}:SimplePD", "--out", str(run), "--force",
+            "--episodes", "1", "--workers", "0", "--no-report")
+    assert r.returncode == 0, r.stderr
+    assert not (run / "leaderboard.md").exists() and (run / "summary.json").exists()
