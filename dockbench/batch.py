@@ -259,7 +259,7 @@ def run_batch(scenarios: list[Scenario], controller: Any, *, controller_id: str,
         with WallClock(limit):
             rows, times_ns = _run_batch(scenarios, controller, controller_id,
                                         shadow if shadow is not None else controller_factory(), record)
-    except Exception as exc:  # noqa: BLE001 - a batch fault: isolate it scenario by scenario
+    except (Exception, SystemExit) as exc:  # noqa: BLE001 - a batch fault: isolate it scenario by scenario
         if len(scenarios) > 1:
             return [row for sc, rec in zip(scenarios, record)
                     for row in run_batch([sc], controller_factory(), controller_id=controller_id,
@@ -310,7 +310,7 @@ def _run_batch(scenarios, controller, controller_id, shadow, record):
             _loop(sim, obs, controller, shadow, times_ns, errors, trajs, record)
         except EpisodeTimeoutError as exc:
             errors[0] = ("wall_timeout", str(exc))
-        except Exception as exc:  # noqa: BLE001 - any controller fault fails only its episode
+        except (Exception, SystemExit) as exc:  # noqa: BLE001 - any controller fault fails only its episode
             errors[0] = ("controller_error", _describe(exc))
         if sim.active:  # the fault's episode ends where it stood
             sim.drop(np.arange(sim.active))

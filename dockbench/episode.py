@@ -167,14 +167,14 @@ def run_episode(scenario: Scenario, controller: Controller, *, controller_id: st
                     break
     except EpisodeTimeoutError as exc:
         res.failure_reason, res.error = "wall_timeout", str(exc)
-    except Exception as exc:  # noqa: BLE001 - any controller fault fails only its episode
+    except (Exception, SystemExit) as exc:  # noqa: BLE001 - any controller fault (sys.exit too) fails only its episode
         res.failure_reason, res.error = "controller_error", _describe(exc)
     res.wall_time_s = time.perf_counter() - start
     set_timing(res, times_ns)
     finish_result(res, steps=sim.k, effort_sq=effort_sq, saturated=saturated, touchdown=sim.touchdown,
                   end_reason=None if out is None else out.reason,
                   impact_limit_mps=scenario.suite.success.impact_velocity_max_mps)
-    res.solver_fallbacks = int(_episode_info(controller).get("solver_fallbacks", 0))
+    res.solver_fallbacks = _count(_episode_info(controller).get("solver_fallbacks", 0))
     if traj is not None:
         traj["t"].append(sim.t)
         traj["z"].append(float(sim.x[0]))
@@ -191,6 +191,16 @@ def _record(traj: dict[str, list[float]], sim: LandingSim, u: float) -> None:
     traj["deck"].append(float(sim.x[0]) - sim.height_m)
     traj["h"].append(sim.height_m)
     traj["u"].append(min(max(u, sim.u_min), sim.u_max))
+
+
+def _count(v: Any) -> int:
+    """A controller's reported count, 0 if it is not a non-negative whole number (its report is
+    advisory: a bad one must not fail the episode, still less the run)."""
+    try:
+        n = int(v)
+    except (TypeError, ValueError, OverflowError):
+        return 0
+    return n if n >= 0 and n == v else 0
 
 
 def _episode_info(controller: Any) -> dict[str, Any]:

@@ -108,7 +108,7 @@ class _Runner:
         spec = self.specs[item.controller]
         try:
             controller = self._controller(item.controller)
-        except Exception as exc:  # noqa: BLE001 - a broken controller fails its episodes
+        except (Exception, SystemExit) as exc:  # noqa: BLE001 - a broken controller fails its episodes
             return _failure(spec, item.key, "controller_error", f"building the controller failed: "
                                                                 f"{type(exc).__name__}: {exc}")
         scenario = self.scenario(item.key)

@@ -261,3 +261,20 @@ def test_force_refuses_before_it_deletes_anything(smoke_run, tmp_path):
             "--episodes", "1", "--workers", "0", "--no-report")
     assert r.returncode == 0, r.stderr
     assert not (run / "leaderboard.md").exists() and (run / "summary.json").exists()
+
+
+@pytest.mark.parametrize("workers", ["0", "1"])
+def test_sys_exit_in_act_fails_its_episode_whatever_the_workers(tmp_path, workers):
+    """sys.exit() inside act() is a controller fault like any other: controller_error for that
+    episode with --workers 0 as with worker processes (it ended the run in-process), and a
+    nonsense episode_info() is ignored."""
+    out = tmp_path / "run"
+    r = cli("run", "--suite", "smoke", "--controllers", f"{UC}:Exits", "--episodes", "3", "--workers", workers,
+            "--out", str(out), "--no-report", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    with ResultStore(out / "results.sqlite", readonly=True) as s:
+        rows = s.episodes()
+    reasons = {r["failure_reason"] for r in rows}
+    assert "controller_error" in reasons and "worker_crash" not in reasons
+    assert any("SystemExit: 3" in (r["error"] or "") for r in rows)
+    assert all(r["solver_fallbacks"] == 0 for r in rows)
