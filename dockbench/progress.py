@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from rich.console import Console, Group
 from rich.live import Live
+from rich.markup import escape
 from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
@@ -44,7 +45,7 @@ def _ci(group: dict[str, Any], metric: str, stat: str, digits: int = 2) -> str:
 
 def leaderboard_table(summary: dict[str, Any], title: str | None = None) -> Table:
     """The final leaderboard: one row per controller, each value with its 95 % CI."""
-    t = Table(title=title or f"dockbench - {summary['suite']} (95 % CIs)", header_style="bold")
+    t = Table(title=title or f"dockbench - {escape(summary['suite'])} (95 % CIs)", header_style="bold")
     for col in ("controller", "episodes", "success %", "impact median m/s", "impact p95 m/s",
                 "time to land median s", "inference p50 us"):
         t.add_column(col, justify="left" if col == "controller" else "right")
@@ -57,7 +58,7 @@ def leaderboard_table(summary: dict[str, Any], title: str | None = None) -> Tabl
         ci = inf.get("p50_ci95")
         inf_txt = "-" if inf["p50"] is None else f"{inf['p50']:.1f}" + (
             f" [{ci[0]:.1f}, {ci[1]:.1f}]" if ci else "")
-        name = f"{cid} (privileged bound)" if g["privileged"] else cid
+        name = escape(f"{cid} (privileged bound)" if g["privileged"] else cid)  # ids are not markup
         t.add_row(name, str(g["episodes"]), f"{100 * g['success_rate']:.1f} [{100 * lo:.0f}, {100 * hi:.0f}]",
                   _ci(g, "impact_velocity", "median"), _ci(g, "impact_velocity", "p95"),
                   _ci(g, "time_to_land", "median", 1), inf_txt)
@@ -127,7 +128,7 @@ class RunProgress:
             v = [r[1] for r in rows if r[1] is not None]
             tt = [r[2] for r in rows if r[2] is not None]
             us = [r[3] for r in rows if r[3] is not None]
-            t.add_row(cid, str(len(rows)), f"{succ:.0f}",
+            t.add_row(escape(cid), str(len(rows)), f"{succ:.0f}",
                       _fmt(float(np.median(v)) if v else None),
                       _fmt(float(np.percentile(v, 95)) if v else None),
                       _fmt(float(np.median(tt)) if tt else None, 1),

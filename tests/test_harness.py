@@ -278,3 +278,18 @@ def test_sys_exit_in_act_fails_its_episode_whatever_the_workers(tmp_path, worker
     assert "controller_error" in reasons and "worker_crash" not in reasons
     assert any("SystemExit: 3" in (r["error"] or "") for r in rows)
     assert all(r["solver_fallbacks"] == 0 for r in rows)
+
+
+def test_terminal_leaderboard_prints_ids_verbatim():
+    """A policy file named "[red]x.npz" gives the id ppo@[red]x: text, not rich markup."""
+    from rich.console import Console
+
+    from dockbench.progress import leaderboard_table
+
+    g = {"privileged": False, "episodes": 1, "success_rate": 1.0, "success_ci95": [0.5, 1.0],
+         "impact_velocity": {"median": 0.1, "median_ci95": None, "p95": 0.1, "p95_ci95": None},
+         "time_to_land": {"median": 1.0, "median_ci95": None}, "inference_us": {"p50": 1.0, "p50_ci95": None}}
+    console = Console(width=200, record=True)
+    console.print(leaderboard_table({"suite": "[b]s", "controllers": {"ppo@[red]x": g}}))
+    text = console.export_text()
+    assert "ppo@[red]x" in text and "[b]s" in text
