@@ -115,11 +115,12 @@ class _Runner:
         return run_episode(scenario, controller, controller_id=spec.id, privileged=spec.privileged,
                            record_trajectory=item.record_trajectory)
 
-    def try_batch(self, items: list[WorkItem]) -> list[EpisodeResult] | None:
+    def try_batch(self, items: list[WorkItem], on_start=None) -> list[EpisodeResult] | None:
         """Run items of one controller through ``act_batch`` if it has one; else None.
 
         Items flagged ``batch=False`` (they were in a batch that killed its worker) run as
-        batches of one: still ``act_batch``, so their rows match any other grouping."""
+        batches of one: still ``act_batch``, so their rows match any other grouping.
+        ``on_start(positions)`` is called before each batch runs (a worker announces it)."""
         from dockbench.batch import run_batch, supports_batch
 
         spec = self.specs[items[0].controller]
@@ -142,6 +143,8 @@ class _Runner:
         groups = [list(range(len(items)))] if all(it.batch for it in items) else [[i] for i in range(len(items))]
         out: list[EpisodeResult] = []
         for g in groups:
+            if on_start is not None:
+                on_start(g)
             out += run_batch([scenarios[i] for i in g], controller, controller_id=spec.id,
                              controller_factory=factory, shadow=self._shadows[ci],
                              record_trajectory=[items[i].record_trajectory for i in g])
@@ -181,15 +184,14 @@ def _worker_main(conn, suite: Suite, specs: list[ControllerSpec]) -> None:
             return
         for group in _groups(batch):
             ids = [i for i, _ in group]
-            conn.send(("start", ids))
-            results = runner.try_batch([item for _, item in group])
+            results = runner.try_batch([item for _, item in group],
+                                       on_start=lambda g, ids=ids: conn.send(("start", [ids[j] for j in g])))
             if results is not None:
                 for i, res in zip(ids, results):
                     conn.send(("result", i, res))
                 continue
-            for n, (i, item) in enumerate(group):
-                if n:
-                    conn.send(("start", [i]))
+            for i, item in group:  # one at a time: the driver's deadline is one episode's
+                conn.send(("start", [i]))
                 conn.send(("result", i, runner.run(item)))
         conn.send(("idle",))
 
@@ -306,10 +308,15 @@ def run_items(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem], 
     remaining = len(items)
     try:
         while remaining:
-            for w in pool.workers:
+            for w in list(pool.workers):
                 if w.batch is None and queue:
                     w.batch = queue.popleft()
-                    w.conn.send(list(w.batch))
+                    try:
+                        w.conn.send(list(w.batch))
+                    except OSError:  # it died while idle (BrokenPipeError): the task waits for its successor
+                        queue.appendleft(w.batch)
+                        w.batch = None
+                        pool.replace(w)
             ready = wait([w.conn for w in pool.workers], timeout=0.25)
             for w in list(pool.workers):
                 if w.conn in ready:

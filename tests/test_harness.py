@@ -293,3 +293,54 @@ def test_terminal_leaderboard_prints_ids_verbatim():
     console.print(leaderboard_table({"suite": "[b]s", "controllers": {"ppo@[red]x": g}}))
     text = console.export_text()
     assert "ppo@[red]x" in text and "[b]s" in text
+
+
+def test_a_worker_announces_each_unbatched_episode_before_running_it(smoke_suite):
+    """The driver's deadline is the in-flight episodes' count times one episode's limit: a
+    worker must announce ("start", [i]) before each episode of an unbatched task, or a hang
+    in its first episode would be given the whole task's time."""
+    from dockbench.harness import WorkItem, _context, _worker_main
+    from dockbench.registry import resolve_controller
+    from dockbench.scenarios import scenario_keys
+
+    specs = [resolve_controller(f"{UC}:SimplePD")]
+    keys = scenario_keys(smoke_suite, episodes=2)
+    ctx = _context()
+    parent, child = ctx.Pipe(duplex=True)
+    proc = ctx.Process(target=_worker_main, args=(child, smoke_suite, specs), daemon=True)
+    proc.start()
+    try:
+        parent.send([(i, WorkItem(0, k)) for i, k in enumerate(keys)])
+        msgs = []
+        while not msgs or msgs[-1][0] != "idle":
+            assert parent.poll(60), msgs
+            msgs.append(parent.recv())
+        parent.send(None)
+        proc.join(timeout=10)
+    finally:
+        if proc.is_alive():
+            proc.kill()
+    kinds = [(m[0], m[1] if m[0] in ("start", "result") else None) for m in msgs]
+    expected = [x for i in range(len(keys)) for x in (("start", [i]), ("result", i))] + [("idle", None)]
+    assert kinds == expected
+
+
+def test_a_worker_that_died_idle_is_replaced_not_a_crash(smoke_suite, monkeypatch):
+    """Sending a task to a worker that died while idle raised BrokenPipeError out of the run."""
+    from dockbench import harness
+    from dockbench.registry import resolve_controller
+    from dockbench.scenarios import scenario_keys
+
+    original = harness._Pool.__init__
+
+    def init(self, n, suite, specs):
+        original(self, n, suite, specs)
+        self.workers[1].proc.kill()  # dead before it was given anything
+        self.workers[1].proc.join()
+
+    monkeypatch.setattr(harness._Pool, "__init__", init)
+    specs = [resolve_controller(f"{UC}:SimplePD")]
+    items = [harness.WorkItem(0, k) for k in scenario_keys(smoke_suite, episodes=4)]
+    out = []
+    harness.run_items(smoke_suite, specs, items, out.append, workers=2)
+    assert len(out) == len(items) and not any(r.failure_reason == "worker_crash" for r in out)
