@@ -153,6 +153,8 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
             raise ConfigError(f"controller {spec.id!r} ({spec.target}) cannot be built: "
                               f"{type(exc).__name__}: {exc}") from None
     opts._configs, opts._batchable = configs, batchable
+    if manifest is not None:
+        _same_controllers(out, manifest, specs, configs)
     if suite.initial.reference != "deck":  # a start below a wave crest is bad input: before writing
         for key in scenario_keys(suite):
             make_scenario(suite, key.condition, key.index)
@@ -168,6 +170,28 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
 
     workers = default_workers() if opts.workers is None else opts.workers
     return suite, specs, out, manifest, workers
+
+
+def _same_controllers(out: Path, manifest: dict[str, Any], specs: list[ControllerSpec],
+                      configs: dict[str, Any]) -> None:
+    """--resume: every controller must be the one the run started with -- same target, options
+    and configuration (a policy file's weight digest included), not just the same id."""
+    def norm(v: Any) -> Any:
+        return json.loads(json.dumps(v, default=str))
+
+    recorded = {c.get("id"): c for c in manifest["controllers"] if isinstance(c, dict)}
+    for spec in specs:
+        was, now = recorded.get(spec.id, {}), {**_spec_dict(spec), "config": configs.get(spec.id, {})}
+        for field_ in ("target", "options", "config"):
+            if norm(was.get(field_)) != norm(now[field_]):
+                a, b = norm(was.get(field_)), norm(now[field_])
+                if isinstance(a, dict) and isinstance(b, dict):
+                    keys = sorted(k for k in {*a, *b} if a.get(k) != b.get(k))
+                    what = f"{field_} {', '.join(keys[:4])}"
+                else:
+                    what = f"{field_} {a!r} -> {b!r}"
+                raise RunDirectoryError(f"--resume: controller {spec.id!r} is not the one {out} was run with "
+                                        f"({what} differ); start a new --out")
 
 
 def _trained_elsewhere(cid: str, controller: Any, suite: Suite) -> list[str]:

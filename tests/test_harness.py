@@ -344,3 +344,23 @@ def test_a_worker_that_died_idle_is_replaced_not_a_crash(smoke_suite, monkeypatc
     out = []
     harness.run_items(smoke_suite, specs, items, out.append, workers=2)
     assert len(out) == len(items) and not any(r.failure_reason == "worker_crash" for r in out)
+
+
+def test_resume_refuses_another_policy_file_under_the_same_id(tmp_path):
+    """Every `dockbench train` output is named ppo@policy: resuming with another policy file
+    must be refused, not finish the run with other weights than the manifest records."""
+    import shutil
+
+    pol = ROOT / "agents" / "policies"
+    for sub, stem in (("a", "ppo"), ("b", "ppo-paper")):
+        (tmp_path / sub).mkdir()
+        for ext in (".npz", ".json"):
+            shutil.copy(pol / f"{stem}{ext}", tmp_path / sub / f"policy{ext}")
+    out = tmp_path / "run"
+    base = ["run", "--suite", "smoke", "--episodes", "1", "--workers", "0", "--no-report", "--out", str(out)]
+    assert cli(*base, "--controllers", f"ppo={tmp_path / 'a' / 'policy.npz'}").returncode == 0
+    r = cli("run", "--out", str(out), "--resume", "--controllers", f"ppo={tmp_path / 'b' / 'policy.npz'}")
+    assert r.returncode == 2 and "controller 'ppo@policy' is not the one" in r.stderr, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    r = cli("run", "--out", str(out), "--resume", "--controllers", f"ppo={tmp_path / 'a' / 'policy.npz'}")
+    assert r.returncode == 0, r.stderr
