@@ -54,7 +54,8 @@ class RunOptions:
     backend: str = "local"
     ray_address: str | None = None
     progress: bool = True
-    trajectories: int = 3
+    trajectories: int | None = None
+    """Scenarios per sea state whose trajectories are stored (None: 3, or the resumed run's)."""
     argv: list[str] | None = None
     thresholds: str | None = None
     """``--check FILE``: validated against the run's controllers and sea states before any
@@ -109,7 +110,7 @@ def _resolve_suite(opts: RunOptions, manifest: dict[str, Any] | None) -> Suite:
 def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict[str, Any] | None, int]:
     if opts.workers is not None and not 0 <= opts.workers <= 256:
         raise ConfigError(f"--workers must be in [0, 256] (0 = in this process), got {opts.workers}")
-    if not 0 <= opts.trajectories <= 1000:
+    if opts.trajectories is not None and not 0 <= opts.trajectories <= 1000:
         raise ConfigError(f"--trajectories must be in [0, 1000], got {opts.trajectories}")
     if opts.backend not in ("local", "ray"):
         raise ConfigError(f"--backend must be 'local' or 'ray', got {opts.backend!r}")
@@ -155,6 +156,14 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
     opts._configs, opts._batchable = configs, batchable
     if manifest is not None:
         _same_controllers(out, manifest, specs, configs)
+        kept = manifest.get("trajectories")  # absent in runs made before it was recorded
+        if opts.trajectories is not None and kept is not None and opts.trajectories != kept:
+            raise RunDirectoryError(f"--resume: {out} stores trajectories of {kept} scenarios per sea state; "
+                                    "leave out --trajectories to resume it")
+        if opts.trajectories is None:
+            opts.trajectories = kept if kept is not None else 3
+    elif opts.trajectories is None:
+        opts.trajectories = 3
     if suite.initial.reference != "deck":  # a start below a wave crest is bad input: before writing
         for key in scenario_keys(suite):
             make_scenario(suite, key.condition, key.index)
@@ -246,6 +255,7 @@ def run_benchmark(opts: RunOptions) -> tuple[Path, dict[str, Any]]:
         controllers = [{**_spec_dict(s), "config": opts._configs.get(s.id, {})} for s in specs]
         manifest = make_manifest(suite_dict=suite_to_dict(suite), controllers=controllers,
                                  workers=workers, backend=opts.backend, argv=opts.argv)
+        manifest["trajectories"] = opts.trajectories
         if opts.warnings:
             manifest["warnings"] = list(opts.warnings)
     else:

@@ -177,8 +177,9 @@ def _add_run_parser(sub) -> None:
                    help="allow loading pickled policy files (they can execute code)")
     p.add_argument("--backend", default="local", choices=["local", "ray"], help="where episodes run")
     p.add_argument("--ray-address", help="join this Ray cluster (with --backend ray)")
-    p.add_argument("--trajectories", type=int, default=3,
-                   help="scenarios per condition whose trajectories are stored (default 3)")
+    p.add_argument("--trajectories", type=int, default=None,
+                   help="scenarios per condition whose trajectories are stored (default 3; "
+                        "a resumed run keeps its own)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--no-report", action="store_true", help="do not build report.html / report.pdf")
     p.add_argument("--check", metavar="FILE", help="gate the run on this threshold file (exit 1 on failure)")

@@ -364,3 +364,20 @@ def test_resume_refuses_another_policy_file_under_the_same_id(tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1
     r = cli("run", "--out", str(out), "--resume", "--controllers", f"ppo={tmp_path / 'a' / 'policy.npz'}")
     assert r.returncode == 0, r.stderr
+
+
+def test_resume_keeps_the_runs_trajectory_setting(tmp_path):
+    out = tmp_path / "run"
+    r = cli("run", "--suite", "smoke", "--controllers", f"{UC}:SimplePD", "--episodes", "3", "--workers", "0",
+            "--no-report", "--trajectories", "0", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert json.loads((out / "manifest.json").read_text())["trajectories"] == 0
+    with sqlite3.connect(out / "results.sqlite") as db:  # as if the run had been interrupted
+        db.execute("DELETE FROM episodes WHERE scenario = 0")
+    r = cli("run", "--out", str(out), "--resume", "--trajectories", "2")
+    assert r.returncode == 2 and "stores trajectories of 0 scenarios per sea state" in r.stderr
+    r = cli("run", "--out", str(out), "--resume", "--workers", "0", "--no-report")
+    assert r.returncode == 0, r.stderr
+    with sqlite3.connect(out / "results.sqlite") as db:
+        assert db.execute("SELECT COUNT(*) FROM episodes").fetchone()[0] == 6
+        assert db.execute("SELECT COUNT(*) FROM trajectories").fetchone()[0] == 0  # not the default 3
