@@ -8,6 +8,7 @@ themselves (suites, registry, harness, store, summary, reports).
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import sys
 import time
@@ -122,6 +123,9 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
         check_out_dir(out, resume=True, force=False)
         manifest = read_manifest(out)
         db = out / "results.sqlite"
+        for path in (out, out / "manifest.json", db):  # a resume writes all three
+            if path.exists() and not os.access(path, os.W_OK):
+                raise RunDirectoryError(f"--resume: {path} is not writable; fix its permissions to continue the run")
         if db.exists():  # readable, and of this run, before anything is written
             with ResultStore(db, readonly=True) as store:
                 stored = store.get_meta("suite")
@@ -261,14 +265,14 @@ def run_benchmark(opts: RunOptions) -> tuple[Path, dict[str, Any]]:
     else:
         manifest.setdefault("resumed", []).append(
             {"at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "workers": workers, "backend": opts.backend})
-    write_json(out / "manifest.json", manifest)
-    with ResultStore(out / "results.sqlite", create=True) as store:
+    with ResultStore(out / "results.sqlite", create=True) as store:  # writable? before the manifest changes
         stored_fp = store.get_meta("suite")
         fp = suite_fingerprint(manifest["suite"])
         if stored_fp is None:
             store.set_meta("suite", fp)
         elif stored_fp != fp:
             raise RunDirectoryError(f"{out}/results.sqlite belongs to another suite than its manifest")
+        write_json(out / "manifest.json", manifest)
         _store_scenarios(store, suite)
         _run(store, suite, specs, workers, opts)
         summary = write_summary(out, store, manifest)

@@ -125,6 +125,9 @@ class ResultStore:
                 self.db.commit()
             self._check_schema()
         except sqlite3.DatabaseError as exc:
+            if "readonly" in str(exc) or "read-only" in str(exc):
+                raise RunDirectoryError(f"cannot write to {self.path} ({exc}); fix its permissions "
+                                        "(the episodes stored so far are intact)") from None
             raise RunDirectoryError(f"{self.path} is not a readable dockbench results store "
                                     f"({exc}); remove it or choose another --out") from None
 
