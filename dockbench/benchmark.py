@@ -223,11 +223,14 @@ def _trained_elsewhere(cid: str, controller: Any, suite: Suite) -> list[str]:
             f"suite {suite.name!r} (trained vs here: {', '.join(diff)}); its results measure transfer"]
 
 
-def _prepare_dir(out: Path, force: bool) -> None:
+def _prepare_dir(out: Path, force: bool):
+    """Create ``out``, take its lock (held until the returned handle is closed), then clear it
+    for --force -- in that order, so no two runs write or delete one directory at once."""
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise RunDirectoryError(f"cannot create --out {out}: {exc.strerror or exc}") from None
+    lock = _lock(out)
     if force:  # check_out_dir has made sure that dockbench wrote everything here
         if foreign_files(out):
             raise RunDirectoryError(f"--force: {out} changed since it was checked; choose another --out")
@@ -238,6 +241,23 @@ def _prepare_dir(out: Path, force: bool) -> None:
                 shutil.rmtree(p)
             else:
                 p.unlink()
+    return lock
+
+
+def _lock(out: Path):
+    """An exclusive advisory lock on ``out/.lock`` (POSIX flock; elsewhere none)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        return None
+    handle = open(out / ".lock", "a")  # noqa: SIM115 - held for the whole run
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        raise RunDirectoryError(f"--out {out} is in use by another dockbench run; wait for it or "
+                                "choose another --out") from None
+    return handle
 
 
 def write_summary(out: Path, store: ResultStore, manifest: dict[str, Any]) -> dict[str, Any]:
@@ -254,7 +274,16 @@ def run_benchmark(opts: RunOptions) -> tuple[Path, dict[str, Any]]:
     for text in opts.warnings:
         print(f"dockbench: warning: {text}", file=sys.stderr)
     # -- from here on, files are written -------------------------------------------------
-    _prepare_dir(out, opts.force and not opts.resume)
+    lock = _prepare_dir(out, opts.force and not opts.resume)
+    try:
+        return _run_in(out, opts, suite, specs, manifest, workers)
+    finally:
+        if lock is not None:
+            lock.close()
+
+
+def _run_in(out: Path, opts: RunOptions, suite: Suite, specs: list[ControllerSpec],
+            manifest: dict[str, Any] | None, workers: int) -> tuple[Path, dict[str, Any]]:
     if manifest is None:
         controllers = [{**_spec_dict(s), "config": opts._configs.get(s.id, {})} for s in specs]
         manifest = make_manifest(suite_dict=suite_to_dict(suite), controllers=controllers,

@@ -136,7 +136,13 @@ def make_manifest(*, suite_dict: dict[str, Any], controllers: list[dict[str, Any
 
 
 def default_out_dir(suite_name: str) -> Path:
-    return Path("runs") / f"{suite_name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    """``runs/<suite>-<timestamp>``, with a -2, -3, ... suffix if a run of that second exists."""
+    base = Path("runs") / f"{suite_name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out, n = base, 1
+    while out.exists():
+        n += 1
+        out = base.with_name(f"{base.name}-{n}")
+    return out
 
 
 def check_out_dir(out: Path, *, resume: bool, force: bool) -> None:

@@ -381,3 +381,24 @@ def test_resume_keeps_the_runs_trajectory_setting(tmp_path):
     with sqlite3.connect(out / "results.sqlite") as db:
         assert db.execute("SELECT COUNT(*) FROM episodes").fetchone()[0] == 6
         assert db.execute("SELECT COUNT(*) FROM trajectories").fetchone()[0] == 0  # not the default 3
+
+
+def test_a_run_directory_in_use_is_refused(tmp_path):
+    """A second run into a directory a run is writing -- with --force, or resuming it -- is
+    refused while the first holds its lock; the first finishes with everything it wrote."""
+    args = ["run", "--suite", "smoke", "--controllers", f"{UC}:Slow", "--episodes", "5", "--workers", "1"]
+    out = tmp_path / "busy"
+    proc = subprocess.Popen([sys.executable, "-m", "dockbench.cli", *args, "--out", str(out), "--no-report"],
+                            env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "manifest.json").exists() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert proc.poll() is None, "the first run ended before the test could race it"
+        for extra in (["--force"], ["--resume"]):
+            r = cli(*(args if extra == ["--force"] else ["run"]), "--out", str(out), *extra)
+            assert r.returncode == 2 and "is in use by another dockbench run" in r.stderr, (extra, r.stderr)
+    finally:
+        _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err
+    assert len(comparable_rows(out)) == 10 and (out / "summary.json").exists()
