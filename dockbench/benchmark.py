@@ -115,6 +115,12 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
         raise ConfigError(f"--trajectories must be in [0, 1000], got {opts.trajectories}")
     if opts.backend not in ("local", "ray"):
         raise ConfigError(f"--backend must be 'local' or 'ray', got {opts.backend!r}")
+    if opts.ray_address is not None and opts.backend != "ray":
+        raise ConfigError("--ray-address needs --backend ray")
+    if opts.backend == "ray":
+        from dockbench.raybackend import probe_address
+
+        probe_address(opts.ray_address)
     if opts.resume and opts.out is None:
         raise ConfigError("--resume needs --out DIR (the run directory to continue)")
     out = Path(opts.out) if opts.out else None

@@ -20,6 +20,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import sys
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -28,7 +29,7 @@ from dockbench.harness import WORKER_CRASH_ERROR, WorkItem, _failure, _groups, _
 from dockbench.registry import ControllerSpec
 from dockbench.suites import Suite
 
-__all__ = ["run_items_ray"]
+__all__ = ["run_items_ray", "probe_address"]
 _RUNNERS: dict[int, _Runner] = {}  # per Ray worker process: controllers built once per run
 
 
@@ -54,6 +55,25 @@ def _import_ray():
     except ImportError:
         raise ConfigError("--backend ray needs Ray: pip install -c constraints.txt -e \".[ray]\"") from None
     return ray
+
+
+def probe_address(address: str | None, timeout_s: float = 5.0) -> None:
+    """Fail now, before a run writes anything, if ``--ray-address HOST:PORT`` does not answer
+    (``ray.init`` would retry for minutes). "auto" and ``ray://`` client addresses are left
+    to Ray."""
+    if not address or address == "auto" or "://" in address:
+        return
+    host, sep, port = address.rpartition(":")
+    if not sep or not port.isdigit():
+        raise ConfigError(f"--ray-address must be HOST:PORT (e.g. 127.0.0.1:6379), got {address!r}")
+    import socket
+
+    try:
+        with socket.create_connection((host or "127.0.0.1", int(port)), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        raise ConfigError(f"--ray-address {address!r}: nothing answers there ({exc.strerror or exc}); "
+                          "start the head with ray start --head, or check the address") from None
 
 
 def run_items_ray(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem],
@@ -83,16 +103,29 @@ def run_items_ray(suite: Suite, specs: list[ControllerSpec], items: list[WorkIte
         batches = [[item for _, item in task] for task in
                    make_tasks(items, workers=cpus, batchable=batchable, batch_size=batch_size)]
         window = max(2, 2 * cpus)
+        # a task that overruns is cancelled (its worker killed): the local pool's per-episode
+        # deadline, doubled because a task may wait behind one other per CPU (window = 2 cpus)
+        hard_limit = 2 * (suite.success.wall_time_limit_s * 1.5 + 5.0)
         pending: list[Any] = []
         submitted: dict[Any, list[WorkItem]] = {}
+        deadlines: dict[Any, float] = {}
+        overdue: set[Any] = set()
         nxt = 0
         while nxt < len(batches) or pending:
             while nxt < len(batches) and len(pending) < window:
                 ref = remote.remote(token, suite_ref, specs_ref, batches[nxt])
                 submitted[ref] = batches[nxt]
+                deadlines[ref] = time.monotonic() + hard_limit * len(batches[nxt])
                 pending.append(ref)
                 nxt += 1
-            ready, pending = ray.wait(pending, num_returns=1)
+            ready, pending = ray.wait(pending, num_returns=1, timeout=1.0)
+            if not ready:
+                now = time.monotonic()
+                for ref in pending:
+                    if ref not in overdue and now > deadlines[ref]:
+                        overdue.add(ref)
+                        ray.cancel(ref, force=True)
+                continue
             ref = ready[0]
             try:
                 results = ray.get(ref)
@@ -102,11 +135,14 @@ def run_items_ray(suite: Suite, specs: list[ControllerSpec], items: list[WorkIte
                     for item in (dataclasses.replace(it, batch=False) for it in batch):
                         r = remote.remote(token, suite_ref, specs_ref, [item])
                         submitted[r] = [item]
+                        deadlines[r] = time.monotonic() + hard_limit
                         pending.append(r)
                     continue
                 item = batch[0]
                 spec = specs[item.controller]
-                results = [_failure(spec, item.key, "worker_crash", WORKER_CRASH_ERROR)]
+                results = [_failure(spec, item.key, "wall_timeout",
+                                    f"Ray task cancelled after {hard_limit:g} s without finishing the episode")
+                           if ref in overdue else _failure(spec, item.key, "worker_crash", WORKER_CRASH_ERROR)]
             else:
                 submitted.pop(ref, None)
             for res in results:

@@ -77,3 +77,27 @@ def test_ray_resume_completes_a_partial_store(tmp_path):
     assert main(["run", "--out", str(tmp_path / "part"), "--resume", "--backend", "ray",
                  "--no-report", "--no-progress"]) == 0
     assert rows(tmp_path / "part") == rows(tmp_path / "full")
+
+
+@pytest.mark.slow
+def test_a_task_that_swallows_the_alarm_is_cancelled(tmp_path):
+    """The in-episode alarm is the first guard; a controller that swallows it must still be
+    stopped (the Ray task cancelled, its worker killed) and fail wall_timeout, as locally."""
+    suite = tmp_path / "faults.toml"
+    suite.write_text(FAULTS.replace("episodes = 6", "episodes = 1"))
+    out = tmp_path / "ray"
+    assert main(["run", "--suite", str(suite), "--controllers", f"{UC}:SwallowsAlarm", "--workers", "2",
+                 "--no-report", "--no-progress", "--out", str(out), "--backend", "ray"]) == 0
+    assert {r["failure_reason"] for r in rows(out)} == {"wall_timeout"}
+
+
+@pytest.mark.parametrize("extra,message", [
+    (["--backend", "ray", "--ray-address", "127.0.0.1:1"], "--ray-address '127.0.0.1:1': nothing answers there"),
+    (["--backend", "ray", "--ray-address", "nohost"], "--ray-address must be HOST:PORT"),
+    (["--ray-address", "127.0.0.1:6379"], "--ray-address needs --backend ray"),
+])
+def test_a_bad_ray_address_is_bad_input(tmp_path, capsys, extra, message):
+    """Refused before anything is written (ray.init retried an address nobody answers for minutes)."""
+    out = tmp_path / "r"
+    assert main(["run", "--suite", "smoke", "--out", str(out), "--no-progress", *extra]) == 2
+    assert message in capsys.readouterr().err and not out.exists()
