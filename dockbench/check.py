@@ -335,8 +335,9 @@ def _load_summary(run_dir: Path) -> dict[str, Any]:
                                 "resume it with dockbench run --out DIR --resume)") from None
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise RunDirectoryError(f"{p} is not valid JSON ({exc})") from None
-    if not isinstance(summary, dict) or "controllers" not in summary:
-        raise RunDirectoryError(f"{p} is not a dockbench summary")
+    from dockbench.summary import check_summary
+
+    check_summary(summary, str(p))
     summary["_manifest"] = manifest
     return summary
 

@@ -60,6 +60,9 @@ def export_episodes(run_dir: str | Path, *, fmt: str = "csv", out: str | Path | 
             summary = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))
         except (FileNotFoundError, ValueError):
             raise ConfigError(f"{run_dir} has no readable summary.json; finish the run first") from None
+        from dockbench.summary import check_summary
+
+        check_summary(summary, str(run_dir / "summary.json"))
         atomic_write_text(target, leaderboard_markdown(summary))
         return target
     target = Path(out) if out else run_dir / f"episodes.{fmt}"

@@ -88,6 +88,14 @@ def read_manifest(run_dir: str | Path) -> dict[str, Any]:
         raise RunDirectoryError(f"{p} is not valid JSON ({exc}); the run directory is damaged") from None
     if not isinstance(data, dict) or "suite" not in data or "controllers" not in data:
         raise RunDirectoryError(f"{p} is not a dockbench manifest (missing 'suite' or 'controllers')")
+    suite, controllers = data["suite"], data["controllers"]
+    if not (isinstance(suite, dict) and isinstance(suite.get("suite"), dict)
+            and isinstance(suite["suite"].get("name"), str) and isinstance(suite.get("conditions"), list)):
+        raise RunDirectoryError(f"{p}: 'suite' is not a resolved suite table; the run directory is damaged")
+    if not (isinstance(controllers, list)
+            and all(isinstance(c, dict) and isinstance(c.get("id"), str) for c in controllers)):
+        raise RunDirectoryError(f"{p}: 'controllers' must be a list of tables with an 'id'; "
+                                "the run directory is damaged")
     return data
 
 

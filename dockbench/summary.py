@@ -36,7 +36,7 @@ import numpy as np
 from dockbench import stats
 from dockbench.store import ResultStore
 
-__all__ = ["build_summary", "group_stats", "METRIC_PATHS"]
+__all__ = ["build_summary", "group_stats", "check_summary", "METRIC_PATHS"]
 
 _METRICS = {
     "impact_velocity": "impact_velocity_mps",
@@ -111,6 +111,30 @@ def inference_stats(rows: list[dict[str, Any]], timings: dict[tuple[str, str, in
                                         if r["inference_us_p99"] is not None], 50)),
             "max": float(max(r["inference_us_max"] for r in rows if r["inference_us_max"] is not None)),
             "measurements": int(p50s.size), "decisions": None}
+
+
+def check_summary(doc: Any, where: str) -> dict[str, Any]:
+    """``doc`` if it has the shape readers rely on (controllers and conditions of groups),
+    else RunDirectoryError naming what is wrong: a damaged file is one clear error, not a
+    traceback in whichever reader meets it first."""
+    from dockbench.errors import RunDirectoryError
+
+    def bad(what: str) -> RunDirectoryError:
+        return RunDirectoryError(f"{where} is not a dockbench summary ({what}); the run directory "
+                                 "is damaged")
+
+    if not isinstance(doc, dict) or not isinstance(doc.get("controllers"), dict):
+        raise bad("no 'controllers' table")
+    groups = [(f"controllers.{c}", g) for c, g in doc["controllers"].items()]
+    conditions = doc.get("conditions", {})
+    if not isinstance(conditions, dict) or not all(isinstance(v, dict) for v in conditions.values()):
+        raise bad("'conditions' must map sea states to tables of controllers")
+    groups += [(f"conditions.{k}.{c}", g) for k, v in conditions.items() for c, g in v.items()]
+    for name, g in groups:
+        if not isinstance(g, dict) or not isinstance(g.get("success_rate"), (int, float)) \
+                or not isinstance(g.get("inference_us", {}), dict):
+            raise bad(f"{name} is not a statistics table")
+    return doc
 
 
 def _median_ci(values: np.ndarray, seed: int) -> list[float] | None:

@@ -356,6 +356,29 @@ def test_damaged_manifest(finished_run, tmp_path):
     assert_clean_failure(run(["export", str(copy)], tmp_path), "is not valid JSON")
 
 
+@pytest.mark.parametrize("part,edit,message", [
+    ("manifest.json", lambda d: d["controllers"][0].pop("id"), "'controllers' must be a list of tables with an 'id'"),
+    ("manifest.json", lambda d: d.update(suite="x"), "'suite' is not a resolved suite table"),
+    ("summary.json", lambda d: d["controllers"].update({"simple-pd": 3}),
+     "controllers.simple-pd is not a statistics table"),
+], ids=["controller-without-id", "suite-a-string", "group-a-number"])
+def test_damaged_run_files_are_one_clear_error(finished_run, tmp_path, part, edit, message):
+    """Every reader of a run directory (resume, report, check, export) meets a damaged
+    manifest or summary with one line and exit 2, not a KeyError traceback."""
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(finished_run, copy)
+    doc = json.loads((copy / part).read_text())
+    edit(doc)
+    (copy / part).write_text(json.dumps(doc))
+    commands = [["check", str(copy), "--thresholds", "x.toml"], ["export", str(copy), "--format", "markdown"]]
+    if part == "manifest.json":
+        commands += [["run", "--out", str(copy), "--resume"], ["report", str(copy)]]
+    for cmd in commands:
+        assert_clean_failure(run(cmd, tmp_path), message)
+
+
 def test_not_a_run_directory(tmp_path):
     assert_clean_failure(run(["export", str(tmp_path)], tmp_path), "is not a dockbench run directory")
     assert_clean_failure(run(["check", str(tmp_path / "nope"), "--thresholds", "t.toml"], tmp_path),
