@@ -91,6 +91,14 @@ def _header(run: RunData, doc_built: str) -> Section:
              ("command", str(m.get("command", "?"))),
              ("report built", doc_built)]
     sec = Section("header", "Run", [KeyValues(items)])
+    planned = (s.get("episodes") or 0) * len(run.conditions)
+    short = [(c["id"], len(run.by_controller.get(c["id"], []))) for c in m.get("controllers", [])
+             if len(run.by_controller.get(c["id"], [])) < planned]
+    if planned and short:
+        sec.blocks.append(Paragraph(
+            "Incomplete run: " + ", ".join(f"{cid} has {n} of {planned} episodes" for cid, n in short)
+            + ". Its statistics are over the stored episodes only, so its rows describe other scenarios "
+              "than the complete controllers' (resume with dockbench run --out DIR --resume).", "warn"))
     counts = Counter((r["condition"], r["controller"]) for r in run.episodes)
     per_ctrl = {c["name"]: max((n for (cond, _), n in counts.items() if cond == c["name"]), default=0)
                 for c in run.conditions}

@@ -337,3 +337,22 @@ def test_unwritable_run_directory_is_one_line(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(builder, "atomic_write_bytes", denied)
     err = _error(capsys, ["report", str(out), "--format", "html"])
     assert f"cannot write {out / 'report.html'}: Permission denied" in err
+
+
+def test_an_incomplete_run_is_flagged(tmp_path):
+    """A report of an interrupted run says which controllers have fewer episodes than planned:
+    their pooled rows are over other scenarios than the complete controllers'."""
+    from dockbench.reports import build_reports
+
+    ctrl = (SyntheticController("pid", 0.3, 5.0, 0.1), SyntheticController("lqr", 0.25, 5.0, 0.0))
+    out = make_synthetic_run(tmp_path / "r", suite="smoke", episodes=4, trajectories=0, controllers=ctrl,
+                             summary=False)
+    with sqlite3.connect(out / "results.sqlite") as db:
+        db.execute("DELETE FROM episodes WHERE controller = 'lqr' AND scenario >= 1")
+    (html,) = build_reports(out, formats=("html",))
+    text = html.read_text()
+    assert "Incomplete run: lqr has 2 of 8 episodes" in text and "pid has" not in text
+    full = make_synthetic_run(tmp_path / "full", suite="smoke", episodes=4, trajectories=0, controllers=ctrl,
+                              summary=False)
+    (html,) = build_reports(full, formats=("html",))
+    assert "Incomplete run" not in html.read_text()
