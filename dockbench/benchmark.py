@@ -69,6 +69,8 @@ class RunOptions:
 
 def _spec_dict(spec: ControllerSpec) -> dict[str, Any]:
     entry = available_controllers().get(spec.id.split("@")[0])
+    if entry is not None and entry.target != spec.target:  # a user class that calls itself "pid"
+        entry = None
     return {"id": spec.id, "target": spec.target, "options": dict(spec.options),
             "privileged": spec.privileged, "kind": entry.kind if entry else "user",
             "summary": entry.summary if entry else ""}
@@ -121,6 +123,10 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
         from dockbench.raybackend import probe_address
 
         probe_address(opts.ray_address)
+    if opts.resume and opts.force:
+        raise ConfigError("--resume continues a run and --force replaces it: give one of them")
+    if opts.out is not None and not str(opts.out).strip():
+        raise ConfigError("--out must name a directory, got an empty string")
     if opts.resume and opts.out is None:
         raise ConfigError("--resume needs --out DIR (the run directory to continue)")
     out = Path(opts.out) if opts.out else None

@@ -402,3 +402,12 @@ def test_a_run_directory_in_use_is_refused(tmp_path):
         _, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
     assert len(comparable_rows(out)) == 10 and (out / "summary.json").exists()
+
+
+def test_a_user_class_named_like_a_builtin_is_recorded_as_the_users():
+    from dockbench.benchmark import _spec_dict
+    from dockbench.registry import ControllerSpec, resolve_controller
+
+    mine = _spec_dict(ControllerSpec("pid", f"{UC}:SimplePD"))
+    assert mine["kind"] == "user" and mine["summary"] == ""
+    assert _spec_dict(resolve_controller("pid"))["kind"] == "baseline"
