@@ -21,6 +21,7 @@ import dataclasses
 import os
 import sys
 import time
+import uuid
 from collections.abc import Callable
 from typing import Any
 
@@ -97,7 +98,7 @@ def run_items_ray(suite: Suite, specs: list[ControllerSpec], items: list[WorkIte
         started = True
     try:
         remote = ray.remote(num_cpus=1, max_retries=max_retries)(_run_batch)
-        token = hash((id(items), len(items), os.getpid()))
+        token = uuid.uuid4().int  # a run's runners: never another run's on a long-lived cluster
         suite_ref, specs_ref = ray.put(suite), ray.put(specs)
         cpus = int(ray.cluster_resources().get("CPU", workers))
         batches = [[item for _, item in task] for task in
