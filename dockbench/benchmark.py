@@ -201,8 +201,9 @@ def _same_controllers(out: Path, manifest: dict[str, Any], specs: list[Controlle
                       configs: dict[str, Any]) -> None:
     """--resume: every controller must be the one the run started with -- same target, options
     and configuration (a policy file's weight digest included), not just the same id."""
-    def norm(v: Any) -> Any:
-        return json.loads(json.dumps(v, default=str))
+    def norm(v: Any) -> Any:  # where a policy file lies may change (another machine); its digest may not
+        v = json.loads(json.dumps(v, default=str))
+        return {k: x for k, x in v.items() if k not in ("policy_file", "policy_path")} if isinstance(v, dict) else v
 
     recorded = {c.get("id"): c for c in manifest["controllers"] if isinstance(c, dict)}
     for spec in specs:

@@ -157,7 +157,7 @@ def check_out_dir(out: Path, *, resume: bool, force: bool) -> None:
     """Refuse an --out that would mix runs or cannot be written (before writing anything)."""
     if out.exists() and not out.is_dir():
         raise RunDirectoryError(f"--out {out} exists and is not a directory")
-    non_empty = out.is_dir() and any(out.iterdir())
+    non_empty = out.is_dir() and any(p.name != ".lock" for p in out.iterdir())  # a lock alone is no run
     if resume:
         if not non_empty:
             raise RunDirectoryError(f"--resume: {out} holds no run to resume")

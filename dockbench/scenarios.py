@@ -72,7 +72,12 @@ class SensorNoise:
         have = self._drawn.shape[0]
         if n > have:
             m = min(self.rows, max(n, 2 * have, 128)) - have
-            more = self._rng.standard_normal((m, 3))
+            state = self._rng.bit_generator.state
+            try:
+                more = self._rng.standard_normal((m, 3))
+            except BaseException:  # e.g. the episode's wall-clock alarm: leave the stream where it was,
+                self._rng.bit_generator.state = state  # or the cached scenario's next rows would shift
+                raise
             more *= self._sigma
             drawn = np.concatenate([self._drawn, more]) if have else more
             drawn.setflags(write=False)

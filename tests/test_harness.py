@@ -364,6 +364,9 @@ def test_resume_refuses_another_policy_file_under_the_same_id(tmp_path):
     assert len(r.stderr.strip().splitlines()) == 1
     r = cli("run", "--out", str(out), "--resume", "--controllers", f"ppo={tmp_path / 'a' / 'policy.npz'}")
     assert r.returncode == 0, r.stderr
+    (tmp_path / "a").rename(tmp_path / "moved")  # the same weights elsewhere: still the same controller
+    r = cli("run", "--out", str(out), "--resume", "--controllers", f"ppo={tmp_path / 'moved' / 'policy.npz'}")
+    assert r.returncode == 0, r.stderr
 
 
 def test_resume_keeps_the_runs_trajectory_setting(tmp_path):
@@ -411,3 +414,14 @@ def test_a_user_class_named_like_a_builtin_is_recorded_as_the_users():
     mine = _spec_dict(ControllerSpec("pid", f"{UC}:SimplePD"))
     assert mine["kind"] == "user" and mine["summary"] == ""
     assert _spec_dict(resolve_controller("pid"))["kind"] == "baseline"
+
+
+def test_a_directory_holding_only_a_lock_is_empty(tmp_path):
+    """A run that failed after taking its lock and before writing anything leaves DIR/.lock:
+    that directory is free for a new run, without --force."""
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / ".lock").write_text("")
+    r = cli("run", "--suite", "smoke", "--controllers", f"{UC}:SimplePD", "--episodes", "1", "--workers", "0",
+            "--out", str(out))
+    assert r.returncode == 0, r.stderr

@@ -118,3 +118,28 @@ def test_sensor_noise_drawn_as_needed_equals_drawing_it_all(smoke_suite):
     fresh = make_scenario(smoke_suite, "ss5", 1)
     res = run_episode(fresh, SimplePD())
     assert res.landed and fresh.sensor_noise._drawn.shape[0] < smoke_suite.max_steps + 1
+
+
+def test_an_interrupted_noise_draw_leaves_the_stream_where_it_was(smoke_suite):
+    """The episode's wall-clock alarm can land inside a draw; the scenario is cached for the
+    next controller, whose noise must still be the full draw's."""
+    import numpy as np
+    import pytest
+
+    from dockbench.scenarios import SensorNoise
+
+    sc = make_scenario(smoke_suite, "ss3", 2)
+    real = sc.sensor_noise._rng
+
+    class Interrupted:  # advances the stream, then is interrupted
+        bit_generator = real.bit_generator
+
+        def standard_normal(self, shape):
+            real.standard_normal(shape)
+            raise KeyboardInterrupt
+
+    noise = SensorNoise(Interrupted(), sc.sensor_noise._sigma, sc.sensor_noise.rows)
+    with pytest.raises(KeyboardInterrupt):
+        noise.head(10)
+    noise._rng = real
+    assert np.array_equal(noise.head(300), make_scenario(smoke_suite, "ss3", 2).noise[:300])
