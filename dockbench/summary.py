@@ -90,13 +90,17 @@ def inference_stats(rows: list[dict[str, Any]], timings: dict[tuple[str, str, in
     controller made, so only the episode that owns samples in ``timings`` counts:
     ``p50`` is the median over measurements of their median decision (its CI bootstraps
     measurements, not copies); ``p99`` and ``max`` pool every timed decision of the group.
-    ``measurements`` and ``decisions`` say how much went in (no CI from one measurement). A
-    store without samples (written
+    ``measurements`` and ``decisions`` say how much went in (no CI from one measurement); a
+    group without a measurement of its own (a sea state whose batch was timed along an episode
+    of another) has none. A store without samples (written
     before they were kept) falls back to the rows' columns: the median of the per-episode
     p99s, over every row.
     """
     owned = [(r, timings[(r["controller"], r["condition"], r["scenario"])]) for r in rows
              if (r["controller"], r["condition"], r["scenario"]) in timings]
+    sampled = bool(rows) and any(k[0] == rows[0]["controller"] for k in timings)
+    if sampled and not owned:  # e.g. a sea state whose batch was timed along another's episode
+        return {"p50": None, "p50_ci95": None, "p99": None, "max": None, "measurements": 0, "decisions": 0}
     if owned:
         p50s = np.array([float(np.median(us)) for _, us in owned])
         pooled = np.concatenate([us for _, us in owned]).astype(float)

@@ -69,3 +69,14 @@ def test_a_store_without_samples_summarizes_from_the_rows(run, tmp_path):
     with ResultStore(old, readonly=True) as s:
         rows = s.episodes("mpc")
     assert inf["p99"] == pytest.approx(float(np.median([r["inference_us_p99"] for r in rows])))
+
+
+def test_a_sea_state_without_a_measurement_of_its_own_has_none(run):
+    """pid's one batch spans both sea states and was timed along the first episode: the other
+    sea state must not show that measurement's copies as its own."""
+    doc = json.loads((run / "summary.json").read_text())
+    per = {cond: groups["pid"]["inference_us"] for cond, groups in doc["conditions"].items()}
+    assert sorted(v["measurements"] for v in per.values()) == [0, 1]
+    empty = next(v for v in per.values() if v["measurements"] == 0)
+    assert empty["p50"] is None and empty["p99"] is None and empty["p50_ci95"] is None
+    assert all(groups["mpc"]["inference_us"]["measurements"] == 3 for groups in doc["conditions"].values())
