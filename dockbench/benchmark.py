@@ -236,14 +236,47 @@ def _trained_elsewhere(cid: str, controller: Any, suite: Suite) -> list[str]:
             f"suite {suite.name!r} (trained vs here: {', '.join(diff)}); its results measure transfer"]
 
 
-def _prepare_dir(out: Path, force: bool):
+def _claim(out: Path, opts: RunOptions):
+    """(directory, lock) of this run. A default ``runs/<suite>-<time>`` that another run took
+    meanwhile (two runs started in one second) moves on to the next free -2, -3, ... name."""
+    default = opts.out is None and not opts.resume
+    for _ in range(100):
+        try:
+            return out, _prepare_dir(out, opts.force and not opts.resume, fresh=not opts.resume)
+        except _Taken:
+            if not default:
+                raise RunDirectoryError(f"--out {out} is in use by another dockbench run; wait for it or "
+                                        "choose another --out") from None
+            out = _next_name(out)
+    raise RunDirectoryError(f"no free run directory next to {out}; choose an --out")
+
+
+def _next_name(out: Path) -> Path:
+    stem, _, n = out.name.rpartition("-")
+    base = out.name if not (n.isdigit() and len(n) < 4) else stem
+    k = int(n) + 1 if n.isdigit() and len(n) < 4 else 2
+    while out.with_name(f"{base}-{k}").exists():
+        k += 1
+    return out.with_name(f"{base}-{k}")
+
+
+class _Taken(Exception):
+    """The directory is locked or was written by another run after it was checked."""
+
+
+def _prepare_dir(out: Path, force: bool, *, fresh: bool = True):
     """Create ``out``, take its lock (held until the returned handle is closed), then clear it
-    for --force -- in that order, so no two runs write or delete one directory at once."""
+    for --force -- in that order, so no two runs write or delete one directory at once. A
+    fresh run finds nothing but the lock, or another run got there first (``_Taken``)."""
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise RunDirectoryError(f"cannot create --out {out}: {exc.strerror or exc}") from None
     lock = _lock(out)
+    if fresh and not force and any(p.name != ".lock" for p in out.iterdir()):
+        if lock is not None:
+            lock.close()
+        raise _Taken(str(out))
     if force:  # check_out_dir has made sure that dockbench wrote everything here
         if foreign_files(out):
             raise RunDirectoryError(f"--force: {out} changed since it was checked; choose another --out")
@@ -268,8 +301,7 @@ def _lock(out: Path):
         fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
         handle.close()
-        raise RunDirectoryError(f"--out {out} is in use by another dockbench run; wait for it or "
-                                "choose another --out") from None
+        raise _Taken(str(out)) from None
     return handle
 
 
@@ -287,7 +319,7 @@ def run_benchmark(opts: RunOptions) -> tuple[Path, dict[str, Any]]:
     for text in opts.warnings:
         print(f"dockbench: warning: {text}", file=sys.stderr)
     # -- from here on, files are written -------------------------------------------------
-    lock = _prepare_dir(out, opts.force and not opts.resume)
+    out, lock = _claim(out, opts)
     try:
         return _run_in(out, opts, suite, specs, manifest, workers)
     finally:

@@ -425,3 +425,28 @@ def test_a_directory_holding_only_a_lock_is_empty(tmp_path):
     r = cli("run", "--suite", "smoke", "--controllers", f"{UC}:SimplePD", "--episodes", "1", "--workers", "0",
             "--out", str(out))
     assert r.returncode == 0, r.stderr
+
+
+def test_two_runs_started_in_one_second_get_two_directories(tmp_path, monkeypatch):
+    """Another run takes the default directory between this run's check and its lock: this run
+    moves on to <name>-2; with an explicit --out it is refused, and nothing of the other is touched."""
+    from dockbench import benchmark
+    from dockbench.benchmark import RunOptions, run_benchmark
+    from dockbench.errors import RunDirectoryError
+
+    taken = tmp_path / "runs" / "smoke-20261212-000000"
+    original = benchmark.check_out_dir
+
+    def check_then_race(out, **kw):
+        original(out, **kw)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "manifest.json").write_text("{}")  # the other run's
+
+    monkeypatch.setattr(benchmark, "check_out_dir", check_then_race)
+    monkeypatch.setattr(benchmark, "default_out_dir", lambda name: taken)
+    opts = dict(suite="smoke", controllers=f"{UC}:SimplePD", episodes=1, workers=0, progress=False)
+    out, _ = run_benchmark(RunOptions(**opts))
+    assert out == taken.with_name(taken.name + "-2") and (out / "summary.json").exists()
+    assert (taken / "manifest.json").read_text() == "{}"
+    with pytest.raises(RunDirectoryError, match="is in use by another dockbench run"):
+        run_benchmark(RunOptions(**opts, out=str(tmp_path / "mine")))
