@@ -22,6 +22,7 @@ import os
 import sys
 import time
 import uuid
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -104,40 +105,40 @@ def run_items_ray(suite: Suite, specs: list[ControllerSpec], items: list[WorkIte
         batches = [[item for _, item in task] for task in
                    make_tasks(items, workers=cpus, batchable=batchable, batch_size=batch_size)]
         window = max(2, 2 * cpus)
-        # a task that overruns is cancelled (its worker killed): the local pool's per-episode
-        # deadline, doubled because a task may wait behind one other per CPU (window = 2 cpus)
+        # a task that overruns is cancelled (its worker killed). Its clock starts when it is
+        # among the oldest `cpus` pending tasks (Ray runs them about in order), and it gets twice
+        # the local pool's per-episode deadline per episode, as the order is not guaranteed.
         hard_limit = 2 * (suite.success.wall_time_limit_s * 1.5 + 5.0)
+        todo: deque[list[WorkItem]] = deque(batches)
         pending: list[Any] = []
         submitted: dict[Any, list[WorkItem]] = {}
-        deadlines: dict[Any, float] = {}
+        running_since: dict[Any, float] = {}
         overdue: set[Any] = set()
-        nxt = 0
-        while nxt < len(batches) or pending:
-            while nxt < len(batches) and len(pending) < window:
-                ref = remote.remote(token, suite_ref, specs_ref, batches[nxt])
-                submitted[ref] = batches[nxt]
-                deadlines[ref] = time.monotonic() + hard_limit * len(batches[nxt])
+        while todo or pending:
+            while todo and len(pending) < window:
+                batch = todo.popleft()
+                ref = remote.remote(token, suite_ref, specs_ref, batch)
+                submitted[ref] = batch
                 pending.append(ref)
-                nxt += 1
-            ready, pending = ray.wait(pending, num_returns=1, timeout=1.0)
+            now = time.monotonic()
+            for ref in pending[:cpus]:
+                running_since.setdefault(ref, now)
+            for ref in pending:
+                if (ref not in overdue and ref in running_since
+                        and now - running_since[ref] > hard_limit * len(submitted[ref])):
+                    overdue.add(ref)
+                    ray.cancel(ref, force=True)
+            ready, _ = ray.wait(pending, num_returns=1, timeout=1.0)
             if not ready:
-                now = time.monotonic()
-                for ref in pending:
-                    if ref not in overdue and now > deadlines[ref]:
-                        overdue.add(ref)
-                        ray.cancel(ref, force=True)
                 continue
+            pending.remove(ready[0])
             ref = ready[0]
             try:
                 results = ray.get(ref)
             except ray.exceptions.RayError:
                 batch = submitted.pop(ref)
-                if len(batch) > 1:  # find the episode that kills workers: rerun one by one
-                    for item in (dataclasses.replace(it, batch=False) for it in batch):
-                        r = remote.remote(token, suite_ref, specs_ref, [item])
-                        submitted[r] = [item]
-                        deadlines[r] = time.monotonic() + hard_limit
-                        pending.append(r)
+                if len(batch) > 1:  # find the episode that kills workers: rerun one by one, next
+                    todo.extendleft(reversed([[dataclasses.replace(it, batch=False)] for it in batch]))
                     continue
                 item = batch[0]
                 spec = specs[item.controller]
