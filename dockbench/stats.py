@@ -159,6 +159,20 @@ def paired_wilcoxon(a: Sequence[float], b: Sequence[float]) -> tuple[float, floa
     return (float(res.statistic), float(res.pvalue), n)
 
 
+def paired_direction(a: Sequence[float], b: Sequence[float]) -> int:
+    """Which way :func:`paired_wilcoxon` leans: +1 if ``a`` is the lower (better) sample, -1
+    if ``b`` is, 0 on a tie -- from the signed-rank sums of the same penalized differences the
+    test uses (failures worst), so a significant test and its direction always agree."""
+    x, y = _penalized(np.asarray(a, float), np.asarray(b, float))
+    d = x - y
+    d = d[d != 0]
+    if d.size == 0:
+        return 0
+    ranks = sps.rankdata(np.abs(d))
+    lower, higher = ranks[d < 0].sum(), ranks[d > 0].sum()
+    return int(lower > higher) - int(lower < higher)
+
+
 def holm(pvalues: Sequence[float]) -> list[float]:
     """Holm-Bonferroni adjusted p-values (step-down, monotone, capped at 1). A NaN (no test
     possible) stays NaN and is not counted in the family."""

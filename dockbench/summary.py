@@ -6,8 +6,9 @@ contract that reports and ``dockbench check`` rely on::
 
     {"suite": str, "seed": int, "reference": ID,
      "controllers": {ID: GROUP}, "conditions": {CONDITION: {ID: GROUP}},
-     "paired": {"all": {ID: {"wilcoxon_p", "holm_p", "poi", "poi_ci95", "n", "n_differing",
-                             "median_difference_mps"}}}}
+     "paired": {"all": {ID: {"wilcoxon_p", "holm_p", "direction" (+1: ID lands softer than the
+                             reference by the test's signed ranks), "poi", "poi_ci95", "n",
+                             "n_differing", "median_difference_mps"}}}}
     GROUP = {"privileged": bool, "episodes": int, "success_rate": float,
              "success_ci95": [lo, hi], "landed_rate": float, "failures": {reason: n},
              "impact_velocity": STATS, "time_to_land": STATS, "uav_velocity": STATS,
@@ -170,6 +171,7 @@ def _paired(by_ctrl: dict[str, list[dict]], reference: str, seed: int) -> dict[s
         poi = (stats.probability_of_improvement(by_task_a, by_task_b, seed=seed, n_resamples=500)
                if conds else {"poi": None, "ci95": None})
         out[cid] = {"n": len(common), "n_differing": used, "wilcoxon_p": p,
+                    "direction": stats.paired_direction(a, b) if common else 0,
                     "poi": poi["poi"], "poi_ci95": poi["ci95"],
                     "median_difference_mps": _median_diff(a, b)}
         raw_p.append(p)

@@ -147,9 +147,8 @@ def _paired_row(ra: list[dict], rb: list[dict], seed: int) -> dict[str, Any]:
                if only_a + only_b else 1.0) if keys else math.nan
     di = stats.describe(dv, seed=seed, n_resamples=1000)
     dtt = stats.describe(dt, seed=seed + 1, n_resamples=1000)
-    wins = sum(1 for x, y in zip(va, vb) if y < x)  # B softer, a failure ranking worst (as the test)
-    losses = sum(1 for x, y in zip(va, vb) if y > x)
-    return {"n_a": len(keys), "n_b": len(keys), "impact_direction": (wins > losses) - (wins < losses),
+    direction = stats.paired_direction(vb, va) if keys else 0  # +1: B softer, by the test's signed ranks
+    return {"n_a": len(keys), "n_b": len(keys), "impact_direction": direction,
             "success_a": float(np.mean(sa)) if sa else None, "success_b": float(np.mean(sb)) if sb else None,
             "success_p": float(mcnemar),
             "impact_a": _median(va), "impact_b": _median(vb),

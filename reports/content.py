@@ -302,10 +302,12 @@ def _paired_rows(res: dict[str, dict[str, Any]], cond: str, order: list[str]) ->
         holm = p.get("holm_p")
         d = p.get("median_difference_mps")
         poi = p.get("poi")
-        # the direction of the significant difference comes from the same penalized comparison
-        # as the test (failures rank worst): PoI, not the median over scenarios both landed,
-        # which can favour a controller that fails more often
-        if poi is not None:
+        # the direction of the significant difference comes from the test itself (its signed
+        # ranks, failures worst), not the median over scenarios both landed, which can favour a
+        # controller that fails more often
+        if p.get("direction") is not None:  # the test's own signed ranks
+            direction = p["direction"]
+        elif poi is not None:  # summaries written before "direction" was recorded
             direction = (poi > 0.5) - (poi < 0.5)
         else:
             direction = (d is not None and d < 0) - (d is not None and d > 0)

@@ -200,3 +200,27 @@ def test_report_paired_table_takes_its_direction_from_poi():
     res["pid"]["poi"] = 0.83
     (row,) = _paired_rows(res, "all", ["pid"])
     assert {c.tone for c in row} - {""} == {"good"}
+
+
+def test_the_direction_is_the_tests_own_when_poi_and_wins_disagree():
+    """A lands 30/30 at 0.30 m/s; B lands 16 at 0.29 and fails 14. B wins more scenarios and
+    its PoI is above 1/2, but the signed-rank test is significant because of B's failures:
+    B is the worse one."""
+    from dockbench import stats
+    from dockbench.reports.compare import _cells, _paired_row
+    from dockbench.reports.content import _paired_rows
+
+    a = _episodes([0.30] * 30)
+    b = _episodes([0.29] * 16 + [None] * 14)
+    r = _paired_row(a, b, 0)
+    assert r["impact_p"] < 0.05 and r["impact_direction"] == -1
+    r.update(controller="pid", condition="ss3", impact_holm_p=r["impact_p"])
+    assert {c.tone for c in _cells(r, True)} - {""} == {"bad"}
+    va = [0.30] * 30
+    vb = [0.29] * 16 + [float("inf")] * 14
+    assert stats.paired_direction(vb, va) == -1 and stats.paired_direction(va, vb) == 1
+    assert stats.paired_direction(va, va) == 0
+    res = {"pid": {"n": 30, "wilcoxon_p": 0.04, "holm_p": 0.04, "direction": -1, "poi": 0.53,
+                   "median_difference_mps": -0.01}}
+    (row,) = _paired_rows(res, "all", ["pid"])
+    assert {c.tone for c in row} - {""} == {"bad"}
