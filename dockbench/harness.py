@@ -184,6 +184,7 @@ def _worker_main(conn, suite: Suite, specs: list[ControllerSpec]) -> None:
             return
         for group in _groups(batch):
             ids = [i for i, _ in group]
+            conn.send(("start", ids))  # building the controller and scenarios is under a deadline too
             results = runner.try_batch([item for _, item in group],
                                        on_start=lambda g, ids=ids: conn.send(("start", [ids[j] for j in g])))
             if results is not None:

@@ -322,7 +322,8 @@ def test_a_worker_announces_each_unbatched_episode_before_running_it(smoke_suite
             proc.kill()
     kinds = [(m[0], m[1] if m[0] in ("start", "result") else None) for m in msgs]
     expected = [x for i in range(len(keys)) for x in (("start", [i]), ("result", i))] + [("idle", None)]
-    assert kinds == expected
+    # the whole task is announced first (its set-up is under a deadline), then each episode
+    assert kinds == [("start", list(range(len(keys))))] + expected
 
 
 def test_a_worker_that_died_idle_is_replaced_not_a_crash(smoke_suite, monkeypatch):
