@@ -209,8 +209,8 @@ def _same_controllers(out: Path, manifest: dict[str, Any], specs: list[Controlle
     for spec in specs:
         was, now = recorded.get(spec.id, {}), {**_spec_dict(spec), "config": configs.get(spec.id, {})}
         for field_ in ("target", "options", "config"):
-            if norm(was.get(field_)) != norm(now[field_]):
-                a, b = norm(was.get(field_)), norm(now[field_])
+            a, b = norm(was.get(field_)), norm(now[field_])
+            if a != b:
                 if isinstance(a, dict) and isinstance(b, dict):
                     keys = sorted(k for k in {*a, *b} if a.get(k) != b.get(k))
                     what = f"{field_} {', '.join(keys[:4])}"
@@ -226,9 +226,8 @@ def _trained_elsewhere(cid: str, controller: Any, suite: Suite) -> list[str]:
     policy = getattr(controller, "policy", None)
     trained = (getattr(policy, "metadata", None) or {}).get("suite") or {}
     d = suite.dynamics
-    diff = [f"{name} {trained[key]:g} vs {getattr(d, key):g}"
-            for key, name in (("dt_s", "dt_s"), ("delta_u_mps2", "delta_u_mps2"),
-                              ("u_min_mps2", "u_min_mps2"), ("u_max_mps2", "u_max_mps2"))
+    diff = [f"{key} {trained[key]:g} vs {getattr(d, key):g}"
+            for key in ("dt_s", "delta_u_mps2", "u_min_mps2", "u_max_mps2")
             if isinstance(trained.get(key), (int, float)) and trained[key] != getattr(d, key)]
     if not diff:
         return []
@@ -236,9 +235,10 @@ def _trained_elsewhere(cid: str, controller: Any, suite: Suite) -> list[str]:
             f"suite {suite.name!r} (trained vs here: {', '.join(diff)}); its results measure transfer"]
 
 
-def _claim(out: Path, opts: RunOptions):
+def _claim(out: Path, opts: RunOptions, suite_name: str):
     """(directory, lock) of this run. A default ``runs/<suite>-<time>`` that another run took
-    meanwhile (two runs started in one second) moves on to the next free -2, -3, ... name."""
+    meanwhile (two runs started in one second) gives way to the next free name
+    (``default_out_dir`` skips the taken one, which now exists)."""
     default = opts.out is None and not opts.resume
     for _ in range(100):
         try:
@@ -247,17 +247,8 @@ def _claim(out: Path, opts: RunOptions):
             if not default:
                 raise RunDirectoryError(f"--out {out} is in use by another dockbench run; wait for it or "
                                         "choose another --out") from None
-            out = _next_name(out)
+            out = default_out_dir(suite_name)
     raise RunDirectoryError(f"no free run directory next to {out}; choose an --out")
-
-
-def _next_name(out: Path) -> Path:
-    stem, _, n = out.name.rpartition("-")
-    base = out.name if not (n.isdigit() and len(n) < 4) else stem
-    k = int(n) + 1 if n.isdigit() and len(n) < 4 else 2
-    while out.with_name(f"{base}-{k}").exists():
-        k += 1
-    return out.with_name(f"{base}-{k}")
 
 
 class _Taken(Exception):
@@ -319,7 +310,7 @@ def run_benchmark(opts: RunOptions) -> tuple[Path, dict[str, Any]]:
     for text in opts.warnings:
         print(f"dockbench: warning: {text}", file=sys.stderr)
     # -- from here on, files are written -------------------------------------------------
-    out, lock = _claim(out, opts)
+    out, lock = _claim(out, opts, suite.name)
     try:
         return _run_in(out, opts, suite, specs, manifest, workers)
     finally:

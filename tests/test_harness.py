@@ -431,11 +431,15 @@ def test_a_directory_holding_only_a_lock_is_empty(tmp_path):
 def test_two_runs_started_in_one_second_get_two_directories(tmp_path, monkeypatch):
     """Another run takes the default directory between this run's check and its lock: this run
     moves on to <name>-2; with an explicit --out it is refused, and nothing of the other is touched."""
-    from dockbench import benchmark
+    import types
+
+    from dockbench import benchmark, rundir
     from dockbench.benchmark import RunOptions, run_benchmark
     from dockbench.errors import RunDirectoryError
 
-    taken = tmp_path / "runs" / "smoke-20261212-000000"
+    monkeypatch.chdir(tmp_path)  # default_out_dir is runs/<suite>-<time> here
+    monkeypatch.setattr(rundir, "time", types.SimpleNamespace(strftime=lambda fmt: "20261212-000000"))
+    taken = Path("runs") / "smoke-20261212-000000"
     original = benchmark.check_out_dir
 
     def check_then_race(out, **kw):
@@ -444,7 +448,6 @@ def test_two_runs_started_in_one_second_get_two_directories(tmp_path, monkeypatc
         (out / "manifest.json").write_text("{}")  # the other run's
 
     monkeypatch.setattr(benchmark, "check_out_dir", check_then_race)
-    monkeypatch.setattr(benchmark, "default_out_dir", lambda name: taken)
     opts = dict(suite="smoke", controllers=f"{UC}:SimplePD", episodes=1, workers=0, progress=False)
     out, _ = run_benchmark(RunOptions(**opts))
     assert out == taken.with_name(taken.name + "-2") and (out / "summary.json").exists()
