@@ -183,9 +183,14 @@ def load_thresholds(path: str | Path, summary: dict[str, Any]) -> list[Bound]:
     return bounds
 
 
-def _ci_in(summary: dict[str, Any], b: Bound) -> bool:
+def _group_of(summary: dict[str, Any], b: Bound) -> dict[str, Any] | None:
+    """The statistics a bound judges: its controller's, pooled or in its condition."""
     groups = summary["controllers"] if b.condition is None else summary["conditions"].get(b.condition, {})
-    group = groups.get(b.controller)
+    return groups.get(b.controller)
+
+
+def _ci_in(summary: dict[str, Any], b: Bound) -> bool:
+    group = _group_of(summary, b)
     return group is not None and bool(_metric_value(group, b.metric)[1])
 
 
@@ -203,8 +208,7 @@ def _judge(bound: Bound, value: float | None, ci: list[float] | None) -> tuple[s
 def evaluate(summary: dict[str, Any], bounds: list[Bound]) -> list[CheckResult]:
     out = []
     for b in bounds:
-        groups = summary["controllers"] if b.condition is None else summary["conditions"][b.condition]
-        group = groups.get(b.controller)
+        group = _group_of(summary, b)
         if group is None:
             out.append(CheckResult(b.controller, b.condition, b.metric, b.kind, b.bound, None, None,
                                    b.use_ci, "fail", "controller has no episodes in this condition"))
