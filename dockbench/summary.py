@@ -59,11 +59,11 @@ def _seed(base: int, *parts: str) -> int:
 
 
 def group_stats(rows: list[dict[str, Any]], *, privileged: bool, seed: int,
-                timings: dict[tuple[str, str, int], np.ndarray] | None = None) -> dict[str, Any]:
+                timings: dict[tuple[str, int], np.ndarray] | None = None) -> dict[str, Any]:
     """Statistics of one group of episode rows (one controller, one or all conditions).
 
-    ``timings`` (``ResultStore.decision_times``) holds the per-decision latencies of the rows
-    that measured them; see :func:`inference_stats`."""
+    ``timings`` holds this controller's per-decision latencies by (condition, scenario), for
+    the rows that measured them; see :func:`inference_stats`."""
     n = len(rows)
     succ = sum(1 for r in rows if r["success"])
     out: dict[str, Any] = {
@@ -83,9 +83,14 @@ def group_stats(rows: list[dict[str, Any]], *, privileged: bool, seed: int,
     return out
 
 
-def inference_stats(rows: list[dict[str, Any]], timings: dict[tuple[str, str, int], np.ndarray], *,
+_NO_TIMING = {"p50": None, "p50_ci95": None, "p99": None, "max": None, "measurements": 0, "decisions": 0}
+
+
+def inference_stats(rows: list[dict[str, Any]], timings: dict[tuple[str, int], np.ndarray], *,
                     seed: int) -> dict[str, Any]:
-    """Per-decision latency of a group.
+    """Per-decision latency of a group of one controller's rows.
+
+    ``timings`` maps (condition, scenario) to the samples of this controller's timed episodes.
 
     Each timed episode is one measurement -- a batch's episodes share the one its shadow
     controller made, so only the episode that owns samples in ``timings`` counts:
@@ -97,11 +102,10 @@ def inference_stats(rows: list[dict[str, Any]], timings: dict[tuple[str, str, in
     before they were kept) falls back to the rows' columns: the median of the per-episode
     p99s, over every row.
     """
-    owned = [(r, timings[(r["controller"], r["condition"], r["scenario"])]) for r in rows
-             if (r["controller"], r["condition"], r["scenario"]) in timings]
-    sampled = bool(rows) and any(k[0] == rows[0]["controller"] for k in timings)
-    if sampled and not owned:  # e.g. a sea state whose batch was timed along another's episode
-        return {"p50": None, "p50_ci95": None, "p99": None, "max": None, "measurements": 0, "decisions": 0}
+    owned = [(r, timings[(r["condition"], r["scenario"])]) for r in rows
+             if (r["condition"], r["scenario"]) in timings]
+    if timings and not owned:  # e.g. a sea state whose batch was timed along another's episode
+        return dict(_NO_TIMING)
     if owned:
         p50s = np.array([float(np.median(us)) for _, us in owned])
         pooled = np.concatenate([us for _, us in owned]).astype(float)
@@ -110,7 +114,7 @@ def inference_stats(rows: list[dict[str, Any]], timings: dict[tuple[str, str, in
                 "measurements": len(owned), "decisions": int(pooled.size)}
     p50s = np.array([r["inference_us_p50"] for r in rows if r["inference_us_p50"] is not None])
     if not p50s.size:
-        return {"p50": None, "p50_ci95": None, "p99": None, "max": None, "measurements": 0, "decisions": 0}
+        return dict(_NO_TIMING)
     return {"p50": float(np.median(p50s)), "p50_ci95": _median_ci(p50s, seed),
             "p99": float(np.percentile([r["inference_us_p99"] for r in rows
                                         if r["inference_us_p99"] is not None], 50)),
@@ -192,7 +196,9 @@ def build_summary(store: ResultStore, manifest: dict[str, Any], *, reference: st
     privileged = {c["id"]: bool(c.get("privileged")) for c in manifest["controllers"]}
     order = [c["id"] for c in manifest["controllers"]]
     rows = store.episodes()
-    timings = store.decision_times()
+    timings: dict[str, dict[tuple[str, int], np.ndarray]] = defaultdict(dict)  # per controller
+    for (cid, cond, scenario), us in store.decision_times().items():
+        timings[cid][(cond, scenario)] = us
     by_ctrl: dict[str, list[dict]] = defaultdict(list)
     by_cond: dict[str, dict[str, list[dict]]] = defaultdict(lambda: defaultdict(list))
     for r in rows:
@@ -204,14 +210,14 @@ def build_summary(store: ResultStore, manifest: dict[str, Any], *, reference: st
         "conditions_meta": {c["name"]: {k: c[k] for k in ("hs_m", "tp_s", "gamma", "description")}
                             for c in suite["conditions"]},
         "controllers": {cid: group_stats(by_ctrl[cid], privileged=privileged.get(cid, False),
-                                         seed=_seed(seed, cid), timings=timings) for cid in present},
+                                         seed=_seed(seed, cid), timings=timings.get(cid)) for cid in present},
         "conditions": {},
     }
     cond_order = [c["name"] for c in suite["conditions"]]
     for cond in [c for c in cond_order if c in by_cond]:
         summary["conditions"][cond] = {
             cid: group_stats(by_cond[cond][cid], privileged=privileged.get(cid, False),
-                             seed=_seed(seed, cid, cond), timings=timings)
+                             seed=_seed(seed, cid, cond), timings=timings.get(cid))
             for cid in present if cid in by_cond[cond]}
     reference = reference or _default_reference(present, privileged)
     summary["reference"] = reference
