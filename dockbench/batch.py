@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from dockbench.dynamics import ExactPlant, zoh_step
-from dockbench.episode import EpisodeResult, WallClock, finish_result, set_timing
+from dockbench.episode import CONTROLLER_FAULTS, EpisodeResult, WallClock, finish_result, set_timing
 from dockbench.errors import EpisodeTimeoutError
 from dockbench.scenarios import Scenario
 from dockbench.simulation import DECK_BLOCK, Touchdown, deck_block, initial_state, plant_bounds
@@ -259,7 +259,7 @@ def run_batch(scenarios: list[Scenario], controller: Any, *, controller_id: str,
         with WallClock(limit):
             rows, times_ns = _run_batch(scenarios, controller, controller_id,
                                         shadow if shadow is not None else controller_factory(), record)
-    except (Exception, SystemExit) as exc:  # noqa: BLE001 - a batch fault: isolate it scenario by scenario
+    except CONTROLLER_FAULTS as exc:  # a batch fault: isolate it scenario by scenario
         if len(scenarios) > 1:
             return [row for sc, rec in zip(scenarios, record)
                     for row in run_batch([sc], controller_factory(), controller_id=controller_id,
@@ -310,7 +310,7 @@ def _run_batch(scenarios, controller, controller_id, shadow, record):
             _loop(sim, obs, controller, shadow, times_ns, errors, trajs, record)
         except EpisodeTimeoutError as exc:
             errors[0] = ("wall_timeout", str(exc))
-        except (Exception, SystemExit) as exc:  # noqa: BLE001 - any controller fault fails only its episode
+        except CONTROLLER_FAULTS as exc:  # any controller fault fails only its episode
             errors[0] = ("controller_error", _describe(exc))
         if sim.active:  # the fault's episode ends where it stood
             sim.drop(np.arange(sim.active))

@@ -24,10 +24,13 @@ from dockbench.scenarios import Scenario
 from dockbench.simulation import LandingSim
 
 __all__ = ["EpisodeResult", "run_episode", "finish_result", "set_timing", "FAILURE_REASONS",
-           "TIMING_FIELDS", "WallClock"]
+           "TIMING_FIELDS", "WallClock", "CONTROLLER_FAULTS"]
 
 FAILURE_REASONS = ("timeout", "hard_impact", "out_of_bounds", "controller_error",
                    "nonfinite_action", "wall_timeout", "worker_crash")
+CONTROLLER_FAULTS = (Exception, SystemExit)
+"""What a controller may raise and fail only its episode with: any error, and sys.exit() too
+(KeyboardInterrupt still stops the run)."""
 TIMING_FIELDS = ("inference_us_p50", "inference_us_p99", "inference_us_max", "inference_us_mean",
                  "wall_time_s")
 
@@ -167,7 +170,7 @@ def run_episode(scenario: Scenario, controller: Controller, *, controller_id: st
                     break
     except EpisodeTimeoutError as exc:
         res.failure_reason, res.error = "wall_timeout", str(exc)
-    except (Exception, SystemExit) as exc:  # noqa: BLE001 - any controller fault (sys.exit too) fails only its episode
+    except CONTROLLER_FAULTS as exc:  # any controller fault fails only its episode
         res.failure_reason, res.error = "controller_error", _describe(exc)
     res.wall_time_s = time.perf_counter() - start
     set_timing(res, times_ns)

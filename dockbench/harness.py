@@ -27,7 +27,7 @@ from dataclasses import dataclass
 from multiprocessing.connection import wait
 from typing import Any
 
-from dockbench.episode import EpisodeResult, run_episode
+from dockbench.episode import CONTROLLER_FAULTS, EpisodeResult, run_episode
 from dockbench.registry import ControllerSpec, build_controller
 from dockbench.scenarios import ScenarioKey, make_scenario, scenario_keys
 from dockbench.suites import Suite
@@ -108,7 +108,7 @@ class _Runner:
         spec = self.specs[item.controller]
         try:
             controller = self._controller(item.controller)
-        except (Exception, SystemExit) as exc:  # noqa: BLE001 - a broken controller fails its episodes
+        except CONTROLLER_FAULTS as exc:  # a broken controller fails its episodes
             return _failure(spec, item.key, "controller_error", f"building the controller failed: "
                                                                 f"{type(exc).__name__}: {exc}")
         scenario = self.scenario(item.key)
@@ -304,7 +304,7 @@ def run_items(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem], 
         return
     queue: deque[deque[tuple[int, WorkItem]]] = deque(deque(t) for t in tasks)
     retries: dict[int, int] = {}
-    hard_limit = suite.success.wall_time_limit_s * 1.5 + 5.0
+    hard_limit = episode_deadline(suite)
     pool = _Pool(min(workers, len(queue)), suite, specs)
     remaining = len(items)
     try:
@@ -357,6 +357,13 @@ def _drain(w: _Worker, items: list[WorkItem], sink: ResultSink) -> int:
             finished += 1
         elif kind == "idle":
             w.batch, w.current = None, None
+
+
+def episode_deadline(suite: Suite) -> float:
+    """How long the driver lets one episode run before it kills the worker: the suite's
+    per-episode wall-time limit (which the in-episode alarm enforces) with slack, for an
+    episode that does not let the alarm stop it."""
+    return suite.success.wall_time_limit_s * 1.5 + 5.0
 
 
 def _recover(pool: _Pool, w: _Worker, items: list[WorkItem], queue: deque, retries: dict[int, int],

@@ -27,7 +27,15 @@ from collections.abc import Callable
 from typing import Any
 
 from dockbench.errors import ConfigError
-from dockbench.harness import WORKER_CRASH_ERROR, WorkItem, _failure, _groups, _Runner, make_tasks
+from dockbench.harness import (
+    WORKER_CRASH_ERROR,
+    WorkItem,
+    _failure,
+    _groups,
+    _Runner,
+    episode_deadline,
+    make_tasks,
+)
 from dockbench.registry import ControllerSpec
 from dockbench.suites import Suite
 
@@ -108,7 +116,7 @@ def run_items_ray(suite: Suite, specs: list[ControllerSpec], items: list[WorkIte
         # a task that overruns is cancelled (its worker killed). Its clock starts when it is
         # among the oldest `cpus` pending tasks (Ray runs them about in order), and it gets twice
         # the local pool's per-episode deadline per episode, as the order is not guaranteed.
-        hard_limit = 2 * (suite.success.wall_time_limit_s * 1.5 + 5.0)
+        hard_limit = 2 * episode_deadline(suite)
         todo: deque[list[WorkItem]] = deque(batches)
         pending: list[Any] = []
         submitted: dict[Any, list[WorkItem]] = {}
@@ -131,8 +139,9 @@ def run_items_ray(suite: Suite, specs: list[ControllerSpec], items: list[WorkIte
             ready, _ = ray.wait(pending, num_returns=1, timeout=1.0)
             if not ready:
                 continue
-            pending.remove(ready[0])
             ref = ready[0]
+            pending.remove(ref)
+            running_since.pop(ref, None)
             try:
                 results = ray.get(ref)
             except ray.exceptions.RayError:
