@@ -110,12 +110,27 @@ def zoh_step(phi, gam, x, u):
             p2[0] * x[0] + p2[1] * x[1] + p2[2] * x[2] + g2[0] * u + g2[1]]
 
 
+def _eye_like(m: np.ndarray) -> np.ndarray:
+    """The identity of ``m``'s matrices, stacked like ``m`` (a contiguous copy per matrix, so
+    products with it take the same BLAS path as the single case)."""
+    eye = np.eye(m.shape[-1])
+    return np.repeat(eye[None], m.shape[0], axis=0) if m.ndim == 3 else eye
+
+
 def _taylor_matrices(m: np.ndarray, terms: int) -> np.ndarray:
     """M^k / k! for k < ``terms``: shape (terms, n, n), or (N, terms, n, n) for a stack of M."""
-    t = [np.repeat(np.eye(m.shape[-1])[None], m.shape[0], axis=0) if m.ndim == 3 else np.eye(m.shape[-1])]
+    t = [_eye_like(m)]
     for k in range(1, terms):
         t.append(np.matmul(m, t[-1]) / k)
     return np.stack(t, axis=m.ndim - 2)
+
+
+def _powers(e1: np.ndarray, k: int) -> np.ndarray:
+    """E^0 .. E^k: shape (k + 1, n, n), or (N, k + 1, n, n) for a stack of E."""
+    p = [_eye_like(e1), e1]
+    for _ in range(k - 1):
+        p.append(np.matmul(p[-1], e1))
+    return np.stack(p, axis=e1.ndim - 2)
 
 
 def discretize(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -143,11 +158,7 @@ class ExactPlant:
         """``deck_jerk_max`` bounds the deck's |d3z/dt3| (``DeckMotion.jerk_bound``); it only
         sizes the contact-search guard (see the module docstring)."""
         self._setup(params, dt_s, deck_jerk_max)
-        e1 = scipy.linalg.expm(self._m * (self.dt_s / self._k))
-        powers = [np.eye(self._n + 2), e1]
-        for _ in range(self._k - 1):
-            powers.append(powers[-1] @ e1)
-        self._use_powers(np.array(powers))
+        self._use_powers(_powers(scipy.linalg.expm(self._m * (self.dt_s / self._k)), self._k))
 
     @classmethod
     def many(cls, params: list[PlantParams], dt_s: float, *,
@@ -171,13 +182,9 @@ class ExactPlant:
         groups: dict[tuple[int, int], list[int]] = {}
         for i, plant in enumerate(plants):
             groups.setdefault((plant._k, plant._n), []).append(i)
-        for (k, n), rows in groups.items():
+        for (k, _), rows in groups.items():
             ms = np.array([plants[i]._m for i in rows])
-            e1 = scipy.linalg.expm(ms * (float(dt_s) / k))
-            powers = [np.repeat(np.eye(n + 2)[None], len(rows), axis=0), e1]
-            for _ in range(k - 1):
-                powers.append(np.matmul(powers[-1], e1))
-            stack = np.stack(powers, axis=1)  # (plants, k + 1, n + 2, n + 2)
+            stack = _powers(scipy.linalg.expm(ms * (float(dt_s) / k)), k)  # (plants, k + 1, n + 2, n + 2)
             taylor = _taylor_matrices(ms, cls._TAYLOR_TERMS)
             for r, i in enumerate(rows):
                 plants[i]._use_powers(stack[r])
