@@ -71,7 +71,7 @@ class LandingSim:
         self.max_height = s.success.max_height_m
         self.latency = s.sensors.latency_steps
         self.plant = make_plant(scenario.plant, self.dt, s.dynamics.integrator, **plant_bounds(scenario))
-        self._noise: list[list[float]] = []  # rows as far as drawn (Scenario.sensor_noise)
+        self._noise_blocks: dict[int, list[list[float]]] = {}
         self._deck_blocks: dict[int, tuple[list, list, list]] = {}
         self.reset()
 
@@ -95,10 +95,11 @@ class LandingSim:
 
     def _observe(self) -> Observation:
         z, vz, h = self._hist[max(self.k - self.latency, 0)]
-        k = min(self.k, self.max_steps)
-        if k >= len(self._noise):
-            self._noise = self.scenario.sensor_noise.head(max(k + 1, 2 * len(self._noise), 128)).tolist()
-        n = self._noise[k]
+        b, i = divmod(min(self.k, self.max_steps), DECK_BLOCK)  # the noise in blocks, as the batch reads it
+        block = self._noise_blocks.get(b)
+        if block is None:
+            block = self._noise_blocks[b] = self.scenario.sensor_noise.block(b * DECK_BLOCK, DECK_BLOCK).tolist()
+        n = block[i]
         return Observation(t_s=self.t, height_m=h + n[0], altitude_m=z + n[1],
                            velocity_mps=vz + n[2], step=self.k)
 
