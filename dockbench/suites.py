@@ -77,7 +77,7 @@ class Condition:
     name: str = spec(doc="Condition id, e.g. 'ss4'; used by reports and thresholds.")
     hs_m: float = spec(gt=0.0, le=20.0, unit="m", doc="Significant wave height H_m0.")
     tp_s: float = spec(gt=0.0, le=30.0, unit="s", doc="Spectral peak period.")
-    gamma: float = spec(3.3, ge=1.0, le=7.0,
+    gamma: float = spec(3.3, ge=1.0, le=7.0,  # = waves.GAMMA_RANGE (not imported: it brings numpy)
                        doc="JONSWAP peak enhancement (1 = Pierson-Moskowitz; DNV-RP-C205 range, where A_g keeps Hs).")
     description: str = spec("-", doc="Free text, e.g. 'WMO sea state 4 (moderate)'.")
 

@@ -54,11 +54,22 @@ def _peak_enhancement(f: np.ndarray, fp: float, gamma: float) -> np.ndarray:
     return gamma**r
 
 
+GAMMA_RANGE = (1.0, 7.0)
+"""JONSWAP's peak enhancement as DNV-RP-C205 gives it: within it A_g keeps 4 sqrt(m0) = Hs to
+0.9 %, beyond it Hs falls short (3.5 % at 10). ``dockbench.suites`` repeats the bounds so that
+reading a suite does not import numpy."""
+
+
+def _check_gamma(gamma: float) -> None:
+    lo, hi = GAMMA_RANGE
+    _require("gamma", gamma, lo <= gamma <= hi, f"in [{lo:g}, {hi:g}]")
+
+
 def check_sea_state(hs_m: float, tp_s: float, gamma: float) -> None:
     """Raise :class:`ConfigError` naming the first invalid sea-state parameter."""
     _require("hs_m", hs_m, hs_m > 0, "> 0", "m")
     _require("tp_s", tp_s, tp_s > 0, "> 0", "s")
-    _require("gamma", gamma, 1.0 <= gamma <= 7.0, "in [1, 7]")
+    _check_gamma(gamma)
 
 
 def jonswap_spectrum(f_hz, hs_m: float, tp_s: float, gamma: float = 3.3) -> np.ndarray:
@@ -96,7 +107,7 @@ def jonswap_alpha_spectrum(f_hz, alpha: float, fp_hz: float, gamma: float = 3.3)
     """
     _require("alpha", alpha, alpha > 0, "> 0")
     _require("fp_hz", fp_hz, fp_hz > 0, "> 0", "Hz")
-    _require("gamma", gamma, 1.0 <= gamma <= 7.0, "in [1, 7]")
+    _check_gamma(gamma)
     f = np.asarray(f_hz, dtype=float)
     out = np.zeros_like(f)
     pos = f > 0

@@ -188,3 +188,24 @@ def test_deck_batch_equals_each_records_grid_bit_for_bit():
     np.testing.assert_array_equal(z1[0], decks[9].on_grid(0.0, dt, 5)[0])
     with pytest.raises(ValueError, match="one component count"):
         DeckBatch([decks[0], DeckMotion.from_jonswap(1.0, 6.0, duration_s=30, seed=1, n_components=50)], dt)
+
+
+def test_suites_and_waves_accept_the_same_gamma_range():
+    """suites.Condition repeats waves.GAMMA_RANGE (to stay numpy-free): the two must agree."""
+    import pytest
+
+    from dockbench.errors import ConfigError
+    from dockbench.suites import parse_suite
+    from dockbench.waves import GAMMA_RANGE, check_sea_state
+
+    def suite(gamma):
+        return parse_suite({"suite": {"name": "g"}, "conditions": [{"name": "c", "hs_m": 1.0, "tp_s": 8.0,
+                                                                     "gamma": gamma}]})
+    for g in GAMMA_RANGE:
+        check_sea_state(1.0, 8.0, g)
+        suite(g)
+    for g in (GAMMA_RANGE[0] - 0.01, GAMMA_RANGE[1] + 0.01):
+        with pytest.raises(ConfigError, match="gamma"):
+            check_sea_state(1.0, 8.0, g)
+        with pytest.raises(ConfigError, match="gamma"):
+            suite(g)
