@@ -20,8 +20,8 @@ from collections.abc import Sequence
 import numpy as np
 from scipy import stats as sps
 
-__all__ = ["wilson_interval", "iqm", "describe", "STATISTICS", "paired_wilcoxon", "holm",
-           "probability_of_improvement", "performance_profile", "pareto_front"]
+__all__ = ["wilson_interval", "iqm", "describe", "STATISTICS", "paired_wilcoxon", "paired_direction", "holm",
+           "probability_of_improvement", "performance_profile", "pareto_front", "penalized"]
 
 Z95 = 1.959963984540054
 BCA_MIN_N = 20
@@ -129,7 +129,7 @@ def describe(x: Sequence[float], *, seed: int = 0, n_resamples: int = 2000,
     return out
 
 
-def _penalized(*samples: np.ndarray) -> list[np.ndarray]:
+def penalized(*samples: np.ndarray) -> list[np.ndarray]:
     """Non-finite values (no landing) become one common value larger than any observation
     in any of ``samples``, so failures rank worst and two failures tie."""
     arrays = [np.asarray(x, dtype=float) for x in samples]
@@ -146,7 +146,7 @@ def paired_wilcoxon(a: Sequence[float], b: Sequence[float]) -> tuple[float, floa
     and are dropped (zero differences, Wilcoxon's zero_method). Returns (statistic, p, n_used);
     p = 1 when no pair differs.
     """
-    x, y = _penalized(np.asarray(a, float), np.asarray(b, float))
+    x, y = penalized(np.asarray(a, float), np.asarray(b, float))
     if x.shape != y.shape:
         raise ValueError(f"paired samples need one length, got {x.shape} and {y.shape}")
     keep = (x - y) != 0
@@ -163,7 +163,7 @@ def paired_direction(a: Sequence[float], b: Sequence[float]) -> int:
     """Which way :func:`paired_wilcoxon` leans: +1 if ``a`` is the lower (better) sample, -1
     if ``b`` is, 0 on a tie -- from the signed-rank sums of the same penalized differences the
     test uses (failures worst), so a significant test and its direction always agree."""
-    x, y = _penalized(np.asarray(a, float), np.asarray(b, float))
+    x, y = penalized(np.asarray(a, float), np.asarray(b, float))
     d = x - y
     d = d[d != 0]
     if d.size == 0:
@@ -208,7 +208,7 @@ def probability_of_improvement(a_by_task: Sequence[Sequence[float]], b_by_task: 
     if not a_by_task or len(a_by_task) != len(b_by_task) or any(
             len(a) == 0 or len(b) == 0 for a, b in zip(a_by_task, b_by_task)):
         raise ValueError("probability_of_improvement needs non-empty samples for every task")
-    flat = _penalized(*[np.asarray(v, float) for v in (*a_by_task, *b_by_task)])
+    flat = penalized(*[np.asarray(v, float) for v in (*a_by_task, *b_by_task)])
     xs, ys = flat[:len(a_by_task)], flat[len(a_by_task):]
     point = float(np.mean([_poi(x, y) for x, y in zip(xs, ys)]))
     rng = np.random.default_rng(seed)

@@ -181,10 +181,10 @@ def _median_diff_ci(a: list[float], b: list[float], seed: int) -> tuple[float | 
 def _unpaired_row(ra: list[dict], rb: list[dict], seed: int) -> dict[str, Any]:
     from scipy import stats as sps
 
+    from dockbench import stats
+
     va, vb = impact_values(ra), impact_values(rb)
-    worst = max(_finite(va) + _finite(vb) + [0.0]) * 10 + 1e6  # failures rank worst (as dockbench.stats)
-    pa = [x if math.isfinite(x) else worst for x in va]
-    pb = [x if math.isfinite(x) else worst for x in vb]
+    pa, pb = (x.tolist() for x in stats.penalized(np.asarray(va, float), np.asarray(vb, float)))  # failures worst
     if pa and pb and len(set(pa + pb)) > 1:
         mw = sps.mannwhitneyu(pb, pa, alternative="two-sided")
         p = float(mw.pvalue)
