@@ -63,6 +63,7 @@ class RunOptions:
     episode runs (the gate itself is judged after the summary, by ``dockbench.check``)."""
     _configs: dict[str, Any] = field(default_factory=dict, repr=False)
     _batchable: set[int] = field(default_factory=set, repr=False)
+    _scenario_rows: list[dict[str, Any]] | None = field(default=None, repr=False)
     warnings: list[str] = field(default_factory=list, repr=False)
     """Filled by validation: things worth saying that are not errors (the CLI prints them)."""
 
@@ -181,8 +182,7 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
     elif opts.trajectories is None:
         opts.trajectories = 3
     if suite.initial.reference != "deck":  # a start below a wave crest is bad input: before writing
-        for key in scenario_keys(suite):
-            make_scenario(suite, key.condition, key.index)
+        opts._scenario_rows = _scenario_rows(suite)  # (kept: the store needs these facts anyway)
     if opts.thresholds is not None:  # a bad gate file is bad input: say so before the run, not after
         from dockbench.check import load_thresholds
 
@@ -338,20 +338,29 @@ def _run_in(out: Path, opts: RunOptions, suite: Suite, specs: list[ControllerSpe
         elif stored_fp != fp:
             raise RunDirectoryError(f"{out}/results.sqlite belongs to another suite than its manifest")
         write_json(out / "manifest.json", manifest)
-        _store_scenarios(store, suite)
+        _store_scenarios(store, suite, opts._scenario_rows)
         _run(store, suite, specs, workers, opts)
         summary = write_summary(out, store, manifest)
     return out, summary
 
 
-def _store_scenarios(store: ResultStore, suite: Suite) -> None:
-    have = {(r["condition"], r["scenario"]) for r in store.scenarios()}
+def _scenario_rows(suite: Suite, skip: set[tuple[str, int]] = frozenset()) -> list[dict[str, Any]]:
+    """The store's scenario facts of every evaluation scenario not in ``skip`` (building each
+    one: make_scenario refuses a start below the deck)."""
     rows = []
     for key in scenario_keys(suite):
-        if (key.condition, key.index) in have:
+        if (key.condition, key.index) in skip:
             continue
         sc = make_scenario(suite, key.condition, key.index)
         rows.append({"condition": key.condition, "scenario": key.index, "split": key.split, **sc.metadata()})
+    return rows
+
+
+def _store_scenarios(store: ResultStore, suite: Suite, built: list[dict[str, Any]] | None) -> None:
+    """Add the facts of the scenarios the store lacks (``built``: already made by validation)."""
+    have = {(r["condition"], r["scenario"]) for r in store.scenarios()}
+    rows = ([r for r in built if (r["condition"], r["scenario"]) not in have] if built is not None
+            else _scenario_rows(suite, have))
     if rows:
         store.add_scenarios(rows)
 
