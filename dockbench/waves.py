@@ -309,18 +309,17 @@ class DeckMotion:
     def on_grid(self, t0: float, dt: float, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(position, velocity, acceleration) at t0 + k dt, k = 0..n-1, by phasor rotation.
 
-        exp(i(w t_k + phi)) = exp(i(w t0 + phi)) exp(i w dt)^k: a cumulative product instead
-        of n x K cosines (4x cheaper); the start is exact, the rotation adds ~k x 1e-16
-        relative error (1e-14 m over a 64-step block). One product serves all three.
+        See :func:`_on_grid`: a few rotations and one matrix product instead of n x K cosines;
+        the start is exact, the rotations add ~(sqrt(n) + 2) x 1e-16 relative error.
         """
-        start = np.exp(1j * (self._w * t0 + self.phases_rad))
-        steps = np.empty((n, self._w.size), dtype=complex)
-        steps[0] = start
-        if n > 1:
-            steps[1:] = np.exp(1j * self._w * dt)
-        ph = np.cumprod(steps, axis=0)
-        re = np.ascontiguousarray(ph.real)
-        return re @ self.amplitudes_m, -(np.ascontiguousarray(ph.imag) @ self._aw), -(re @ self._aw2)
+        w = self._w[None]
+        right_t, qr, qi = _grid_powers(w, self._grid_weights()[None], dt, _grid_split(n)[1])
+        z, v, a = _on_grid(w, self.phases_rad[None], t0, n, right_t, qr, qi)[0]
+        return z, v, a
+
+    def _grid_weights(self) -> np.ndarray:
+        """The weights of position, velocity and acceleration in :func:`_on_grid`: (3, K)."""
+        return np.array([self.amplitudes_m, -self._aw, -self._aw2])
 
     def jerk_bound(self) -> float:
         """An upper bound on |d3 z_w / dt3| at any time: sum a_k (2 pi f_k)^3, m/s^3."""
@@ -335,21 +334,85 @@ class DeckMotion:
         return float(0.5 * np.sum(self.amplitudes_m**2))
 
 
+def _rotate(ar, ai, br, bi):
+    """(ar + i ai)(br + i bi) in real arithmetic, exactly rounded elementwise whatever the shape."""
+    return ar * br - ai * bi, ar * bi + ai * br
+
+
+def _grid_powers(w: np.ndarray, weights: np.ndarray, dt: float, q: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The inner factor of :func:`_on_grid`, constant for a record and a step, as its transpose
+    (m, 3Q, 2K), and the rotation over Q steps, r^Q = exp(i w Q dt), as (real, imaginary)
+    parts (m, K)."""
+    m, k = w.shape
+    rot = np.exp(1j * w * dt)
+    rr, ri = np.ascontiguousarray(rot.real), np.ascontiguousarray(rot.imag)
+    wz, wv, wa = weights[:, 0], weights[:, 1], weights[:, 2]
+    right_t = np.empty((m, 3 * q, 2 * k))
+    cr, ci = np.ones((m, k)), np.zeros((m, k))
+    for j in range(q):
+        if j:
+            cr, ci = _rotate(cr, ci, rr, ri)
+        # Re(S R) = Sr Rr - Si Ri (position, acceleration), Im(S R) = Sr Ri + Si Rr (velocity)
+        np.multiply(wz, cr, out=right_t[:, j, :k])
+        np.multiply(wz, ci, out=right_t[:, j, k:])
+        np.negative(right_t[:, j, k:], out=right_t[:, j, k:])
+        np.multiply(wv, ci, out=right_t[:, q + j, :k])
+        np.multiply(wv, cr, out=right_t[:, q + j, k:])
+        np.multiply(wa, cr, out=right_t[:, 2 * q + j, :k])
+        np.multiply(wa, ci, out=right_t[:, 2 * q + j, k:])
+        np.negative(right_t[:, 2 * q + j, k:], out=right_t[:, 2 * q + j, k:])
+    qr, qi = _rotate(cr, ci, rr, ri)
+    return right_t, qr, qi
+
+
+def _grid_split(n: int) -> tuple[int, int]:
+    """(P, Q) with Q = ceil(sqrt(n)) and P Q >= n."""
+    q = math.isqrt(n - 1) + 1 if n > 1 else 1
+    return -(-n // q), q
+
+
+def _on_grid(w: np.ndarray, ph: np.ndarray, t0: float, n: int, right_t, qr: np.ndarray, qi: np.ndarray) -> np.ndarray:
+    """sum_k c_k Re / Im (exp(i (w_k t_j + ph_k))) at t_j = t0 + j dt for records stacked on axis 0.
+
+    ``w``, ``ph``: (m, K); ``right_t`` (one (3Q, 2K) array per record), ``qr``, ``qi``:
+    :func:`_grid_powers` of these records with their weights (amplitudes, -a w, -a w^2) and
+    dt. Returns (m, 3, n): position, velocity and acceleration of each record.
+
+    With j = p Q + q (Q = ceil(sqrt(n))), exp(i w t_j) = s r^(pQ) r^q, where s is the start
+    phasor and r = exp(i w dt): P - 1 rotations give the outer phasors s r^(pQ), the inner
+    powers r^q (times the weights) are fixed for a record, and one matrix product per record
+    sums the components, (P x 2K) @ (2K x 3Q). That is ~sqrt(n) rotations and one complex
+    exponential per block instead of n rotations, and a power carries at most ~(P + Q)
+    roundings. Every record is computed with the same elementwise operations and its own BLAS
+    call of one shape, whatever the other records of the stack, so a record's rows are the
+    same bit for bit alone (:meth:`DeckMotion.on_grid`) or in a batch (:class:`DeckBatch`).
+    """
+    m, k = w.shape
+    p, q = _grid_split(n)
+    start = np.exp(1j * (w * t0 + ph))
+    left = np.empty((m, p, 2 * k))  # rows s r^(pQ): real parts, then imaginary parts
+    left[:, 0, :k], left[:, 0, k:] = start.real, start.imag
+    for j in range(1, p):
+        left[:, j, :k], left[:, j, k:] = _rotate(left[:, j - 1, :k], left[:, j - 1, k:], qr, qi)
+    out = np.empty((m, p, 3 * q))
+    for i in range(m):
+        np.matmul(left[i], right_t[i].T, out=out[i])
+    return out.reshape(m, p, 3, q).transpose(0, 2, 1, 3).reshape(m, 3, p * q)[:, :, :n]
+
+
 class DeckBatch:
     """Records of one component count evaluated together on a grid, for the batched core.
 
     :meth:`on_grid` gives, row by row and bit for bit, the position and acceleration of
-    :meth:`DeckMotion.on_grid`: the same start phasors, the same rotation steps and the same
-    BLAS products (``np.matmul`` over a stack makes one matrix-vector call per record, as
-    ``on_grid``'s ``re @ amplitudes`` does). The cumulative product is written out as real
-    arithmetic, (a + ib)(c + id) = (ac - bd) + i(ad + bc), which is how numpy multiplies
-    complex numbers, so it is cumprod's result -- but each step is one elementwise pass over a
-    chunk of records instead of a scalar loop per record (~0.6 vs ~1.3 us per episode-step
-    with 200 components; ``tests/test_batch.py`` holds the two paths to identical rows).
+    :meth:`DeckMotion.on_grid`: both are :func:`_on_grid`, whose arithmetic per record does
+    not depend on the other records of the stack (``tests/test_batch.py`` holds the two paths
+    to identical rows). Records are evaluated ``CHUNK`` at a time to bound the temporaries;
+    the inner factor, fixed per record, is kept for batches of up to ``CACHE_RECORDS``
+    (~75 kB each with 200 components) and recomputed, to the same bits, for larger ones.
     """
 
-    CHUNK = 16
-    """Records rotated together: the (steps, CHUNK, components) buffers stay in cache."""
+    CHUNK = 32
+    CACHE_RECORDS = 1024
 
     def __init__(self, decks: list[DeckMotion], dt: float):
         sizes = {d.freqs_hz.size for d in decks}
@@ -358,34 +421,28 @@ class DeckBatch:
         self.dt = float(dt)
         self._w = np.array([d._w for d in decks])
         self._ph = np.array([d.phases_rad for d in decks])
-        self._amp = np.array([d.amplitudes_m for d in decks])[:, :, None]
-        self._aw2 = np.array([d._aw2 for d in decks])[:, :, None]
+        self._weights = np.array([d._grid_weights() for d in decks])
+        self._cache: dict[int, dict[int, tuple]] = {}  # n -> record -> (right_t, qr, qi)
+
+    def _powers(self, r: np.ndarray, n: int):
+        """:func:`_grid_powers` of records ``r``, kept for batches of up to CACHE_RECORDS."""
+        q = _grid_split(n)[1]
+        if self._w.shape[0] > self.CACHE_RECORDS:
+            return _grid_powers(self._w[r], self._weights[r], self.dt, q)
+        cache = self._cache.setdefault(n, {})
+        new = [int(i) for i in r if int(i) not in cache]
+        if new:
+            right_t, qr, qi = _grid_powers(self._w[new], self._weights[new], self.dt, q)
+            for j, i in enumerate(new):
+                cache[i] = (right_t[j], qr[j], qi[j])
+        got = [cache[int(i)] for i in r]
+        return [g[0] for g in got], np.array([g[1] for g in got]), np.array([g[2] for g in got])
 
     def on_grid(self, rows: np.ndarray, t0: float, n: int) -> tuple[np.ndarray, np.ndarray]:
         """(position, acceleration) of records ``rows`` at t0 + k dt, k = 0..n-1: (rows, n) each."""
-        m_all, k_comp = rows.size, self._w.shape[1]
-        z, acc = np.empty((m_all, n)), np.empty((m_all, n))
-        c = min(self.CHUNK, max(m_all, 1))
-        re, im = np.empty((n, c, k_comp)), np.empty((n, c, k_comp))
-        t1, t2 = np.empty((c, k_comp)), np.empty((c, k_comp))
-        for c0 in range(0, m_all, c):
-            r = rows[c0:c0 + c]
-            m = r.size
-            start = np.exp(1j * (self._w[r] * t0 + self._ph[r]))
-            re[0, :m], im[0, :m] = start.real, start.imag
-            rot = np.exp(1j * self._w[r] * self.dt)  # per chunk: no (records, components) copy kept
-            rr, ri = np.ascontiguousarray(rot.real), np.ascontiguousarray(rot.imag)
-            p, q = t1[:m], t2[:m]
-            for k in range(1, n):
-                pr, pi = re[k - 1, :m], im[k - 1, :m]
-                np.multiply(pr, rr, out=p)
-                np.multiply(pi, ri, out=q)
-                np.subtract(p, q, out=re[k, :m])
-                np.multiply(pr, ri, out=p)
-                np.multiply(pi, rr, out=q)
-                np.add(p, q, out=im[k, :m])
-            v = re[:, :m].transpose(1, 0, 2)
-            z[c0:c0 + m] = np.matmul(v, self._amp[r])[..., 0]
-            acc[c0:c0 + m] = np.matmul(v, self._aw2[r])[..., 0]
-        np.negative(acc, out=acc)
+        z, acc = np.empty((rows.size, n)), np.empty((rows.size, n))
+        for c0 in range(0, rows.size, self.CHUNK):
+            r = rows[c0:c0 + self.CHUNK]
+            g = _on_grid(self._w[r], self._ph[r], t0, n, *self._powers(r, n))
+            z[c0:c0 + r.size], acc[c0:c0 + r.size] = g[:, 0], g[:, 2]
         return z, acc
