@@ -12,6 +12,7 @@ import os
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -304,15 +305,23 @@ def write_summary(out: Path, store: ResultStore, manifest: dict[str, Any]) -> di
     return summary
 
 
-def run_benchmark(opts: RunOptions) -> tuple[Path, dict[str, Any]]:
-    """Run (or resume) a benchmark; return (run directory, summary)."""
+def run_benchmark(opts: RunOptions, after: Callable[[Path, dict[str, Any]], Any] | None = None
+                  ) -> tuple[Path, dict[str, Any]]:
+    """Run (or resume) a benchmark; return (run directory, summary).
+
+    ``after(directory, summary)`` runs while the directory is still locked: what it writes
+    there (the CLI's reports and check.json) cannot meet another run's ``--force`` or
+    ``--resume``."""
     suite, specs, out, manifest, workers = _validate(opts)
     for text in opts.warnings:
         print(f"dockbench: warning: {text}", file=sys.stderr)
     # -- from here on, files are written -------------------------------------------------
     out, lock = _claim(out, opts, suite.name)
     try:
-        return _run_in(out, opts, suite, specs, manifest, workers)
+        out, summary = _run_in(out, opts, suite, specs, manifest, workers)
+        if after is not None:
+            after(out, summary)
+        return out, summary
     finally:
         if lock is not None:
             lock.close()

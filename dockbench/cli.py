@@ -72,17 +72,21 @@ def _cmd_run(args: argparse.Namespace) -> int:
                       ray_address=args.ray_address, progress=not args.no_progress,
                       trajectories=args.trajectories, argv=sys.argv[1:] if argv_is_cli() else None,
                       thresholds=args.check)
-    out, summary = run_benchmark(opts)
-    print_leaderboard(summary)
     status = EXIT_OK
-    if args.check is not None:
-        from dockbench.check import check_run, format_text
 
-        results, doc = check_run(out, thresholds=args.check)
-        print(format_text(results))
-        status = EXIT_OK if doc["passed"] else EXIT_FAILED_CHECK
-    if not args.no_report:
-        _build_reports(out)
+    def finish(out, summary) -> None:  # the run directory is still locked here
+        nonlocal status
+        print_leaderboard(summary)
+        if args.check is not None:
+            from dockbench.check import check_run, format_text
+
+            results, doc = check_run(out, thresholds=args.check)
+            print(format_text(results))
+            status = EXIT_OK if doc["passed"] else EXIT_FAILED_CHECK
+        if not args.no_report:
+            _build_reports(out)
+
+    out, _ = run_benchmark(opts, after=finish)
     print(f"run directory: {out}")
     return status
 

@@ -454,3 +454,30 @@ def test_two_runs_started_in_one_second_get_two_directories(tmp_path, monkeypatc
     assert (taken / "manifest.json").read_text() == "{}"
     with pytest.raises(RunDirectoryError, match="is in use by another dockbench run"):
         run_benchmark(RunOptions(**opts, out=str(tmp_path / "mine")))
+
+
+def test_the_run_directory_stays_locked_while_reports_and_check_are_written(tmp_path, monkeypatch):
+    """`dockbench run` writes its reports and check.json into the run directory after the
+    episodes: another run's --force or --resume must not get the directory in between."""
+    import dockbench.reports
+    from dockbench import benchmark
+
+    out = tmp_path / "run"
+    seen = []
+
+    def build_reports(run_dir, formats):
+        try:
+            handle = benchmark._lock(Path(run_dir))
+        except benchmark._Taken:
+            seen.append("locked")
+        else:
+            handle.close()
+            seen.append("free")
+        return []
+
+    monkeypatch.setattr(dockbench.reports, "build_reports", build_reports)
+    assert main(["run", "--suite", "smoke", "--controllers", f"{UC}:SimplePD", "--episodes", "1",
+                 "--workers", "0", "--out", str(out), "--no-progress"]) == 0
+    assert seen == ["locked"]
+    handle = benchmark._lock(out)  # and free once the command is done
+    handle.close()
