@@ -86,6 +86,37 @@ def probe_address(address: str | None, timeout_s: float = 5.0) -> None:
                           "start the head with ray start --head, or check the address") from None
 
 
+class _TaskClock:
+    """Which pending Ray tasks have overrun: a task gets ``limit_s`` per episode (twice the
+    local pool's per-episode deadline, as Ray's order is not guaranteed), counted from when
+    it is among the oldest ``cpus`` pending tasks -- Ray runs them about in submission order,
+    so a task waiting behind others (a crashed batch's episodes, retried one by one, wait
+    behind the big batches already submitted) is not charged for the wait."""
+
+    def __init__(self, cpus: int, limit_s: float):
+        self.cpus, self.limit_s = max(1, int(cpus)), float(limit_s)
+        self._since: dict[Any, float] = {}
+        self._overdue: set[Any] = set()
+
+    def tick(self, pending: list[Any], episodes: dict[Any, int], now: float) -> list[Any]:
+        """Start the clocks of the oldest ``cpus`` pending tasks; return the tasks that have
+        just overrun (to cancel; each is returned once)."""
+        for ref in pending[:self.cpus]:
+            self._since.setdefault(ref, now)
+        late = [ref for ref in pending if ref not in self._overdue and ref in self._since
+                and now - self._since[ref] > self.limit_s * episodes.get(ref, 1)]
+        self._overdue.update(late)
+        return late
+
+    def finished(self, ref: Any) -> bool:
+        """Forget a task that left the pending list; whether it had overrun (was cancelled)."""
+        self._since.pop(ref, None)
+        if ref in self._overdue:
+            self._overdue.discard(ref)
+            return True
+        return False
+
+
 def run_items_ray(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem],
                   sink: Callable[[Any], None], *, workers: int = 2, address: str | None = None,
                   batch_size: int | None = None, max_retries: int = 2,
@@ -113,35 +144,24 @@ def run_items_ray(suite: Suite, specs: list[ControllerSpec], items: list[WorkIte
         batches = [[item for _, item in task] for task in
                    make_tasks(items, workers=cpus, batchable=batchable, batch_size=batch_size)]
         window = max(2, 2 * cpus)
-        # a task that overruns is cancelled (its worker killed). Its clock starts when it is
-        # among the oldest `cpus` pending tasks (Ray runs them about in order), and it gets twice
-        # the local pool's per-episode deadline per episode, as the order is not guaranteed.
-        hard_limit = 2 * episode_deadline(suite)
+        clock = _TaskClock(cpus, 2 * episode_deadline(suite))
         todo: deque[list[WorkItem]] = deque(batches)
         pending: list[Any] = []
         submitted: dict[Any, list[WorkItem]] = {}
-        running_since: dict[Any, float] = {}
-        overdue: set[Any] = set()
         while todo or pending:
             while todo and len(pending) < window:
                 batch = todo.popleft()
                 ref = remote.remote(token, suite_ref, specs_ref, batch)
                 submitted[ref] = batch
                 pending.append(ref)
-            now = time.monotonic()
-            for ref in pending[:cpus]:
-                running_since.setdefault(ref, now)
-            for ref in pending:
-                if (ref not in overdue and ref in running_since
-                        and now - running_since[ref] > hard_limit * len(submitted[ref])):
-                    overdue.add(ref)
-                    ray.cancel(ref, force=True)
+            for ref in clock.tick(pending, {r: len(b) for r, b in submitted.items()}, time.monotonic()):
+                ray.cancel(ref, force=True)
             ready, _ = ray.wait(pending, num_returns=1, timeout=1.0)
             if not ready:
                 continue
             ref = ready[0]
             pending.remove(ref)
-            running_since.pop(ref, None)
+            overdue = clock.finished(ref)
             try:
                 results = ray.get(ref)
             except ray.exceptions.RayError:
@@ -152,8 +172,8 @@ def run_items_ray(suite: Suite, specs: list[ControllerSpec], items: list[WorkIte
                 item = batch[0]
                 spec = specs[item.controller]
                 results = [_failure(spec, item.key, "wall_timeout",
-                                    f"Ray task cancelled after {hard_limit:g} s without finishing the episode")
-                           if ref in overdue else _failure(spec, item.key, "worker_crash", WORKER_CRASH_ERROR)]
+                                    f"Ray task cancelled after {clock.limit_s:g} s without finishing the episode")
+                           if overdue else _failure(spec, item.key, "worker_crash", WORKER_CRASH_ERROR)]
             else:
                 submitted.pop(ref, None)
             for res in results:

@@ -481,3 +481,25 @@ def test_the_run_directory_stays_locked_while_reports_and_check_are_written(tmp_
     assert seen == ["locked"]
     handle = benchmark._lock(out)  # and free once the command is done
     handle.close()
+
+
+def test_a_ray_task_is_not_charged_for_waiting_behind_others():
+    """The Ray driver's deadline: a task's clock starts when it is among the oldest `cpus`
+    pending tasks, not when it was submitted, so episodes queued behind long batches (a crashed
+    batch's retries) are not cancelled for the wait; a running task that overruns is, once."""
+    from dockbench.raybackend import _TaskClock
+
+    clock = _TaskClock(cpus=1, limit_s=10.0)
+    pending, episodes = ["big", "retry-1", "retry-2"], {"big": 3, "retry-1": 1, "retry-2": 1}
+    assert clock.tick(pending, episodes, now=0.0) == []
+    assert clock.tick(pending, episodes, now=25.0) == []  # big has 30 s; the others wait
+    pending.remove("big")
+    assert clock.finished("big") is False
+    assert clock.tick(pending, episodes, now=25.0) == []  # retry-1 starts now, not at 0
+    assert clock.tick(pending, episodes, now=34.0) == []
+    assert clock.tick(pending, episodes, now=36.0) == ["retry-1"]  # 11 s > 10 s: cancel it
+    assert clock.tick(pending, episodes, now=50.0) == []  # once; retry-2 has not started
+    pending.remove("retry-1")
+    assert clock.finished("retry-1") is True  # its failure is wall_timeout, not a crash
+    assert clock.tick(pending, episodes, now=50.0) == []
+    assert clock.tick(pending, episodes, now=61.0) == ["retry-2"]
