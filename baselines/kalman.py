@@ -32,7 +32,8 @@ spectrum (``models.oscillator_bank(weights="fit")``). Chosen on the training spl
 from 0.13-0.14 to 0.07 m/s at Hs 3.25 m -- within ~10 % of the linear-MMSE bound computed from
 the exact autocovariance (0.066 m/s with 5 s of 20 Hz data at 2 cm noise). The filter is
 *told* Hs, Tp and gamma -- the condition's nominal sea state, what a wave forecast gives
-(EpisodeSpec.hs_m, tp_s, gamma) -- it does not estimate them. In this simulator the nominal
+(EpisodeSpec.hs_m, tp_s, gamma) -- and the platform's heave RAO when the suite has one
+(EpisodeSpec.rao; the bank then models the deck's spectrum); it does not estimate them. In this simulator the nominal
 sea state is the true one; a lightly damped bank is less forgiving of a wrong Tp than the
 prototype's zeta = 0.2 (which tolerated +-25 %), so pass ``damping=0.2, weights="band"`` when
 the peak period is uncertain.
@@ -43,6 +44,8 @@ us per episode-step (``benchmarks/bench_batch_controllers.py``).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
@@ -57,6 +60,7 @@ from .models import (
     DeckModel,
     JointModel,
     constant_velocity_deck,
+    deck_variance_ratio,
     joint_model,
     oscillator_bank,
 )
@@ -117,12 +121,14 @@ class KalmanDeckPredictor:
     # -- model -----------------------------------------------------------------------------
     def _deck(self, spec: EpisodeSpec) -> DeckModel:
         if self.deck_model == "constant-velocity":
-            return constant_velocity_deck(self.deck_accel_noise, spec.hs_m / 4.0, spec.hs_m / spec.tp_s)
-        return oscillator_bank(spec.hs_m, spec.tp_s, spec.gamma, self.ratios, self.damping, self.weights)
+            k = math.sqrt(deck_variance_ratio(spec.hs_m, spec.tp_s, spec.gamma, spec.rao))
+            return constant_velocity_deck(self.deck_accel_noise, k * spec.hs_m / 4.0, k * spec.hs_m / spec.tp_s)
+        return oscillator_bank(spec.hs_m, spec.tp_s, spec.gamma, self.ratios, self.damping, self.weights,
+                               spec.rao)
 
     def _model(self, spec: EpisodeSpec) -> JointModel:
         sigmas = (spec.height_noise_m, spec.altitude_noise_m, spec.velocity_noise_mps)
-        key = (spec.plant, spec.dt_s, sigmas, spec.hs_m, spec.tp_s, spec.gamma)
+        key = (spec.plant, spec.dt_s, sigmas, spec.hs_m, spec.tp_s, spec.gamma, spec.rao)
         if key not in self._models:
             self._models[key] = joint_model(
                 spec.plant, spec.dt_s, self._deck(spec), sigmas=sigmas,

@@ -27,7 +27,9 @@ Deck, x_w, with z_w = c' x_w:
   non-negative least squares of the bank's spectrum to the JONSWAP rate spectrum;
   ``"band"``: the JONSWAP variance of each oscillator's band; ``"equal"``: m0/n each). This
   is the nominal sea state a wave forecast gives (EpisodeSpec.hs_m, tp_s, gamma): the
-  filters are *told* Tp and Hs; they do not estimate them.
+  filters are *told* Tp and Hs; they do not estimate them. On a floating platform with a
+  heave RAO (``EpisodeSpec.rao``) the deck's spectrum is |H(w)|^2 S(w): the bank is fitted
+  to it and m0 is its variance.
 
 Sensors (the measured instant m, L periods old): y = [z - z_w, z, z'] + noise with the
 nominal sigmas. Because every model is linear with U held over a step, the joint state
@@ -138,23 +140,40 @@ def constant_velocity_deck(accel_noise: float, sigma_z_m: float, sigma_v_mps: fl
     return DeckModel("constant-velocity", a, g, np.array([1.0, 0.0]), np.array([0.0, 1.0]), p0)
 
 
-def _band_variances(hs_m: float, tp_s: float, gamma: float, ratios: tuple[float, ...],
-                    damping: float, weights: str) -> np.ndarray:
-    """Share of m0 each oscillator carries (``weights``: "equal", "band" or "fit").
+def _deck_spectrum(hs_m: float, tp_s: float, gamma: float, rao: tuple[float, float] | None
+                   ) -> tuple[np.ndarray, np.ndarray, float]:
+    """(w, S_deck(w) per rad/s, m0) on the bank's fitting grid: the JONSWAP spectrum, times
+    |H|^2 of the heave RAO if there is one. m0 is (Hs/4)^2 without an RAO, else the integral
+    of S_deck over the grid (0.05-8 w_p; the records span 0.5-4 w_p)."""
+    from dockbench.waves import HeaveRAO, jonswap_spectrum
 
-    "band": the JONSWAP variance between the geometric midpoints of neighbouring ratios.
-    "fit": non-negative least squares of the bank's spectrum sum_i m0_i psi_i(w) (psi_i the
-    unit-variance spectrum of oscillator i) to the JONSWAP S(w), weighted by w^2 -- i.e.
-    matching the *heave-rate* spectrum, the quantity a landing controller needs most.
-    """
-    from dockbench.waves import jonswap_spectrum
-
-    m0 = (hs_m / 4.0) ** 2
-    if weights == "equal":
-        return np.full(len(ratios), m0 / len(ratios))
     wp = 2.0 * math.pi / tp_s
     w = np.linspace(0.05 * wp, 8.0 * wp, 4000)
     s = jonswap_spectrum(w / (2.0 * math.pi), hs_m, tp_s, gamma) / (2.0 * math.pi)  # per rad/s
+    if rao is None:
+        return w, s, (hs_m / 4.0) ** 2
+    s = s * np.abs(HeaveRAO(*rao).response(w / (2.0 * math.pi))) ** 2
+    return w, s, float(np.trapezoid(s, w))
+
+
+def deck_variance_ratio(hs_m: float, tp_s: float, gamma: float, rao: tuple[float, float] | None) -> float:
+    """Deck heave variance over the wave elevation's, (1 without an RAO)."""
+    return 1.0 if rao is None else _deck_spectrum(hs_m, tp_s, gamma, rao)[2] / (hs_m / 4.0) ** 2
+
+
+def _band_variances(hs_m: float, tp_s: float, gamma: float, ratios: tuple[float, ...],
+                    damping: float, weights: str, rao: tuple[float, float] | None = None) -> np.ndarray:
+    """Share of m0 each oscillator carries (``weights``: "equal", "band" or "fit").
+
+    "band": the deck spectrum's variance between the geometric midpoints of neighbouring ratios.
+    "fit": non-negative least squares of the bank's spectrum sum_i m0_i psi_i(w) (psi_i the
+    unit-variance spectrum of oscillator i) to the deck spectrum S(w), weighted by w^2 -- i.e.
+    matching the *heave-rate* spectrum, the quantity a landing controller needs most.
+    """
+    w, s, m0 = _deck_spectrum(hs_m, tp_s, gamma, rao)
+    wp = 2.0 * math.pi / tp_s
+    if weights == "equal":
+        return np.full(len(ratios), m0 / len(ratios))
     if weights == "band":
         r = np.asarray(ratios)
         edges = np.concatenate([[0.0], np.sqrt(r[:-1] * r[1:]), [np.inf]]) * wp
@@ -180,10 +199,12 @@ DEFAULT_RATIOS = tuple(round(float(r), 4) for r in np.geomspace(0.7, 4.0, 12))
 
 @lru_cache(maxsize=64)
 def oscillator_bank(hs_m: float, tp_s: float, gamma: float, ratios: tuple[float, ...] = DEFAULT_RATIOS,
-                    damping: float = 0.013, weights: str = "fit") -> DeckModel:
-    """Damped oscillators at ratios * w_p sharing the nominal heave variance (module doc)."""
+                    damping: float = 0.013, weights: str = "fit",
+                    rao: tuple[float, float] | None = None) -> DeckModel:
+    """Damped oscillators at ratios * w_p sharing the nominal deck heave variance (module doc);
+    ``rao`` = (natural period s, damping ratio) of the platform's heave RAO, or None."""
     wp = 2.0 * math.pi / tp_s
-    var = _band_variances(hs_m, tp_s, gamma, ratios, damping, weights)
+    var = _band_variances(hs_m, tp_s, gamma, ratios, damping, weights, rao)
     n = 2 * len(ratios)
     a, g, p0 = np.zeros((n, n)), np.zeros((n, len(ratios))), np.zeros((n, n))
     for i, (r, v) in enumerate(zip(ratios, var)):

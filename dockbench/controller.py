@@ -80,6 +80,16 @@ class EpisodeSpec:
     """Seed for a controller's own randomness (a stream of the scenario, not the waves)."""
     deck_oracle: DeckMotion | None = None
     """The exact deck motion -- set only for controllers with ``privileged = True``."""
+    rao_natural_period_s: float = 0.0
+    """The platform's heave response to the waves (``waves.HeaveRAO``), as the suite states
+    it: natural period, s; 0 when the deck follows the wave surface."""
+    rao_damping_ratio: float = 0.3
+    """Damping ratio of that response (used only when ``rao_natural_period_s`` > 0)."""
+
+    @property
+    def rao(self) -> tuple[float, float] | None:
+        """(natural period s, damping ratio) of the deck's heave RAO, or None."""
+        return (self.rao_natural_period_s, self.rao_damping_ratio) if self.rao_natural_period_s > 0 else None
 
     @property
     def hover_thrust_mps2(self) -> float:

@@ -144,6 +144,7 @@ class Scenario:
             reference=s.reference,
             seed=self.controller_seed,
             deck_oracle=self.deck if privileged else None,
+            rao_natural_period_s=s.waves.rao_natural_period_s, rao_damping_ratio=s.waves.rao_damping_ratio,
         )
 
     def metadata(self) -> dict:
