@@ -17,9 +17,11 @@ hangs inside C code (where the in-episode alarm cannot reach) is killed at the h
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import multiprocessing as mp
 import os
+import sys
 import time
 from collections import deque
 from collections.abc import Callable, Iterable
@@ -162,11 +164,34 @@ def _groups(batch: list[tuple[int, WorkItem]]) -> list[list[tuple[int, WorkItem]
     return out
 
 
+@contextlib.contextmanager
+def _stdout_to_stderr():
+    """What controllers print goes to stderr, Python's and C libraries' (a verbose solver
+    writes to file descriptor 1): stdout is the leaderboard's (``dockbench run > board.txt``)."""
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:  # no file descriptor 1 at all
+        saved = None
+    else:
+        os.dup2(2, 1)
+    try:
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        if saved is not None:
+            sys.stderr.flush()
+            os.dup2(saved, 1)
+            os.close(saved)
+
+
 def _worker_main(conn, suite: Suite, specs: list[ControllerSpec]) -> None:
     """Worker process: receive batches, send ("start", [i...]) / ("result", i, record) / ("idle",)."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C
+    quiet = contextlib.ExitStack()  # for the worker's life (held by this frame)
+    quiet.enter_context(_stdout_to_stderr())
     # one thread per worker: on a 2-core machine two torch/OpenMP threads per process were
     # measured several times slower under load (research/measurements.md)
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -293,12 +318,13 @@ def run_items(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem], 
     """
     tasks = make_tasks(items, workers=workers, batchable=batchable, batch_size=batch_size)
     if workers <= 0:
-        runner = _Runner(suite, specs)
-        for task in tasks:
-            chunk = [item for _, item in task]
-            results = runner.try_batch(chunk)
-            for res in results if results is not None else map(runner.run, chunk):
-                sink(res)
+        with _stdout_to_stderr():  # as in the workers
+            runner = _Runner(suite, specs)
+            for task in tasks:
+                chunk = [item for _, item in task]
+                results = runner.try_batch(chunk)
+                for res in results if results is not None else map(runner.run, chunk):
+                    sink(res)
         return
     if not items:
         return

@@ -503,3 +503,14 @@ def test_a_ray_task_is_not_charged_for_waiting_behind_others():
     assert clock.finished("retry-1") is True  # its failure is wall_timeout, not a crash
     assert clock.tick(pending, episodes, now=50.0) == []
     assert clock.tick(pending, episodes, now=61.0) == ["retry-2"]
+
+
+@pytest.mark.parametrize("workers", ["0", "1"])
+def test_what_a_controller_prints_goes_to_stderr(tmp_path, workers):
+    """`dockbench run > board.txt`: stdout is the leaderboard and the closing lines; a
+    controller's prints (Python's or a C library's) go to stderr, for any worker count."""
+    r = cli("run", "--suite", "smoke", "--controllers", f"{UC}:Chatty", "--episodes", "1", "--workers", workers,
+            "--out", str(tmp_path / "run"), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert "chatty python" not in r.stdout and "chatty libc" not in r.stdout, r.stdout
+    assert "run directory:" in r.stdout and "chatty python t=0.00" in r.stderr and "chatty libc" in r.stderr
