@@ -164,23 +164,39 @@ def _groups(batch: list[tuple[int, WorkItem]]) -> list[list[tuple[int, WorkItem]
     return out
 
 
+def _flush_c_stdout() -> None:
+    """Flush the C library's stdout buffer (a C library's printf sits there until then; a
+    worker process ends with os._exit, which does not flush it)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):  # pragma: no cover - no C library to flush
+        pass
+
+
 @contextlib.contextmanager
 def _stdout_to_stderr():
     """What controllers print goes to stderr, Python's and C libraries' (a verbose solver
     writes to file descriptor 1): stdout is the leaderboard's (``dockbench run > board.txt``)."""
-    sys.stdout.flush()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    _flush_c_stdout()
+    saved = None
     try:
         saved = os.dup(1)
-    except OSError:  # no file descriptor 1 at all
-        saved = None
-    else:
         os.dup2(2, 1)
+    except OSError:  # no file descriptor 1 (or 2) at all: Python's prints are still redirected
+        pass
     try:
         with contextlib.redirect_stdout(sys.stderr):
             yield
     finally:
-        if saved is not None:
+        _flush_c_stdout()
+        with contextlib.suppress(Exception):  # e.g. a closed pipe: fd 1 must come back regardless
             sys.stderr.flush()
+        if saved is not None:
             os.dup2(saved, 1)
             os.close(saved)
 
@@ -190,8 +206,12 @@ def _worker_main(conn, suite: Suite, specs: list[ControllerSpec]) -> None:
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C
-    quiet = contextlib.ExitStack()  # for the worker's life (held by this frame)
-    quiet.enter_context(_stdout_to_stderr())
+    with _stdout_to_stderr():
+        _serve(conn, suite, specs)
+
+
+def _serve(conn, suite: Suite, specs: list[ControllerSpec]) -> None:
+    """The worker's loop (see :func:`_worker_main`)."""
     # one thread per worker: on a 2-core machine two torch/OpenMP threads per process were
     # measured several times slower under load (research/measurements.md)
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -219,6 +239,7 @@ def _worker_main(conn, suite: Suite, specs: list[ControllerSpec]) -> None:
             for i, item in group:  # one at a time: the driver's deadline is one episode's
                 conn.send(("start", [i]))
                 conn.send(("result", i, runner.run(item)))
+        _flush_c_stdout()  # a controller's C-level output, now rather than at the worker's end
         conn.send(("idle",))
 
 

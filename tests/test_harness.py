@@ -509,8 +509,32 @@ def test_a_ray_task_is_not_charged_for_waiting_behind_others():
 def test_what_a_controller_prints_goes_to_stderr(tmp_path, workers):
     """`dockbench run > board.txt`: stdout is the leaderboard and the closing lines; a
     controller's prints (Python's or a C library's) go to stderr, for any worker count."""
-    r = cli("run", "--suite", "smoke", "--controllers", f"{UC}:Chatty", "--episodes", "1", "--workers", workers,
-            "--out", str(tmp_path / "run"), "--no-progress")
+    env = {k: v for k, v in ENV.items() if k != "PYTHONUNBUFFERED"}  # C's stdout is then buffered
+    r = subprocess.run([sys.executable, "-m", "dockbench.cli", "run", "--suite", "smoke", "--controllers",
+                        f"{UC}:Chatty", "--episodes", "1", "--workers", workers, "--out", str(tmp_path / "run"),
+                        "--no-progress", "--no-report"], capture_output=True, text=True, env=env, timeout=300)
     assert r.returncode == 0, r.stderr
     assert "chatty python" not in r.stdout and "chatty libc" not in r.stdout, r.stdout
     assert "run directory:" in r.stdout and "chatty python t=0.00" in r.stderr and "chatty libc" in r.stderr
+
+
+def test_stdout_comes_back_even_when_stderr_is_broken(monkeypatch):
+    """The redirect restores file descriptor 1 and leaks none, even if flushing stderr fails
+    (a closed pipe) or the run raises."""
+    import io
+
+    from dockbench.harness import _stdout_to_stderr
+
+    class BrokenPipe(io.StringIO):
+        def flush(self):
+            raise BrokenPipeError
+
+    def fd_state():
+        return os.fstat(1).st_ino, len(os.listdir("/proc/self/fd"))
+
+    before = fd_state()
+    monkeypatch.setattr(sys, "stderr", BrokenPipe())
+    with pytest.raises(KeyError), _stdout_to_stderr():
+        assert os.fstat(1).st_ino == os.fstat(2).st_ino
+        raise KeyError("the run failed")
+    assert fd_state() == before
