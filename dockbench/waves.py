@@ -407,12 +407,13 @@ class DeckBatch:
     :meth:`DeckMotion.on_grid`: both are :func:`_on_grid`, whose arithmetic per record does
     not depend on the other records of the stack (``tests/test_batch.py`` holds the two paths
     to identical rows). Records are evaluated ``CHUNK`` at a time to bound the temporaries;
-    the inner factor, fixed per record, is kept for batches of up to ``CACHE_RECORDS``
-    (~75 kB each with 200 components) and recomputed, to the same bits, for larger ones.
+    the inner factor, fixed per record, is kept while the batch's factors fit in
+    ``CACHE_BYTES`` (~77 kB per record with 200 components and 64-step blocks: up to ~870
+    records) and recomputed, to the same bits, for larger batches.
     """
 
     CHUNK = 32
-    CACHE_RECORDS = 1024
+    CACHE_BYTES = 64 << 20
 
     def __init__(self, decks: list[DeckMotion], dt: float):
         sizes = {d.freqs_hz.size for d in decks}
@@ -425,9 +426,10 @@ class DeckBatch:
         self._cache: dict[int, dict[int, tuple]] = {}  # n -> record -> (right_t, qr, qi)
 
     def _powers(self, r: np.ndarray, n: int):
-        """:func:`_grid_powers` of records ``r``, kept for batches of up to CACHE_RECORDS."""
+        """:func:`_grid_powers` of records ``r``, kept while the batch's fit in CACHE_BYTES."""
         q = _grid_split(n)[1]
-        if self._w.shape[0] > self.CACHE_RECORDS:
+        m, k = self._w.shape
+        if m * (3 * q) * (2 * k) * 8 > self.CACHE_BYTES:
             return _grid_powers(self._w[r], self._weights[r], self.dt, q)
         cache = self._cache.setdefault(n, {})
         new = [int(i) for i in r if int(i) not in cache]

@@ -171,23 +171,42 @@ def test_grid_sampling_by_rotation_matches_the_analytic_record():
     assert jerk.max() <= deck.jerk_bound()
 
 
-def test_deck_batch_equals_each_records_grid_bit_for_bit():
-    """The batched core's deck values are on_grid's, whatever rows, order or chunking."""
+@pytest.mark.parametrize("cache_bytes", [None, 0], ids=["cached", "recomputed"])
+def test_deck_batch_equals_each_records_grid_bit_for_bit(cache_bytes):
+    """The batched core's deck values are on_grid's, whatever rows, order, chunking, revisits
+    after the inner factors were kept, or a batch too big to keep them."""
     decks = [DeckMotion.from_jonswap(hs, tp, duration_s=30, seed=i)
-             for i, (hs, tp) in enumerate([(1.0, 6.0), (2.5, 8.0), (3.25, 9.5), (4.0, 11.0)] * 9)]
+             for i, (hs, tp) in enumerate([(1.0, 6.0), (2.5, 8.0), (3.25, 9.5), (4.0, 11.0)] * 10)]
     dt, n = 0.05, 64
     bank = DeckBatch(decks, dt)
-    rows = np.array([35, 0, 7, 7, 20, 3, 19, 18, 17, 2, 1, 33, 4, 5, 6, 8, 9, 10, 11])  # > one chunk
-    for t0 in (0.0, 64 * dt, 3 * 64 * dt):
-        z, a = bank.on_grid(rows, t0, n)
-        for i, r in enumerate(rows):
+    if cache_bytes is not None:
+        bank.CACHE_BYTES = cache_bytes
+    rng = np.random.default_rng(0)
+    rows = np.concatenate([[35, 0, 7, 7], rng.permutation(40)[:33]])  # > one chunk, a row twice
+    for t0, sub in ((0.0, rows), (64 * dt, rows[5:]), (3 * 64 * dt, rows[::-1])):
+        z, a = bank.on_grid(sub, t0, n)
+        for i, r in enumerate(sub):
             zr, _, ar = decks[r].on_grid(t0, dt, n)
             np.testing.assert_array_equal(z[i], zr)
             np.testing.assert_array_equal(a[i], ar)
+    assert bool(bank._cache) == (cache_bytes is None)
     z1, _ = bank.on_grid(np.array([9]), 0.0, 5)
     np.testing.assert_array_equal(z1[0], decks[9].on_grid(0.0, dt, 5)[0])
     with pytest.raises(ValueError, match="one component count"):
         DeckBatch([decks[0], DeckMotion.from_jonswap(1.0, 6.0, duration_s=30, seed=1, n_components=50)], dt)
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 61, 64, 65])
+def test_grid_sampling_is_the_analytic_record_for_any_length(n):
+    """The split rotation (j = pQ + q) for block lengths that are and are not squares."""
+    deck = DeckMotion.from_jonswap(3.25, 9.5, duration_s=40, seed=7)
+    for t0, dt in ((0.0, 0.05), (27.3, 0.02), (3.0, 0.2)):
+        t = t0 + dt * np.arange(n)
+        z, v, a = deck.on_grid(t0, dt, n)
+        assert z.shape == v.shape == a.shape == (n,)
+        np.testing.assert_allclose(z, deck.position(t), atol=1e-12, rtol=0)
+        np.testing.assert_allclose(v, deck.velocity(t), atol=1e-12, rtol=0)
+        np.testing.assert_allclose(a, deck.acceleration(t), atol=1e-12, rtol=0)
 
 
 def test_suites_and_waves_accept_the_same_gamma_range():
