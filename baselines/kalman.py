@@ -60,7 +60,7 @@ from .models import (
     DeckModel,
     JointModel,
     constant_velocity_deck,
-    deck_variance_ratio,
+    deck_moment_ratios,
     joint_model,
     oscillator_bank,
 )
@@ -121,8 +121,9 @@ class KalmanDeckPredictor:
     # -- model -----------------------------------------------------------------------------
     def _deck(self, spec: EpisodeSpec) -> DeckModel:
         if self.deck_model == "constant-velocity":
-            k = math.sqrt(deck_variance_ratio(spec.hs_m, spec.tp_s, spec.gamma, spec.rao))
-            return constant_velocity_deck(self.deck_accel_noise, k * spec.hs_m / 4.0, k * spec.hs_m / spec.tp_s)
+            r0, r2 = deck_moment_ratios(spec.hs_m, spec.tp_s, spec.gamma, spec.rao)
+            return constant_velocity_deck(self.deck_accel_noise, math.sqrt(r0) * spec.hs_m / 4.0,
+                                          math.sqrt(r2) * spec.hs_m / spec.tp_s)
         return oscillator_bank(spec.hs_m, spec.tp_s, spec.gamma, self.ratios, self.damping, self.weights,
                                spec.rao)
 

@@ -156,9 +156,14 @@ def _deck_spectrum(hs_m: float, tp_s: float, gamma: float, rao: tuple[float, flo
     return w, s, float(np.trapezoid(s, w))
 
 
-def deck_variance_ratio(hs_m: float, tp_s: float, gamma: float, rao: tuple[float, float] | None) -> float:
-    """Deck heave variance over the wave elevation's, (1 without an RAO)."""
-    return 1.0 if rao is None else _deck_spectrum(hs_m, tp_s, gamma, rao)[2] / (hs_m / 4.0) ** 2
+def deck_moment_ratios(hs_m: float, tp_s: float, gamma: float, rao: tuple[float, float] | None
+                       ) -> tuple[float, float]:
+    """The deck's heave and heave-rate variances over the wave surface's, (1, 1) without an RAO."""
+    if rao is None:
+        return 1.0, 1.0
+    w, s, m0 = _deck_spectrum(hs_m, tp_s, gamma, rao)
+    _, s_wave, _ = _deck_spectrum(hs_m, tp_s, gamma, None)
+    return m0 / (hs_m / 4.0) ** 2, float(np.trapezoid(w * w * s, w) / np.trapezoid(w * w * s_wave, w))
 
 
 def _band_variances(hs_m: float, tp_s: float, gamma: float, ratios: tuple[float, ...],

@@ -239,8 +239,12 @@ def test_on_a_floating_platform_the_bank_carries_the_decks_variance(offshore_sui
     records = np.mean([sc.deck.variance_m2() for sc in scs])
     assert deck.pos @ p @ deck.pos == pytest.approx(records, rel=0.03)
     assert abs(records / (spec.hs_m / 4) ** 2 - 1) > 0.3  # the RAO matters here
-    assert models.deck_variance_ratio(spec.hs_m, spec.tp_s, spec.gamma, spec.rao) == pytest.approx(
-        records / (spec.hs_m / 4) ** 2, rel=0.03)
+    r0, r2 = models.deck_moment_ratios(spec.hs_m, spec.tp_s, spec.gamma, spec.rao)
+    assert r0 == pytest.approx(records / (spec.hs_m / 4) ** 2, rel=0.03)
+    t = np.arange(0.0, 120.0, 0.05)  # the heave rate's variance, over the records' own
+    rate = np.mean([np.var(sc.deck.velocity(t)) for sc in scs])
+    bare = [make_scenario(offshore_suite, "ss5", i).deck for i in range(12)]
+    assert r2 == pytest.approx(rate / np.mean([np.var(d.velocity(t)) for d in bare]), rel=0.1)
 
 
 def test_a_filter_told_the_rao_estimates_the_deck_rate_better(offshore_suite):
@@ -269,4 +273,4 @@ def test_a_filter_told_the_rao_estimates_the_deck_rate_better(offshore_suite):
         return math.sqrt(np.mean(np.square(errors)))
 
     aware, unaware = rate_rmse(True), rate_rmse(False)
-    assert aware < 0.5 * unaware, (aware, unaware)  # measured 0.018 vs 0.064 m/s on 12 scenarios
+    assert aware < 0.5 * unaware, (aware, unaware)  # measured 0.018 vs 0.064 m/s
