@@ -15,7 +15,8 @@
 
 Both run the offshore suite's scenarios, at two sizes (episodes per condition); the marginal
 cost per step is (T_large - T_small) / (steps_large - steps_small), so start-up (imports,
-process start, scenario building that does not scale) cancels. Their ratio is printed, and
+process start, scenario building that does not scale) cancels. Every timed run is repeated
+``--repeat`` times and the fastest taken, on both sides alike. Their ratio is printed, and
 the steps/s of the batched core alone (BatchLandingSim with a constant command).
 """
 
@@ -154,7 +155,8 @@ def main() -> None:
     ap.add_argument("--controllers", default="ppo,lqr", help="dockbench ids to time (learned policy, LQR)")
     ap.add_argument("--small", type=int, default=20, help="episodes per condition, small run")
     ap.add_argument("--large", type=int, default=200, help="episodes per condition, large run")
-    ap.add_argument("--repeat", type=int, default=2, help="repetitions of each dockbench run (min taken)")
+    ap.add_argument("--repeat", type=int, default=2,
+                    help="repetitions of every timed run, the paper-style loop's too (the fastest is taken)")
     args = ap.parse_args()
     suite = load_suite("offshore")
     print(f"offshore suite, {len(suite.conditions)} sea states; runs of {args.small} and {args.large} "
@@ -162,14 +164,17 @@ def main() -> None:
     print(f"{'':34}{'marginal us/step':>18}")
     for cid in [c.strip() for c in args.controllers.split(",") if c.strip()]:
         kind = "lqr" if "lqr" in cid else "mlp"
-        small, large = paper_loop(suite, args.small, kind), paper_loop(suite, args.large, kind)
-        m_paper = marginal(small, large)
 
-        def best(fn, n, cid=cid):
-            return min((fn(cid, n) for _ in range(args.repeat)), key=lambda r: r[0])
+        def best(fn, n, arg):
+            return min((fn(arg, n) for _ in range(args.repeat)), key=lambda r: r[0])
 
-        m_h = marginal(best(dockbench_harness, args.small), best(dockbench_harness, args.large))
-        m_db = marginal(best(dockbench_run, args.small), best(dockbench_run, args.large))
+        def paper(kind, n):
+            return paper_loop(suite, n, kind)
+
+        m_paper = marginal(best(paper, args.small, kind), best(paper, args.large, kind))
+
+        m_h = marginal(best(dockbench_harness, args.small, cid), best(dockbench_harness, args.large, cid))
+        m_db = marginal(best(dockbench_run, args.small, cid), best(dockbench_run, args.large, cid))
         label = "LSODA + torch MLP" if kind == "mlp" else "LSODA + numpy LQR"
         print(f"paper-style loop ({label:17s}){1e6 * m_paper:18.1f}")
         print(f"dockbench harness, {cid:14s}{1e6 * m_h:18.2f}   ratio {m_paper / m_h:6.0f}x")
