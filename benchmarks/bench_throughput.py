@@ -8,7 +8,8 @@
     32-32-16 tanh MLP (for a learned policy) or a numpy LQR law (for LQR).
 (b) dockbench's harness: ``dockbench.harness.run_items`` with one worker process (like the
     loop: one process computing), the controller batched when it has ``act_batch`` -- what
-    ``dockbench run`` does between validating the input and writing the summary;
+    ``dockbench run`` does between validating the input and writing the summary -- and the
+    same in this process (``workers=0``), which this machine times with less noise;
 (c) the whole ``dockbench run --suite offshore --controllers ID --workers 1`` as a user runs
     it, reports off: (b) plus the SQLite store and the bootstrap statistics of summary.json,
     which grow with the number of episodes and so do not cancel.
@@ -117,7 +118,7 @@ def dockbench_run(cid: str, n: int) -> tuple[float, int]:
     return dt, int(steps)
 
 
-def dockbench_harness(cid: str, n: int) -> tuple[float, int]:
+def dockbench_harness(cid: str, n: int, workers: int = 1) -> tuple[float, int]:
     from dockbench.harness import plan_work, run_items
     from dockbench.registry import build_controller, resolve_controller
 
@@ -127,7 +128,7 @@ def dockbench_harness(cid: str, n: int) -> tuple[float, int]:
     items = plan_work(suite, [spec], set(), episodes=n)
     rows: list = []
     t0 = time.perf_counter()
-    run_items(suite, [spec], items, rows.append, workers=1, batchable=batchable)
+    run_items(suite, [spec], items, rows.append, workers=workers, batchable=batchable)
     return time.perf_counter() - t0, sum(r.steps for r in rows)
 
 
@@ -174,10 +175,18 @@ def main() -> None:
         m_paper = marginal(best(paper, args.small, kind), best(paper, args.large, kind))
 
         m_h = marginal(best(dockbench_harness, args.small, cid), best(dockbench_harness, args.large, cid))
+
+        def in_process(cid, n):
+            return dockbench_harness(cid, n, workers=0)
+
+        in_process(cid, 2)  # imports and first-use caches, which the worker runs pay every time
+        m_h0 = marginal(best(in_process, args.small, cid), best(in_process, args.large, cid))
         m_db = marginal(best(dockbench_run, args.small, cid), best(dockbench_run, args.large, cid))
         label = "LSODA + torch MLP" if kind == "mlp" else "LSODA + numpy LQR"
         print(f"paper-style loop ({label:17s}){1e6 * m_paper:18.1f}")
         print(f"dockbench harness, {cid:14s}{1e6 * m_h:18.2f}   ratio {m_paper / m_h:6.0f}x")
+        print(f"  the same in this process       {1e6 * m_h0:18.2f}   ratio {m_paper / m_h0:6.0f}x"
+              "  (workers=0: no result pipe, no second process)")
         print(f"dockbench run --controllers {cid:6s}{1e6 * m_db:18.2f}   ratio {m_paper / m_db:6.0f}x"
               "  (with store and statistics)")
     rate = batched_core_rate(suite)
