@@ -33,7 +33,7 @@ from dockbench.rundir import (
     suite_fingerprint,
     write_json,
 )
-from dockbench.scenarios import make_scenario, scenario_keys
+from dockbench.scenarios import ScenarioKey, make_scenario, scenario_keys
 from dockbench.store import ResultStore
 from dockbench.suites import Suite, load_suite, parse_suite, suite_to_dict
 
@@ -347,31 +347,41 @@ def _run_in(out: Path, opts: RunOptions, suite: Suite, specs: list[ControllerSpe
         elif stored_fp != fp:
             raise RunDirectoryError(f"{out}/results.sqlite belongs to another suite than its manifest")
         write_json(out / "manifest.json", manifest)
-        _store_scenarios(store, suite, opts._scenario_rows)
+        if opts._scenario_rows is not None:  # made by validation; else each comes with its first episode
+            _store_scenarios(store, opts._scenario_rows)
         _run(store, suite, specs, workers, opts)
+        _complete_scenarios(store, suite)
         summary = write_summary(out, store, manifest)
     return out, summary
 
 
-def _scenario_rows(suite: Suite, skip: set[tuple[str, int]] = frozenset()) -> list[dict[str, Any]]:
-    """The store's scenario facts of every evaluation scenario not in ``skip`` (building each
-    one: make_scenario refuses a start below the deck)."""
+def _scenario_rows(suite: Suite, only: set[tuple[str, int]] | None = None) -> list[dict[str, Any]]:
+    """The store's scenario facts of every evaluation scenario (or those in ``only``),
+    building each one: make_scenario refuses a start below the deck."""
     rows = []
-    for key in scenario_keys(suite):
-        if (key.condition, key.index) in skip:
-            continue
+    keys = scenario_keys(suite) if only is None else [ScenarioKey(c, i) for c, i in sorted(only)]
+    for key in keys:
         sc = make_scenario(suite, key.condition, key.index)
         rows.append({"condition": key.condition, "scenario": key.index, "split": key.split, **sc.metadata()})
     return rows
 
 
-def _store_scenarios(store: ResultStore, suite: Suite, built: list[dict[str, Any]] | None) -> None:
-    """Add the facts of the scenarios the store lacks (``built``: already made by validation)."""
+def _store_scenarios(store: ResultStore, rows: list[dict[str, Any]]) -> None:
+    """Add the facts of the scenarios the store lacks."""
     have = {(r["condition"], r["scenario"]) for r in store.scenarios()}
-    rows = ([r for r in built if (r["condition"], r["scenario"]) not in have] if built is not None
-            else _scenario_rows(suite, have))
+    rows = [r for r in rows if (r["condition"], r["scenario"]) not in have]
     if rows:
         store.add_scenarios(rows)
+
+
+def _complete_scenarios(store: ResultStore, suite: Suite) -> None:
+    """Facts for stored episodes whose scenario has none: the workers send each scenario's
+    with its first episode, but an episode that crashed its worker, or a store from before,
+    has none (built here; usually none are missing)."""
+    have = {(r["condition"], r["scenario"]) for r in store.scenarios()}
+    need = sorted({(c, int(i)) for _, c, i, split in store.done_keys() if split == "eval"} - have)
+    if need:
+        store.add_scenarios(_scenario_rows(suite, only=set(need)))
 
 
 def _run(store: ResultStore, suite: Suite, specs: list[ControllerSpec], workers: int, opts: RunOptions) -> None:
@@ -384,7 +394,7 @@ def _run(store: ResultStore, suite: Suite, specs: list[ControllerSpec], workers:
     progress = RunProgress(total, total - len(items), enabled=opts.progress)
 
     def sink(res) -> None:
-        store.add_episode(res.row(), res.trajectory, res.decision_us)
+        store.add_episode(res.row(), res.trajectory, res.decision_us, res.scenario_facts)
         progress.update(res)
 
     with progress:
@@ -392,6 +402,7 @@ def _run(store: ResultStore, suite: Suite, specs: list[ControllerSpec], workers:
             from dockbench.raybackend import run_items_ray
 
             run_items_ray(suite, specs, items, sink, workers=workers, address=opts.ray_address,
-                          batchable=opts._batchable)
+                          batchable=opts._batchable, scenario_facts=opts._scenario_rows is None)
         else:
-            run_items(suite, specs, items, sink, workers=workers, batchable=opts._batchable)
+            run_items(suite, specs, items, sink, workers=workers, batchable=opts._batchable,
+                      scenario_facts=opts._scenario_rows is None)

@@ -70,6 +70,9 @@ class EpisodeResult:
     """The per-decision latencies this row measured (us, float32), stored beside the row so
     the summary can pool them; None where the timing columns are another row's (the other
     episodes of a batch share the one measurement its shadow controller made)."""
+    scenario_facts: dict[str, Any] | None = field(default=None, repr=False)
+    """The store's facts of this row's scenario (``Scenario.metadata`` with its key), sent
+    along by the process that built the scenario when the run asked for them; else None."""
 
     def row(self) -> dict[str, Any]:
         """The store's columns (every field but the trajectory); the values are scalars, so no
@@ -84,7 +87,8 @@ class EpisodeResult:
         return d
 
 
-_ROW_FIELDS = tuple(f.name for f in fields(EpisodeResult) if f.name not in ("trajectory", "decision_us"))
+_ROW_FIELDS = tuple(f.name for f in fields(EpisodeResult)
+                    if f.name not in ("trajectory", "decision_us", "scenario_facts"))
 
 
 class WallClock:

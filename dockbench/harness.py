@@ -84,11 +84,12 @@ class _Runner:
 
     _SCENARIO_CACHE = 1024  # ~25 kB each: scenarios are shared by every controller of a run
 
-    def __init__(self, suite: Suite, specs: list[ControllerSpec]):
+    def __init__(self, suite: Suite, specs: list[ControllerSpec], *, facts: bool = False):
         self.suite, self.specs = suite, specs
         self._controllers: dict[int, Any] = {}
         self._scenarios: dict[ScenarioKey, Any] = {}
         self._shadows: dict[int, Any] = {}
+        self._facts: dict[ScenarioKey, dict[str, Any]] | None = {} if facts else None
 
     def scenario(self, key: ScenarioKey):
         """The scenario of ``key`` (pure, so a process keeps the recent ones for the next controller)."""
@@ -98,7 +99,16 @@ class _Runner:
             if len(self._scenarios) >= self._SCENARIO_CACHE:
                 self._scenarios.pop(next(iter(self._scenarios)))
             self._scenarios[key] = sc
+            if self._facts is not None:  # the store's facts, made where the scenario is built anyway
+                self._facts[key] = {"condition": key.condition, "scenario": key.index, "split": key.split,
+                                    **sc.metadata()}
         return sc
+
+    def _with_facts(self, res: EpisodeResult, key: ScenarioKey) -> EpisodeResult:
+        """Attach the facts of ``key``'s scenario to its first result from this process."""
+        if self._facts:
+            res.scenario_facts = self._facts.pop(key, None)
+        return res
 
     def _controller(self, ci: int) -> Any:
         controller = self._controllers.get(ci)
@@ -114,8 +124,8 @@ class _Runner:
             return _failure(spec, item.key, "controller_error", f"building the controller failed: "
                                                                 f"{type(exc).__name__}: {exc}")
         scenario = self.scenario(item.key)
-        return run_episode(scenario, controller, controller_id=spec.id, privileged=spec.privileged,
-                           record_trajectory=item.record_trajectory)
+        return self._with_facts(run_episode(scenario, controller, controller_id=spec.id, privileged=spec.privileged,
+                                            record_trajectory=item.record_trajectory), item.key)
 
     def try_batch(self, items: list[WorkItem], on_start=None) -> list[EpisodeResult] | None:
         """Run items of one controller through ``act_batch`` if it has one; else None.
@@ -150,7 +160,7 @@ class _Runner:
             out += run_batch([scenarios[i] for i in g], controller, controller_id=spec.id,
                              controller_factory=factory, shadow=self._shadows[ci],
                              record_trajectory=[items[i].record_trajectory for i in g])
-        return out
+        return [self._with_facts(res, it.key) for res, it in zip(out, items)]
 
 
 def _groups(batch: list[tuple[int, WorkItem]]) -> list[list[tuple[int, WorkItem]]]:
@@ -201,16 +211,16 @@ def _stdout_to_stderr():
             os.close(saved)
 
 
-def _worker_main(conn, suite: Suite, specs: list[ControllerSpec]) -> None:
+def _worker_main(conn, suite: Suite, specs: list[ControllerSpec], facts: bool = False) -> None:
     """Worker process: receive batches, send ("start", [i...]) / ("result", i, record) / ("idle",)."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C
     with _stdout_to_stderr():
-        _serve(conn, suite, specs)
+        _serve(conn, suite, specs, facts)
 
 
-def _serve(conn, suite: Suite, specs: list[ControllerSpec]) -> None:
+def _serve(conn, suite: Suite, specs: list[ControllerSpec], facts: bool) -> None:
     """The worker's loop (see :func:`_worker_main`)."""
     # one thread per worker: on a 2-core machine two torch/OpenMP threads per process were
     # measured several times slower under load (research/measurements.md)
@@ -219,7 +229,7 @@ def _serve(conn, suite: Suite, specs: list[ControllerSpec]) -> None:
     from dockbench import pin_blas_threads
 
     pin_blas_threads()
-    runner = _Runner(suite, specs)
+    runner = _Runner(suite, specs, facts=facts)
     while True:
         try:
             batch = conn.recv()
@@ -264,14 +274,14 @@ class _Worker:
 class _Pool:
     """A fixed number of worker processes, each with its own pipe; replaced when they die."""
 
-    def __init__(self, n: int, suite: Suite, specs: list[ControllerSpec]):
+    def __init__(self, n: int, suite: Suite, specs: list[ControllerSpec], facts: bool = False):
         self.ctx = _context()
-        self.suite, self.specs = suite, specs
+        self.suite, self.specs, self.facts = suite, specs, facts
         self.workers = [self._spawn() for _ in range(n)]
 
     def _spawn(self) -> _Worker:
         parent, child = self.ctx.Pipe(duplex=True)
-        proc = self.ctx.Process(target=_worker_main, args=(child, self.suite, self.specs), daemon=True)
+        proc = self.ctx.Process(target=_worker_main, args=(child, self.suite, self.specs, self.facts), daemon=True)
         proc.start()
         child.close()
         return _Worker(proc, parent)
@@ -330,8 +340,11 @@ def make_tasks(items: list[WorkItem], *, workers: int, batchable: set[int] | fro
 
 def run_items(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem], sink: ResultSink,
               *, workers: int = 1, batch_size: int | None = None,
-              batchable: set[int] | frozenset[int] = frozenset()) -> None:
+              batchable: set[int] | frozenset[int] = frozenset(), scenario_facts: bool = False) -> None:
     """Run ``items`` and pass every :class:`EpisodeResult` to ``sink`` (in the calling process).
+
+    ``scenario_facts``: the first result of each scenario from a process carries the store's
+    facts of that scenario (``EpisodeResult.scenario_facts``), made where it was built.
 
     ``workers = 0`` runs in this process (no crash isolation; the in-episode alarm still
     guards hangs). Otherwise ``workers`` processes share the items in tasks
@@ -340,7 +353,7 @@ def run_items(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem], 
     tasks = make_tasks(items, workers=workers, batchable=batchable, batch_size=batch_size)
     if workers <= 0:
         with _stdout_to_stderr():  # as in the workers
-            runner = _Runner(suite, specs)
+            runner = _Runner(suite, specs, facts=scenario_facts)
             for task in tasks:
                 chunk = [item for _, item in task]
                 results = runner.try_batch(chunk)
@@ -352,7 +365,7 @@ def run_items(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem], 
     queue: deque[deque[tuple[int, WorkItem]]] = deque(deque(t) for t in tasks)
     retries: dict[int, int] = {}
     hard_limit = episode_deadline(suite)
-    pool = _Pool(min(workers, len(queue)), suite, specs)
+    pool = _Pool(min(workers, len(queue)), suite, specs, facts=scenario_facts)
     remaining = len(items)
     try:
         while remaining:

@@ -43,14 +43,15 @@ __all__ = ["run_items_ray", "probe_address"]
 _RUNNERS: dict[int, _Runner] = {}  # per Ray worker process: controllers built once per run
 
 
-def _run_batch(run_token: int, suite: Suite, specs: list[ControllerSpec], batch: list[WorkItem]):
+def _run_batch(run_token: int, suite: Suite, specs: list[ControllerSpec], batch: list[WorkItem],
+               facts: bool = False):
     runner = _RUNNERS.get(run_token)
     if runner is None:
         from dockbench import pin_blas_threads
 
         pin_blas_threads()
         _RUNNERS.clear()
-        runner = _RUNNERS[run_token] = _Runner(suite, specs)
+        runner = _RUNNERS[run_token] = _Runner(suite, specs, facts=facts)
     out = []
     for group in _groups(list(enumerate(batch))):
         chunk = [item for _, item in group]
@@ -120,8 +121,9 @@ class _TaskClock:
 def run_items_ray(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem],
                   sink: Callable[[Any], None], *, workers: int = 2, address: str | None = None,
                   batch_size: int | None = None, max_retries: int = 2,
-                  batchable: set[int] | frozenset[int] = frozenset()) -> None:
-    """Run ``items`` on Ray and pass every record to ``sink`` as its task completes."""
+                  batchable: set[int] | frozenset[int] = frozenset(), scenario_facts: bool = False) -> None:
+    """Run ``items`` on Ray and pass every record to ``sink`` as its task completes
+    (``scenario_facts`` as in :func:`dockbench.harness.run_items`)."""
     ray = _import_ray()
     started = False
     if not ray.is_initialized():
@@ -151,7 +153,7 @@ def run_items_ray(suite: Suite, specs: list[ControllerSpec], items: list[WorkIte
         while todo or pending:
             while todo and len(pending) < window:
                 batch = todo.popleft()
-                ref = remote.remote(token, suite_ref, specs_ref, batch)
+                ref = remote.remote(token, suite_ref, specs_ref, batch, scenario_facts)
                 submitted[ref] = batch
                 pending.append(ref)
             for ref in clock.tick(pending, {r: len(b) for r, b in submitted.items()}, time.monotonic()):

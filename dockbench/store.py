@@ -98,6 +98,10 @@ def _clean(v: Any) -> Any:
     return v
 
 
+_ADD_SCENARIO = ("INSERT OR IGNORE INTO scenarios VALUES (:condition, :scenario, :split, :hs_m, :tp_s, "
+                 ":gamma, :mass_kg, :drag_coeff, :h0_m, :deck_sigma_m, :deck_rate_sigma_mps)")
+
+
 class ResultStore:
     """``results.sqlite`` of a run directory."""
 
@@ -157,9 +161,9 @@ class ResultStore:
         return None if row is None else row[0]
 
     def add_episode(self, row: dict[str, Any], trajectory: dict | None = None,
-                    decision_us: np.ndarray | None = None) -> bool:
-        """Insert one episode (committed at once) with its trajectory and the per-decision
-        latencies it measured, if any. False if it was already stored."""
+                    decision_us: np.ndarray | None = None, scenario: dict[str, Any] | None = None) -> bool:
+        """Insert one episode (committed at once) with its trajectory, the per-decision
+        latencies it measured and its scenario's facts, if any. False if it was already stored."""
         values = [_clean(row.get(k)) for k in EPISODE_COLUMNS]
         for name in _BOOL_COLUMNS:
             values[list(EPISODE_COLUMNS).index(name)] = int(bool(row.get(name)))
@@ -175,14 +179,13 @@ class ResultStore:
                 self.db.execute("INSERT OR REPLACE INTO timings VALUES (?, ?, ?, ?, ?)",
                                 (row["controller"], row["condition"], row["scenario"], row.get("split", "eval"),
                                  np.asarray(decision_us, dtype="<f4").tobytes()))
+            if scenario is not None:
+                self.db.execute(_ADD_SCENARIO, scenario)
         return bool(cur.rowcount)
 
     def add_scenarios(self, rows: Iterable[dict[str, Any]]) -> None:
         with _writing(self.path), self.db:
-            self.db.executemany(
-                "INSERT OR IGNORE INTO scenarios VALUES (:condition, :scenario, :split, :hs_m, :tp_s, "
-                ":gamma, :mass_kg, :drag_coeff, :h0_m, :deck_sigma_m, :deck_rate_sigma_mps)",
-                list(rows))
+            self.db.executemany(_ADD_SCENARIO, list(rows))
 
     # -- reading ----------------------------------------------------------------------------
     def done_keys(self) -> set[tuple[str, str, int, str]]:

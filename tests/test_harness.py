@@ -334,8 +334,8 @@ def test_a_worker_that_died_idle_is_replaced_not_a_crash(smoke_suite, monkeypatc
 
     original = harness._Pool.__init__
 
-    def init(self, n, suite, specs):
-        original(self, n, suite, specs)
+    def init(self, n, suite, specs, **kwargs):
+        original(self, n, suite, specs, **kwargs)
         self.workers[1].proc.kill()  # dead before it was given anything
         self.workers[1].proc.join()
 
@@ -538,3 +538,24 @@ def test_stdout_comes_back_even_when_stderr_is_broken(monkeypatch):
         assert os.fstat(1).st_ino == os.fstat(2).st_ino
         raise KeyError("the run failed")
     assert fd_state() == before
+
+
+@pytest.mark.parametrize("workers", ["0", "1"])
+def test_scenario_facts_come_with_the_episodes(tmp_path, workers):
+    """The store's scenario facts are made where each scenario is built for its episodes (not
+    built a second time by the driver), one row per scenario, equal to Scenario.metadata; an
+    episode that killed its worker gets its scenario's facts from the driver."""
+    from dockbench.scenarios import make_scenario
+    from dockbench.suites import load_suite
+
+    out = tmp_path / "run"
+    ids = f"{UC}:SimplePD" if workers == "0" else f"{UC}:CrashesWorker"  # (it kills its process)
+    assert main(["run", "--suite", "smoke", "--controllers", ids, "--episodes", "3", "--workers", workers,
+                 "--out", str(out), "--no-progress", "--no-report"]) == 0
+    with ResultStore(out / "results.sqlite", readonly=True) as s:
+        stored, episodes = s.scenarios(), s.episodes()
+    assert workers == "0" or any(r["failure_reason"] == "worker_crash" for r in episodes)
+    suite = load_suite("smoke")
+    expected = [{"condition": c, "scenario": i, "split": "eval", **make_scenario(suite, c, i).metadata()}
+                for c in ("ss3", "ss5") for i in range(3)]
+    assert stored == expected

@@ -62,6 +62,9 @@ def test_ray_table_equals_local_table_with_faults(tmp_path):
     assert local == remote
     reasons = {r["failure_reason"] for r in remote}
     assert {"controller_error", "worker_crash", "wall_timeout"} <= reasons
+    with ResultStore(tmp_path / "local" / "results.sqlite", readonly=True) as a, \
+            ResultStore(tmp_path / "ray" / "results.sqlite", readonly=True) as b:
+        assert len(a.scenarios()) == 2 * 6 and a.scenarios() == b.scenarios()  # facts from the Ray tasks too
     manifest = json.loads((tmp_path / "ray" / "manifest.json").read_text())
     assert manifest["backend"] == "ray"
 
