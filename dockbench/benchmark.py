@@ -105,11 +105,33 @@ def _resolve_suite(opts: RunOptions, manifest: dict[str, Any] | None) -> Suite:
     else:
         suite = load_suite(opts.suite)
     suite = suite.with_overrides(seed=opts.seed, episodes=opts.episodes)
-    if manifest is not None and suite_fingerprint(suite_to_dict(suite)) != suite_fingerprint(manifest["suite"]):
+    now = suite_to_dict(suite)
+    if manifest is not None and suite_fingerprint(now) != suite_fingerprint(manifest["suite"]):
+        was = {k: v for k, v in manifest["suite"].items() if k != "source"}
+        diff = _differences(was, {k: v for k, v in now.items() if k != "source"})
+        shown = "; ".join(f"{path} {a!r} in the run, {b!r} now" for path, a, b in diff[:3])
+        more = f" (and {len(diff) - 3} more)" if len(diff) > 3 else ""
         raise RunDirectoryError(
             f"--resume: {opts.out} was made by suite {manifest['suite']['suite']['name']!r} with other "
-            "settings (seed, episodes or values differ); resume it with the same suite, or start a new --out")
+            f"settings ({shown}{more}); resume it with the same suite and options, or start a new --out")
     return suite
+
+
+def _differences(a: Any, b: Any, path: str = "") -> list[tuple[str, Any, Any]]:
+    """(dotted path, value in a, value in b) where two JSON-like documents differ."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in sorted(set(a) | set(b), key=str):
+            out += _differences(a.get(k), b.get(k), f"{path}.{k}" if path else str(k))
+        return out
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        out = []
+        for i, (x, y) in enumerate(zip(a, b)):
+            name = x.get("name") if isinstance(x, dict) and isinstance(x.get("name"), str) else str(i)
+            out += _differences(x, y, f"{path}[{name}]")
+        return out
+    return [] if json.dumps(a, sort_keys=True, default=str) == json.dumps(b, sort_keys=True, default=str) \
+        else [(path, a, b)]
 
 
 def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict[str, Any] | None, int]:

@@ -14,7 +14,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from dockbench import __version__
-from dockbench.errors import DockbenchError
+from dockbench.errors import ConfigError, DockbenchError
 
 __all__ = ["main", "build_parser"]
 
@@ -127,10 +127,16 @@ def _cmd_check(args: argparse.Namespace) -> int:
     if args.write_thresholds:
         from dockbench.rundir import atomic_write_text
 
+        if args.thresholds or args.baseline or args.junit:
+            raise ConfigError("--write-thresholds writes a threshold file instead of checking: leave out "
+                              "--thresholds, --baseline and --junit (check against the file in a second call)")
+        _writable("--write-thresholds", args.write_thresholds)
         atomic_write_text(args.write_thresholds, suggest_thresholds(args.run_dir, margin=args.margin))
         print(f"wrote {args.write_thresholds}")
         return EXIT_OK
 
+    if args.junit:  # before check.json is rewritten: a bad path must leave the run as it was
+        _writable("--junit", args.junit)
     results, doc = check_run(args.run_dir, thresholds=args.thresholds, baseline=args.baseline,
                              tolerance=args.tolerance, use_ci=args.use_ci)
     if args.junit:
@@ -239,6 +245,58 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _writable(flag: str, path: str) -> None:
+    """An output file's directory must exist and be writable, and the path not be a directory."""
+    import os
+    from pathlib import Path
+
+    p = Path(path)
+    parent = p.parent if str(p.parent) else Path(".")
+    if p.is_dir():
+        raise ConfigError(f"{flag} {path}: is a directory; give a file name")
+    if not parent.is_dir():
+        raise ConfigError(f"{flag} {path}: directory {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise ConfigError(f"{flag} {path}: directory {parent} is not writable")
+
+
+class _StdoutGuard:
+    """``sys.stdout`` that stops writing, without an error, once its reader has gone
+    (``dockbench ... | head``): the command finishes and keeps its own exit status."""
+
+    def __init__(self, stream):
+        self._stream, self._gone = stream, False
+
+    def _lost(self) -> None:
+        import os
+
+        self._gone = True
+        try:  # later writes of anyone (a C library, the interpreter's exit flush) go nowhere
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self._stream.fileno())
+            os.close(devnull)
+        except (OSError, ValueError, AttributeError):
+            pass
+
+    def write(self, text: str) -> int:
+        if not self._gone:
+            try:
+                return self._stream.write(text)
+            except BrokenPipeError:
+                self._lost()
+        return len(text)
+
+    def flush(self) -> None:
+        if not self._gone:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._lost()
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
+
+
 def _optional_commands() -> list[Callable[[argparse._SubParsersAction], None]]:
     """Subcommands registered by the layers (each module's ``register(subparsers)``)."""
     import importlib
@@ -257,6 +315,18 @@ _EXTRA_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = _optional_
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    previous = sys.stdout
+    if previous is not None and not isinstance(previous, _StdoutGuard):
+        sys.stdout = _StdoutGuard(previous)
+    try:
+        return _main(argv)
+    finally:
+        if isinstance(sys.stdout, _StdoutGuard) and sys.stdout is not previous:
+            sys.stdout.flush()
+            sys.stdout = previous
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -138,12 +138,24 @@ def resolve_controller(text: str, *, trust_model: bool = False) -> ControllerSpe
         if not callable(obj):
             raise ControllerNotFoundError(f"{text!r} is not a class or factory")
         name = getattr(obj, "name", None)
-        cid = name if isinstance(name, str) and _ID_RE.match(name) else text.rsplit(":", 1)[1].lower()
+        if isinstance(name, str) and not _ID_RE.match(name):  # reports and threshold files use the id
+            raise ConfigError(f"{text}: name {name!r} is not a controller id (lowercase letters, digits "
+                              f"and '-', starting with a letter or digit, at most 48 characters, e.g. "
+                              f"{_suggest_id(name)!r})")
+        attr = text.rsplit(":", 1)[1].lower()
+        cid = name if isinstance(name, str) else attr if _ID_RE.match(attr) else _suggest_id(attr)
         return ControllerSpec(cid, text, (), bool(getattr(obj, "privileged", False)))
     if text in registry:
         e = registry[text]
         return ControllerSpec(e.id, e.target, (), _privileged(e))
     raise _unknown(text, registry)
+
+
+def _suggest_id(text: str) -> str:
+    """A controller id made from a name or class name: HoverThenDrop -> hover-then-drop."""
+    kebab = re.sub(r"(?<=[a-z0-9])(?=[A-Z])", "-", text)
+    kebab = re.sub(r"[^a-z0-9]+", "-", kebab.lower()).strip("-")[:48].strip("-")
+    return kebab or "controller"
 
 
 def _privileged(e: ControllerEntry) -> bool:
@@ -168,7 +180,7 @@ def _unknown(name: str, registry: dict[str, ControllerEntry], *, usage: str = ""
 
 def parse_controller_list(text: str | None, *, trust_model: bool = False) -> list[ControllerSpec]:
     """``--controllers`` -> specs (default: every registered controller). Ids must be unique."""
-    if text is None or text.strip() in ("", "all"):
+    if text is None or text.strip() == "all":
         items = list(available_controllers())
     else:
         items = [t for t in (s.strip() for s in text.split(",")) if t]

@@ -425,3 +425,45 @@ def test_disk_full_gives_a_clear_error_and_an_intact_store(tmp_path):
         assert not (out / "summary.json").exists()
     finally:
         subprocess.run(["umount", "-l", str(tiny)])
+
+
+def test_more_bad_run_and_check_options(finished_run, tmp_path):
+    """An empty --controllers, a controller name that is no id, and check outputs that cannot be
+    written: one line, exit 2, and the run directory as it was (check.json included)."""
+    assert_clean_failure(run(["run", "--suite", "smoke", "--controllers", "", "--out", str(tmp_path / "a")],
+                             tmp_path), "--controllers is empty")
+    assert_clean_failure(run(["run", "--suite", "smoke", "--controllers", f"{UC}:BadlyNamed",
+                              "--out", str(tmp_path / "b")], tmp_path),
+                         "name 'Bad Name!' is not a controller id (lowercase letters, digits and '-'")
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+    bounds = tmp_path / "t.toml"
+    bounds.write_text("[simple-pd]\nsuccess_rate = { min = 0.1 }\n")
+    assert run(["check", str(finished_run), "--thresholds", str(bounds)], tmp_path).returncode == 0
+    before = snapshot(finished_run)
+    assert_clean_failure(run(["check", str(finished_run), "--thresholds", str(bounds), "--junit",
+                              str(tmp_path / "missing" / "j.xml")], tmp_path), "directory")
+    assert_clean_failure(run(["check", str(finished_run), "--write-thresholds", str(tmp_path / "w.toml"),
+                              "--thresholds", str(bounds)], tmp_path), "--write-thresholds writes a threshold file")
+    assert snapshot(finished_run) == before and not (tmp_path / "w.toml").exists()
+
+
+def test_resume_with_other_settings_names_them(finished_run, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(finished_run, copy)
+    before = snapshot(copy)
+    assert_clean_failure(run(["run", "--suite", "smoke", "--episodes", "3", "--out", str(copy), "--resume"], tmp_path),
+                         "suite.episodes 2 in the run, 3 now")
+    assert snapshot(copy) == before
+
+
+def test_a_reader_that_goes_away_is_not_an_error(finished_run, tmp_path):
+    """`dockbench export RUN --format markdown | head -0`: stdout closed before the table is
+    written is no traceback and no exit 1 (which a gate would read as a failed check)."""
+    proc = subprocess.Popen([sys.executable, "-m", "dockbench.cli", "export", str(finished_run), "--format", "markdown"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=tmp_path, env=ENV)
+    proc.stdout.close()  # the reader is gone before anything was written
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 0, err
+    assert "Traceback" not in err and "BrokenPipe" not in err
