@@ -68,7 +68,8 @@ def _describe(value: Any) -> str:
 def _check_number(path: str, value: float, meta: Mapping[str, Any]) -> None:
     unit = f" {meta['unit']}" if meta.get("unit") else ""
     if isinstance(value, float) and not math.isfinite(value):
-        raise ConfigError(f"{path} must be a finite number{unit}, got {value!r}")
+        raise ConfigError(f"{path} must be a finite number (in{unit}), got {value!r}" if unit
+                          else f"{path} must be a finite number, got {value!r}")
     for key, op, word in (("gt", float.__gt__, ">"), ("ge", float.__ge__, ">="),
                           ("lt", float.__lt__, "<"), ("le", float.__le__, "<=")):
         bound = meta.get(key)

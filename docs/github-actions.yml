@@ -13,8 +13,10 @@ jobs:
           python-version: "3.11"
       - name: Install dockbench and your controller
         run: |
-          # dockbench from its repository (replace with the URL or path you use)
-          pip install "dockbench[all] @ git+https://example.org/your-mirror/dockbench.git"
+          # dockbench from its repository (replace the URL with the one you use); the CPU
+          # build of torch (PyPI's Linux wheel is the multi-GB CUDA one)
+          pip install --extra-index-url https://download.pytorch.org/whl/cpu \
+            "dockbench[all] @ git+https://example.org/your-mirror/dockbench.git"
           pip install -e .
       - name: Run the offshore suite on your controller and the baselines
         run: |

@@ -42,7 +42,7 @@ SUITE_CASES = [
     ("garbage", b"\x00\xff\xfe\x9c binary", "is not UTF-8 text"),
     ("bad-toml", "[suite\nname = 'x'", "is not valid TOML"),
     ("hs-negative", _suite_with("hs_m = 2.0", "hs_m = -2.0"), "conditions[ss4].hs_m must be > 0 m, got -2.0"),
-    ("tp-nan", _suite_with("tp_s = 8.0", "tp_s = nan"), "conditions[ss4].tp_s must be a finite number s, got nan"),
+    ("tp-nan", _suite_with("tp_s = 8.0", "tp_s = nan"), "conditions[ss4].tp_s must be a finite number (in s), got nan"),
     ("gamma-string", _suite_with("tp_s = 8.0", "tp_s = 8.0\ngamma = 'high'"),
      "conditions[ss4].gamma must be a number, got str 'high'"),
     ("gamma-beyond-dnv", _suite_with("tp_s = 8.0", "tp_s = 8.0\ngamma = 10.0"),

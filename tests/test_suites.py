@@ -50,7 +50,7 @@ def test_minimal_suite_from_file_gets_defaults(write_suite):
     ("conditions.0.hs_m", 0, "conditions[ss4].hs_m must be > 0 m, got 0"),
     ("conditions.0.gamma", 0.5, "conditions[ss4].gamma must be >= 1, got 0.5"),
     ("conditions.0.hs_m", "2", "conditions[ss4].hs_m must be a number, got str '2'"),
-    ("conditions.0.hs_m", float("nan"), "conditions[ss4].hs_m must be a finite number m, got nan"),
+    ("conditions.0.hs_m", float("nan"), "conditions[ss4].hs_m must be a finite number (in m), got nan"),
     ("suite.episodes", 0, "suite.episodes must be >= 1, got 0"),
     ("suite.episodes", 2.5, "suite.episodes must be an integer, got float 2.5"),
     ("suite.seed", -1, "suite.seed must be >= 0, got -1"),
