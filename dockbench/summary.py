@@ -96,7 +96,8 @@ def inference_stats(rows: list[dict[str, Any]], timings: dict[tuple[str, int], n
     controller made, so only the episode that owns samples in ``timings`` counts:
     ``p50`` is the median over measurements of their median decision (its CI bootstraps
     measurements, not copies); ``p99`` and ``max`` pool every timed decision of the group.
-    ``measurements`` and ``decisions`` say how much went in (no CI from one measurement); a
+    ``measurements`` and ``decisions`` say how much went in (no CI from fewer than
+    ``MIN_CI_MEASUREMENTS``); a
     group without a measurement of its own (a sea state whose batch was timed along an episode
     of another) has none. A store without samples (written
     before they were kept) falls back to the rows' columns: the median of the per-episode
@@ -146,10 +147,17 @@ def check_summary(doc: Any, where: str) -> dict[str, Any]:
     return doc
 
 
+MIN_CI_MEASUREMENTS = 6
+"""Fewest latency measurements a p50 interval is given from: a 95 % interval for a median
+needs at least 6 values even distribution-free (the sample's extremes cover the median with
+probability 1 - 2 x 0.5^n, >= 0.95 from n = 6); a bootstrap of fewer (a batched controller on
+two workers is timed twice) only restates their range."""
+
+
 def _median_ci(values: np.ndarray, seed: int) -> list[float] | None:
-    """Bootstrap 95 % CI of the median; None from fewer than two measurements (one batch is
-    one measurement: an interval of width 0 would claim a certainty nobody has)."""
-    return stats.describe(values, seed=seed)["median_ci95"] if values.size >= 2 else None
+    """Bootstrap 95 % CI of the median of latency measurements; None from fewer than
+    ``MIN_CI_MEASUREMENTS`` (one batch is one measurement)."""
+    return stats.describe(values, seed=seed)["median_ci95"] if values.size >= MIN_CI_MEASUREMENTS else None
 
 
 def _paired(by_ctrl: dict[str, list[dict]], reference: str, seed: int) -> dict[str, Any]:

@@ -80,3 +80,18 @@ def test_a_sea_state_without_a_measurement_of_its_own_has_none(run):
     empty = next(v for v in per.values() if v["measurements"] == 0)
     assert empty["p50"] is None and empty["p99"] is None and empty["p50_ci95"] is None
     assert all(groups["mpc"]["inference_us"]["measurements"] == 3 for groups in doc["conditions"].values())
+
+
+def test_a_latency_interval_needs_six_measurements():
+    """Two batches on two workers are two measurements: their 'interval' would only restate
+    their range, so the p50 has none below six (the fewest a 95 % median interval allows)."""
+    from dockbench.summary import MIN_CI_MEASUREMENTS, inference_stats
+
+    rows = [{"condition": "ss3", "scenario": i} for i in range(8)]
+    rng = np.random.default_rng(1)
+    for n in (1, 2, MIN_CI_MEASUREMENTS - 1, MIN_CI_MEASUREMENTS):
+        timings = {("ss3", i): rng.uniform(10, 20, 50).astype("f4") for i in range(n)}
+        inf = inference_stats(rows, timings, seed=0)
+        assert inf["measurements"] == n
+        assert (inf["p50_ci95"] is None) == (n < 6), (n, inf["p50_ci95"])
+    assert 0.5 ** 5 * 2 > 0.05 >= 0.5 ** 6 * 2  # why six: the extremes of n values miss the median w.p. 2^(1-n)
