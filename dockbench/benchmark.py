@@ -124,11 +124,24 @@ def _differences(a: Any, b: Any, path: str = "") -> list[tuple[str, Any, Any]]:
         for k in sorted(set(a) | set(b), key=str):
             out += _differences(a.get(k), b.get(k), f"{path}.{k}" if path else str(k))
         return out
+    named = [[x.get("name") for x in v] if all(isinstance(x, dict) for x in v) else None for v in (a, b)] \
+        if isinstance(a, list) and isinstance(b, list) else [None, None]
+    if named[0] is not None and named[1] is not None and len(set(named[0])) == len(a) \
+            and len(set(named[1])) == len(b):  # tables with unique names (conditions): match by name
+        if named[0] != named[1] and sorted(map(str, named[0])) == sorted(map(str, named[1])):
+            return [(f"{path} order", named[0], named[1])]
+        ta, tb = dict(zip(named[0], a)), dict(zip(named[1], b))
+        out = []
+        for n in [*named[0], *(x for x in named[1] if x not in ta)]:
+            if n not in tb or n not in ta:
+                out.append((f"{path}[{n}]", "present" if n in ta else "absent", "present" if n in tb else "absent"))
+            else:
+                out += _differences(ta[n], tb[n], f"{path}[{n}]")
+        return out
     if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
         out = []
         for i, (x, y) in enumerate(zip(a, b)):
-            name = x.get("name") if isinstance(x, dict) and isinstance(x.get("name"), str) else str(i)
-            out += _differences(x, y, f"{path}[{name}]")
+            out += _differences(x, y, f"{path}[{i}]")
         return out
     return [] if json.dumps(a, sort_keys=True, default=str) == json.dumps(b, sort_keys=True, default=str) \
         else [(path, a, b)]
@@ -372,7 +385,6 @@ def _run_in(out: Path, opts: RunOptions, suite: Suite, specs: list[ControllerSpe
         if opts._scenario_rows is not None:  # made by validation; else each comes with its first episode
             _store_scenarios(store, opts._scenario_rows)
         _run(store, suite, specs, workers, opts)
-        _complete_scenarios(store, suite)
         summary = write_summary(out, store, manifest)
     return out, summary
 
@@ -396,16 +408,6 @@ def _store_scenarios(store: ResultStore, rows: list[dict[str, Any]]) -> None:
         store.add_scenarios(rows)
 
 
-def _complete_scenarios(store: ResultStore, suite: Suite) -> None:
-    """Facts for stored episodes whose scenario has none: the workers send each scenario's
-    with its first episode, but an episode that crashed its worker, or a store from before,
-    has none (built here; usually none are missing)."""
-    have = {(r["condition"], r["scenario"]) for r in store.scenarios()}
-    need = sorted({(c, int(i)) for _, c, i, split in store.done_keys() if split == "eval"} - have)
-    if need:
-        store.add_scenarios(_scenario_rows(suite, only=set(need)))
-
-
 def _run(store: ResultStore, suite: Suite, specs: list[ControllerSpec], workers: int, opts: RunOptions) -> None:
     from dockbench.harness import plan_work, run_items
     from dockbench.progress import RunProgress
@@ -415,8 +417,19 @@ def _run(store: ResultStore, suite: Suite, specs: list[ControllerSpec], workers:
     total = len(items) + sum(1 for d in done if d[0] in {s.id for s in specs})
     progress = RunProgress(total, total - len(items), enabled=opts.progress)
 
+    have_facts = {(r["condition"], r["scenario"]) for r in store.scenarios()}
+
     def sink(res) -> None:
-        store.add_episode(res.row(), res.trajectory, res.decision_us, res.scenario_facts)
+        # every stored episode has its scenario's facts, in the same transaction: they come with
+        # the scenario's first episode from the process that built it; a row the driver made
+        # (a crashed or overdue worker's episode) or the first after a resume may bring none
+        key = (res.condition, res.scenario)
+        facts = res.scenario_facts
+        if facts is None and key not in have_facts and res.split == "eval":
+            facts = _scenario_rows(suite, only={key})[0]
+        store.add_episode(res.row(), res.trajectory, res.decision_us, facts)
+        if facts is not None:
+            have_facts.add(key)
         progress.update(res)
 
     with progress:

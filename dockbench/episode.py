@@ -70,7 +70,7 @@ class EpisodeResult:
     """The per-decision latencies this row measured (us, float32), stored beside the row so
     the summary can pool them; None where the timing columns are another row's (the other
     episodes of a batch share the one measurement its shadow controller made)."""
-    scenario_facts: dict[str, Any] | None = field(default=None, repr=False)
+    scenario_facts: dict[str, Any] | None = field(default=None, repr=False, compare=False)
     """The store's facts of this row's scenario (``Scenario.metadata`` with its key), sent
     along by the process that built the scenario when the run asked for them; else None."""
 

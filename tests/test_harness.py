@@ -559,3 +559,26 @@ def test_scenario_facts_come_with_the_episodes(tmp_path, workers):
     expected = [{"condition": c, "scenario": i, "split": "eval", **make_scenario(suite, c, i).metadata()}
                 for c in ("ss3", "ss5") for i in range(3)]
     assert stored == expected
+
+
+def test_an_interrupted_run_stores_facts_with_every_episode(tmp_path, monkeypatch):
+    """Ctrl-C right after the driver stored a crashed worker's episode (a row no process that
+    built the scenario sent): that episode's scenario has its facts already."""
+    from dockbench import store as store_mod
+
+    original = store_mod.ResultStore.add_episode
+
+    def add_episode(self, row, *args, **kwargs):
+        stored = original(self, row, *args, **kwargs)
+        if row.get("failure_reason") == "worker_crash":
+            raise KeyboardInterrupt
+        return stored
+
+    monkeypatch.setattr(store_mod.ResultStore, "add_episode", add_episode)
+    out = tmp_path / "run"
+    assert main(["run", "--suite", "smoke", "--controllers", f"{UC}:CrashesWorker", "--episodes", "3",
+                 "--workers", "1", "--out", str(out), "--no-progress", "--no-report"]) == 130
+    with ResultStore(out / "results.sqlite", readonly=True) as s:
+        episodes = {(r["condition"], r["scenario"]): r["failure_reason"] for r in s.episodes()}
+        facts = {(r["condition"], r["scenario"]) for r in s.scenarios()}
+    assert "worker_crash" in episodes.values() and set(episodes) <= facts
