@@ -198,6 +198,9 @@ def _judge(bound: Bound, value: float | None, ci: list[float] | None) -> tuple[s
     if value is None:
         return "fail", "no value (no episode landed)"
     if bound.use_ci and not ci:
+        if bound.metric.startswith("inference_us"):
+            return "fail", ("no confidence interval: fewer than 6 latency measurements (a batch of episodes "
+                            "is timed once); gate the point value, or run more batches")
         return "fail", "no confidence interval"
     # the pessimistic end: the upper end must respect a max, the lower end a min
     judged = (ci[1] if bound.kind == "max" else ci[0]) if bound.use_ci else value

@@ -94,9 +94,9 @@ def inference_stats(rows: list[dict[str, Any]], timings: dict[tuple[str, int], n
 
     Each timed episode is one measurement -- a batch's episodes share the one its shadow
     controller made, so only the episode that owns samples in ``timings`` counts:
-    ``p50`` is the median over measurements of their median decision (its CI bootstraps
+    ``p50`` is the median over measurements of their median decision (its CI is over
     measurements, not copies); ``p99`` and ``max`` pool every timed decision of the group.
-    ``measurements`` and ``decisions`` say how much went in (no CI from fewer than
+    ``measurements`` and ``decisions`` say how much went in (a CI needs
     ``MIN_CI_MEASUREMENTS``); a
     group without a measurement of its own (a sea state whose batch was timed along an episode
     of another) has none. A store without samples (written
@@ -148,16 +148,24 @@ def check_summary(doc: Any, where: str) -> dict[str, Any]:
 
 
 MIN_CI_MEASUREMENTS = 6
-"""Fewest latency measurements a p50 interval is given from: a 95 % interval for a median
-needs at least 6 values even distribution-free (the sample's extremes cover the median with
-probability 1 - 2 x 0.5^n, >= 0.95 from n = 6); a bootstrap of fewer (a batched controller on
-two workers is timed twice) only restates their range."""
+"""Fewest latency measurements a p50 interval comes from: the interval is the distribution-free
+one of order statistics (``scipy.stats.quantile_test``), which covers the median with
+probability >= 95 % whatever the distribution of the measurements, and the widest it can be,
+the sample's range, covers it with probability 1 - 2 x 0.5^n -- below 95 % for n < 6. (A
+bootstrap percentile interval covers less than 95 % at such sizes; a batched controller on
+two workers is timed twice.)"""
 
 
 def _median_ci(values: np.ndarray, seed: int) -> list[float] | None:
-    """Bootstrap 95 % CI of the median of latency measurements; None from fewer than
-    ``MIN_CI_MEASUREMENTS`` (one batch is one measurement)."""
-    return stats.describe(values, seed=seed)["median_ci95"] if values.size >= MIN_CI_MEASUREMENTS else None
+    """Distribution-free 95 % interval of the median of latency measurements (order
+    statistics); None from fewer than ``MIN_CI_MEASUREMENTS`` (one batch is one measurement).
+    ``seed`` is unused: the interval is exact, not resampled."""
+    if values.size < MIN_CI_MEASUREMENTS:
+        return None
+    from scipy.stats import quantile_test
+
+    ci = quantile_test(values, q=float(np.median(values)), p=0.5).confidence_interval(0.95)
+    return [float(ci.low), float(ci.high)]
 
 
 def _paired(by_ctrl: dict[str, list[dict]], reference: str, seed: int) -> dict[str, Any]:
