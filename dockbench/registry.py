@@ -142,8 +142,7 @@ def resolve_controller(text: str, *, trust_model: bool = False) -> ControllerSpe
             raise ConfigError(f"{text}: name {name!r} is not a controller id (lowercase letters, digits "
                               f"and '-', starting with a letter or digit, at most 48 characters, e.g. "
                               f"{_suggest_id(name)!r})")
-        attr = text.rsplit(":", 1)[1].lower()
-        cid = name if isinstance(name, str) else attr if _ID_RE.match(attr) else _suggest_id(attr)
+        cid = name if isinstance(name, str) else text.rsplit(":", 1)[1].lower()  # (ids of earlier runs)
         return ControllerSpec(cid, text, (), bool(getattr(obj, "privileged", False)))
     if text in registry:
         e = registry[text]

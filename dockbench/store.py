@@ -133,7 +133,7 @@ class ResultStore:
                 raise RunDirectoryError(f"cannot write to {self.path} ({exc}); fix its permissions "
                                         "(the episodes stored so far are intact)") from None
             raise RunDirectoryError(f"{self.path} is not a readable dockbench results store "
-                                    f"({exc}); remove it, or run into another directory") from None
+                                    f"({exc}): the run directory is damaged (a new run needs another --out)") from None
 
     def _check_schema(self) -> None:
         row = self.db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
