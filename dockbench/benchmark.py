@@ -33,7 +33,7 @@ from dockbench.rundir import (
     suite_fingerprint,
     write_json,
 )
-from dockbench.scenarios import ScenarioKey, make_scenario, scenario_keys
+from dockbench.scenarios import make_scenario, scenario_keys
 from dockbench.store import ResultStore
 from dockbench.suites import Suite, load_suite, parse_suite, suite_to_dict
 
@@ -117,6 +117,14 @@ def _resolve_suite(opts: RunOptions, manifest: dict[str, Any] | None) -> Suite:
     return suite
 
 
+def _table_names(v: Any) -> list[Any] | None:
+    """The names of a list of tables (a suite's conditions) when each has its own; else None."""
+    if not isinstance(v, list) or not all(isinstance(x, dict) for x in v):
+        return None
+    names = [x.get("name") for x in v]
+    return names if len(set(names)) == len(names) else None
+
+
 def _differences(a: Any, b: Any, path: str = "") -> list[tuple[str, Any, Any]]:
     """(dotted path, value in a, value in b) where two JSON-like documents differ."""
     if isinstance(a, dict) and isinstance(b, dict):
@@ -124,19 +132,17 @@ def _differences(a: Any, b: Any, path: str = "") -> list[tuple[str, Any, Any]]:
         for k in sorted(set(a) | set(b), key=str):
             out += _differences(a.get(k), b.get(k), f"{path}.{k}" if path else str(k))
         return out
-    named = [[x.get("name") for x in v] if all(isinstance(x, dict) for x in v) else None for v in (a, b)] \
-        if isinstance(a, list) and isinstance(b, list) else [None, None]
-    if named[0] is not None and named[1] is not None and len(set(named[0])) == len(a) \
-            and len(set(named[1])) == len(b):  # tables with unique names (conditions): match by name
-        if named[0] != named[1] and sorted(map(str, named[0])) == sorted(map(str, named[1])):
-            return [(f"{path} order", named[0], named[1])]
-        ta, tb = dict(zip(named[0], a)), dict(zip(named[1], b))
+    na, nb = _table_names(a), _table_names(b)
+    if na is not None and nb is not None:  # tables with unique names (conditions): match by name
+        if na != nb and sorted(map(str, na)) == sorted(map(str, nb)):
+            return [(f"{path} order", na, nb)]
+        ta, tb = dict(zip(na, a)), dict(zip(nb, b))
         out = []
-        for n in [*named[0], *(x for x in named[1] if x not in ta)]:
-            if n not in tb or n not in ta:
-                out.append((f"{path}[{n}]", "present" if n in ta else "absent", "present" if n in tb else "absent"))
-            else:
+        for n in [*na, *(x for x in nb if x not in ta)]:
+            if n in ta and n in tb:
                 out += _differences(ta[n], tb[n], f"{path}[{n}]")
+            else:
+                out.append((f"{path}[{n}]", "present" if n in ta else "absent", "present" if n in tb else "absent"))
         return out
     if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
         out = []
@@ -389,15 +395,10 @@ def _run_in(out: Path, opts: RunOptions, suite: Suite, specs: list[ControllerSpe
     return out, summary
 
 
-def _scenario_rows(suite: Suite, only: set[tuple[str, int]] | None = None) -> list[dict[str, Any]]:
-    """The store's scenario facts of every evaluation scenario (or those in ``only``),
-    building each one: make_scenario refuses a start below the deck."""
-    rows = []
-    keys = scenario_keys(suite) if only is None else [ScenarioKey(c, i) for c, i in sorted(only)]
-    for key in keys:
-        sc = make_scenario(suite, key.condition, key.index)
-        rows.append({"condition": key.condition, "scenario": key.index, "split": key.split, **sc.metadata()})
-    return rows
+def _scenario_rows(suite: Suite) -> list[dict[str, Any]]:
+    """The store's scenario facts of every evaluation scenario, building each one:
+    make_scenario refuses a start below the deck."""
+    return [make_scenario(suite, key.condition, key.index).facts() for key in scenario_keys(suite)]
 
 
 def _store_scenarios(store: ResultStore, rows: list[dict[str, Any]]) -> None:
@@ -426,7 +427,7 @@ def _run(store: ResultStore, suite: Suite, specs: list[ControllerSpec], workers:
         key = (res.condition, res.scenario)
         facts = res.scenario_facts
         if facts is None and key not in have_facts and res.split == "eval":
-            facts = _scenario_rows(suite, only={key})[0]
+            facts = make_scenario(suite, *key).facts()
         store.add_episode(res.row(), res.trajectory, res.decision_us, facts)
         if facts is not None:
             have_facts.add(key)

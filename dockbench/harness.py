@@ -100,8 +100,7 @@ class _Runner:
                 self._scenarios.pop(next(iter(self._scenarios)))
             self._scenarios[key] = sc
             if self._facts is not None:  # the store's facts, made where the scenario is built anyway
-                self._facts[key] = {"condition": key.condition, "scenario": key.index, "split": key.split,
-                                    **sc.metadata()}
+                self._facts[key] = sc.facts()
         return sc
 
     def _with_facts(self, res: EpisodeResult, key: ScenarioKey) -> EpisodeResult:

@@ -147,6 +147,11 @@ class Scenario:
             rao_natural_period_s=s.waves.rao_natural_period_s, rao_damping_ratio=s.waves.rao_damping_ratio,
         )
 
+    def facts(self) -> dict:
+        """The store's row of this scenario: its key and :meth:`metadata`."""
+        return {"condition": self.key.condition, "scenario": self.key.index, "split": self.key.split,
+                **self.metadata()}
+
     def metadata(self) -> dict:
         """Scenario facts for the store (hidden draws included, for analysis after the run)."""
         # the realized deck over the episode window (short windows are not sea states),

@@ -133,8 +133,7 @@ def make_synthetic_run(out: str | Path, *, suite: str = "offshore",
     with ResultStore(out / "results.sqlite", create=True) as store:
         keys = scenario_keys(s)
         scen = {(k.condition, k.index): make_scenario(s, k.condition, k.index) for k in keys}
-        store.add_scenarios([{"condition": k.condition, "scenario": k.index, "split": k.split,
-                              **scen[(k.condition, k.index)].metadata()} for k in keys])
+        store.add_scenarios([scen[(k.condition, k.index)].facts() for k in keys])
         for k in keys:
             for c in controllers:
                 row = _episode(c, conds[k.condition], k, rng, limit, time_limit)
