@@ -79,15 +79,14 @@ def group_stats(rows: list[dict[str, Any]], *, privileged: bool, seed: int,
         values = [abs(r[col]) if name == "uav_velocity" else r[col]
                   for r in rows if r["landed"] or name == "control_effort"]
         out[name] = stats.describe([v for v in values if v is not None], seed=seed + i)
-    out["inference_us"] = inference_stats(rows, timings or {}, seed=seed + 17)
+    out["inference_us"] = inference_stats(rows, timings or {})
     return out
 
 
 _NO_TIMING = {"p50": None, "p50_ci95": None, "p99": None, "max": None, "measurements": 0, "decisions": 0}
 
 
-def inference_stats(rows: list[dict[str, Any]], timings: dict[tuple[str, int], np.ndarray], *,
-                    seed: int) -> dict[str, Any]:
+def inference_stats(rows: list[dict[str, Any]], timings: dict[tuple[str, int], np.ndarray]) -> dict[str, Any]:
     """Per-decision latency of a group of one controller's rows.
 
     ``timings`` maps (condition, scenario) to the samples of this controller's timed episodes.
@@ -110,13 +109,13 @@ def inference_stats(rows: list[dict[str, Any]], timings: dict[tuple[str, int], n
     if owned:
         p50s = np.array([float(np.median(us)) for _, us in owned])
         pooled = np.concatenate([us for _, us in owned]).astype(float)
-        return {"p50": float(np.median(p50s)), "p50_ci95": _median_ci(p50s, seed),
+        return {"p50": float(np.median(p50s)), "p50_ci95": _median_ci(p50s),
                 "p99": float(np.percentile(pooled, 99)), "max": float(pooled.max()),
                 "measurements": len(owned), "decisions": int(pooled.size)}
     p50s = np.array([r["inference_us_p50"] for r in rows if r["inference_us_p50"] is not None])
     if not p50s.size:
         return dict(_NO_TIMING)
-    return {"p50": float(np.median(p50s)), "p50_ci95": _median_ci(p50s, seed),
+    return {"p50": float(np.median(p50s)), "p50_ci95": _median_ci(p50s),
             "p99": float(np.percentile([r["inference_us_p99"] for r in rows
                                         if r["inference_us_p99"] is not None], 50)),
             "max": float(max(r["inference_us_max"] for r in rows if r["inference_us_max"] is not None)),
@@ -156,10 +155,10 @@ bootstrap percentile interval covers less than 95 % at such sizes; a batched con
 two workers is timed twice.)"""
 
 
-def _median_ci(values: np.ndarray, seed: int) -> list[float] | None:
+def _median_ci(values: np.ndarray) -> list[float] | None:
     """Distribution-free 95 % interval of the median of latency measurements (order
-    statistics); None from fewer than ``MIN_CI_MEASUREMENTS`` (one batch is one measurement).
-    ``seed`` is unused: the interval is exact, not resampled."""
+    statistics, not resampled); None from fewer than ``MIN_CI_MEASUREMENTS`` (one batch is
+    one measurement)."""
     if values.size < MIN_CI_MEASUREMENTS:
         return None
     from scipy.stats import quantile_test

@@ -91,7 +91,7 @@ def test_a_latency_interval_needs_six_measurements():
     rng = np.random.default_rng(1)
     for n in (1, 2, MIN_CI_MEASUREMENTS - 1, MIN_CI_MEASUREMENTS):
         timings = {("ss3", i): rng.uniform(10, 20, 50).astype("f4") for i in range(n)}
-        inf = inference_stats(rows, timings, seed=0)
+        inf = inference_stats(rows, timings)
         assert inf["measurements"] == n
         assert (inf["p50_ci95"] is None) == (n < 6), (n, inf["p50_ci95"])
-    assert 0.5 ** 5 * 2 > 0.05 >= 0.5 ** 6 * 2  # why six: the extremes of n values miss the median w.p. 2^(1-n)
+    # why six: the extremes of n values miss the median with probability 2^(1-n), <= 0.05 from n = 6
