@@ -33,9 +33,36 @@ SPLITS = {"eval": 0, "train": 1}
 STREAMS = {"waves": 0, "sensors": 1, "initial": 2, "dynamics": 3, "controller": 4}
 
 
-def _stream(suite: Suite, split: str, condition: str, index: int, stream: str) -> np.random.Generator:
-    key = (SPLITS[split], zlib.crc32(condition.encode("utf-8")), index, STREAMS[stream])
-    return np.random.default_rng(np.random.SeedSequence(suite.seed, spawn_key=key))
+def _uint32_words(n: int) -> list[int]:
+    """``n`` >= 0 as numpy's SeedSequence reads an int: 32-bit words, least significant first."""
+    words = [n & 0xFFFFFFFF]
+    n >>= 32
+    while n:
+        words.append(n & 0xFFFFFFFF)
+        n >>= 32
+    return words
+
+
+def _key_words(suite: Suite, split: str, condition: str, index: int) -> list[int]:
+    """The entropy words of ``SeedSequence(suite.seed, spawn_key=(split, crc32, index, ...))``
+    up to the stream number: the seed padded to the pool's 4 words, then the spawn key.
+
+    ``SeedSequence(words + [stream])`` has the identical pool, hence identical streams (numpy
+    assembles exactly this array when a spawn key is given; tested against the spawn_key
+    form), at ~1.7 instead of ~8.5 us per stream: numpy coerces a spawn-key tuple in Python.
+    """
+    seed = _uint32_words(suite.seed)
+    seed += [0] * (4 - len(seed))
+    return seed + [SPLITS[split], zlib.crc32(condition.encode("utf-8")), *_uint32_words(index)]
+
+
+def _stream(suite: Suite, split: str, condition: str, index: int, stream: str,
+            words: list[int] | None = None) -> np.random.Generator:
+    """The generator of ``stream`` (``words``: :func:`_key_words` of the same arguments)."""
+    if words is None:
+        words = _key_words(suite, split, condition, index)
+    entropy = np.array([*words, STREAMS[stream]], dtype=np.uint32)
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(entropy)))
 
 
 @dataclass(frozen=True, order=True)
@@ -176,7 +203,8 @@ def make_scenario(suite: Suite, condition: str, index: int, split: str = "eval")
     cond = suite.condition(condition)
     d, w = suite.dynamics, suite.waves
 
-    rng_dyn = _stream(suite, split, cond.name, index, "dynamics")
+    words = _key_words(suite, split, cond.name, index)
+    rng_dyn = _stream(suite, split, cond.name, index, "dynamics", words)
     mass_factor = 1.0 + rng_dyn.uniform(-1.0, 1.0) * suite.randomization.mass_rel
     drag_factor = 1.0 + rng_dyn.uniform(-1.0, 1.0) * suite.randomization.drag_rel
     nominal = PlantParams(mass_kg=d.mass_kg, drag_coeff=d.drag_coeff, drag_model=d.drag_model,
@@ -191,11 +219,11 @@ def make_scenario(suite: Suite, condition: str, index: int, split: str = "eval")
     deck = DeckMotion.from_spectrum(
         lambda f: jonswap_spectrum(f, cond.hs_m, cond.tp_s, cond.gamma),
         fp_hz=1.0 / cond.tp_s, duration_s=duration,
-        rng=_stream(suite, split, cond.name, index, "waves"),
+        rng=_stream(suite, split, cond.name, index, "waves", words),
         n_components=w.n_components, f_min_factor=w.f_min_factor, f_max_factor=w.f_max_factor,
         jitter=w.jitter, amplitudes=w.amplitudes, rao=rao)
 
-    rng_init = _stream(suite, split, cond.name, index, "initial")
+    rng_init = _stream(suite, split, cond.name, index, "initial", words)
     lo, hi = suite.initial.height_m
     h0 = float(rng_init.uniform(lo, hi)) if hi > lo else float(lo)
     if suite.initial.reference == "deck":
@@ -210,8 +238,8 @@ def make_scenario(suite: Suite, condition: str, index: int, split: str = "eval")
 
     sigma = np.array([suite.sensors.height_noise_m, suite.sensors.altitude_noise_m,
                       suite.sensors.velocity_noise_mps])
-    noise = SensorNoise(_stream(suite, split, cond.name, index, "sensors"), sigma, suite.max_steps + 1)
-    ctrl_seed = int(_stream(suite, split, cond.name, index, "controller").integers(0, 2**31 - 1))
+    noise = SensorNoise(_stream(suite, split, cond.name, index, "sensors", words), sigma, suite.max_steps + 1)
+    ctrl_seed = int(_stream(suite, split, cond.name, index, "controller", words).integers(0, 2**31 - 1))
     return Scenario(suite=suite, key=ScenarioKey(cond.name, index, split), condition=cond,
                     plant=plant, nominal=nominal, z0_m=z0, vz0_mps=suite.initial.velocity_mps,
                     deck=deck, sensor_noise=noise, controller_seed=ctrl_seed)

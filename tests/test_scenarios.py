@@ -143,3 +143,23 @@ def test_an_interrupted_noise_draw_leaves_the_stream_where_it_was(smoke_suite):
         noise.head(10)
     noise._rng = real
     assert np.array_equal(noise.head(300), make_scenario(smoke_suite, "ss3", 2).noise[:300])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2**32 - 1, 2**32 + 5, 2**63 - 1])
+@pytest.mark.parametrize("index", [0, 7, 2**32 + 1])
+def test_streams_are_the_documented_seed_sequences(offshore_suite, seed, index):
+    """The streams are built from entropy words (faster than numpy's spawn-key path); they
+    must be the generators of ``SeedSequence(seed, spawn_key=(split, crc32, index, stream))``
+    that the module documents, or every stored run would silently change its scenarios."""
+    import zlib
+
+    from dockbench.scenarios import SPLITS, STREAMS, _stream
+
+    suite = offshore_suite.with_overrides(seed=seed)
+    for split in SPLITS:
+        for stream in STREAMS:
+            key = (SPLITS[split], zlib.crc32(b"ss4"), index, STREAMS[stream])
+            documented = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=key))
+            ours = _stream(suite, split, "ss4", index, stream)
+            assert ours.bit_generator.state == documented.bit_generator.state, (split, stream)
+            assert np.array_equal(ours.random(4), documented.random(4))
