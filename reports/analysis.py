@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 from dockbench.reports.rundata import RunData, episode_key
 
-__all__ = ["impact_values", "profile_curves", "pareto_points", "paired_by_condition", "pooled_differences",
+__all__ = ["impact_values", "profile_curves", "pareto_points", "paired_by_condition", "paired_row", "pooled_differences",
            "common_trajectory", "training_curves", "CURVE_X_KEYS"]
 
 CURVE_X_KEYS = ("timesteps", "episode", "step", "steps", "iteration")
@@ -94,21 +94,30 @@ def paired_by_condition(run: RunData, *, n_resamples: int = 300) -> dict[str, di
             common = sorted(set(mine) & {k for k in ref_vals if k[0] == cond})
             if not common:
                 continue
-            a = [mine[k] for k in common]
-            b = [ref_vals[k] for k in common]
-            _, p, used = stats.paired_wilcoxon(a, b)
-            poi = stats.probability_of_improvement([a], [b], seed=_seed(seed, "poi", cond, cid),
-                                                   n_resamples=n_resamples)
-            diffs = [x - y for x, y in zip(a, b) if math.isfinite(x) and math.isfinite(y)]
-            d = stats.describe(diffs, seed=_seed(seed, "diff", cond, cid), n_resamples=1000)
-            rows[cid] = {"n": len(common), "n_differing": used, "wilcoxon_p": p,
-                         "poi": poi["poi"], "poi_ci95": poi["ci95"], "n_both_landed": len(diffs),
-                         "median_difference_mps": d["median"], "median_difference_ci95": d["median_ci95"]}
+            rows[cid] = paired_row([mine[k] for k in common], [ref_vals[k] for k in common],
+                                   seed=seed, cond=cond, cid=cid, n_resamples=n_resamples)
         for cid, adj in zip(rows, stats.holm([r["wilcoxon_p"] for r in rows.values()]) if rows else []):
             rows[cid]["holm_p"] = adj
         if rows:
             out[cond] = rows
     return out
+
+
+def paired_row(a: list[float], b: list[float], *, seed: int, cond: str, cid: str,
+               n_resamples: int) -> dict[str, Any]:
+    """One sea state's paired comparison of impacts ``a`` (the controller) against ``b`` (the
+    reference) on common scenarios, failures as +inf. ``direction`` is the signed-rank test's
+    own (+1: the controller lands softer), which the report colours a significant row by; the
+    probability of improvement is unpaired and can point the other way."""
+    from dockbench import stats
+
+    _, p, used = stats.paired_wilcoxon(a, b)
+    poi = stats.probability_of_improvement([a], [b], seed=_seed(seed, "poi", cond, cid), n_resamples=n_resamples)
+    diffs = [x - y for x, y in zip(a, b) if math.isfinite(x) and math.isfinite(y)]
+    d = stats.describe(diffs, seed=_seed(seed, "diff", cond, cid), n_resamples=1000)
+    return {"n": len(a), "n_differing": used, "wilcoxon_p": p, "direction": stats.paired_direction(a, b),
+            "poi": poi["poi"], "poi_ci95": poi["ci95"], "n_both_landed": len(diffs),
+            "median_difference_mps": d["median"], "median_difference_ci95": d["median_ci95"]}
 
 
 def pooled_differences(run: RunData) -> dict[str, dict[str, Any]]:

@@ -224,3 +224,20 @@ def test_the_direction_is_the_tests_own_when_poi_and_wins_disagree():
                    "median_difference_mps": -0.01}}
     (row,) = _paired_rows(res, "all", ["pid"])
     assert {c.tone for c in row} - {""} == {"bad"}
+
+
+def test_a_sea_states_paired_row_is_coloured_by_the_tests_direction():
+    """Softer on 45 of 50 scenarios by 1 cm, harder on 5 by 1 m/s: the signed-rank test finds
+    the controller significantly softer, while the unpaired probability of improvement is
+    below 1/2. The per-sea-state row must be coloured by the test (it used to fall back to
+    the PoI and call the softer controller worse)."""
+    from dockbench.reports.analysis import paired_row
+    from dockbench.reports.content import _paired_rows
+
+    b = list(np.random.default_rng(3).uniform(0.1, 0.5, 50))
+    a = [x - 0.01 for x in b[:45]] + [x + 1.0 for x in b[45:]]
+    row = paired_row(a, b, seed=0, cond="ss3", cid="pid", n_resamples=500)
+    assert row["wilcoxon_p"] < 1e-3 and row["poi"] < 0.5 and row["direction"] == 1
+    row["holm_p"] = row["wilcoxon_p"]
+    (cells,) = _paired_rows({"pid": row}, "ss3", ["pid"])
+    assert {c.tone for c in cells} - {""} == {"good"}
