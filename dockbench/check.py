@@ -113,6 +113,11 @@ def _has_ci(metric: str) -> bool:
                                                               "uav_velocity", "control_effort"))
 
 
+def _lower_is_better(metric: str) -> bool:
+    """Every metric but the rates (and the episode count, which has no better direction)."""
+    return metric not in HIGHER_IS_BETTER and metric != "episodes"
+
+
 def _parse_bounds(where: str, table: dict[str, Any], controller: str, condition: str | None) -> list[Bound]:
     out = []
     for metric, rule in table.items():
@@ -133,6 +138,11 @@ def _parse_bounds(where: str, table: dict[str, Any], controller: str, condition:
         kinds = [k for k in ("min", "max") if k in rule]
         if not kinds:
             raise ConfigError(f"{where}.{metric} needs min = ... or max = ...")
+        if kinds == ["min"] and _lower_is_better(metric) or kinds == ["max"] and metric in HIGHER_IS_BETTER:
+            better, want = ("lower", "max") if kinds == ["min"] else ("higher", "min")
+            raise ConfigError(f"{where}.{metric} has only a {kinds[0]}, but a {better} {metric} is better, so "
+                              f"no regression could fail it; write {want} = ... (or give both min and max "
+                              "for a band)")
         for kind in kinds:
             v = rule[kind]
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -169,7 +179,7 @@ def load_thresholds(path: str | Path, summary: dict[str, Any]) -> list[Bound]:
                               f"{', '.join(controllers)}{extra}")
         if not isinstance(table, dict):
             raise ConfigError(f"{p}: [{cid}] must be a table of metric bounds")
-        bounds += _parse_bounds(f"[{cid}]", table, cid, None)
+        own = _parse_bounds(f"[{cid}]", table, cid, None)
         conditions = table.get("conditions", {})
         if not isinstance(conditions, dict):
             raise ConfigError(f"{p}: [{cid}.conditions] must be a table of condition tables")
@@ -179,7 +189,14 @@ def load_thresholds(path: str | Path, summary: dict[str, Any]) -> list[Bound]:
                                   .replace("unknown key", "unknown condition"))
             if not isinstance(ctable, dict):
                 raise ConfigError(f"{p}: [{cid}.conditions.{cond}] must be a table of metric bounds")
-            bounds += _parse_bounds(f"[{cid}.conditions.{cond}]", ctable, cid, cond)
+            if not ctable:  # a gate that checks nothing must not pass as one that checked
+                raise ConfigError(f"{p}: [{cid}.conditions.{cond}] has no bounds; add one (e.g. "
+                                  "success_rate = { min = 0.9 }) or remove the table")
+            own += _parse_bounds(f"[{cid}.conditions.{cond}]", ctable, cid, cond)
+        if not own:
+            raise ConfigError(f"{p}: [{cid}] has no bounds; add one (e.g. success_rate = {{ min = 0.9 }}) "
+                              "or remove the table")
+        bounds += own
     return bounds
 
 
@@ -250,6 +267,12 @@ def compare_to_baseline(current: dict[str, Any], baseline: dict[str, Any], toler
     controller -> further metric paths (e.g. ``inference_us.p50`` named in a threshold file).
     A controller of the baseline that this run lacks fails: a gate must not pass because a
     controller stopped being run. ``paired`` may carry a paired test per controller (noted only).
+
+    Success is compared as its failure share, pooled and per sea state: the share of failed
+    episodes may grow by ``tolerance`` relative to the baseline's (none when it had none).
+    A relative tolerance on the success rate itself would let 10 % mean ten points of new
+    failures, and the landing statistics, over landed episodes only, improve when the hardest
+    scenarios stop landing: a controller must not pass the gate by failing them instead.
     """
     common = [c for c in current["controllers"] if c in baseline["controllers"]]
     if not common:
@@ -264,6 +287,9 @@ def compare_to_baseline(current: dict[str, Any], baseline: dict[str, Any], toler
             ref, _ = _metric_value(baseline["controllers"][cid], metric)
             if ref is None:
                 continue
+            if metric in _SHARES:
+                out.append(_share_result(cid, None, metric, v, ref, tolerance))
+                continue
             if metric in HIGHER_IS_BETTER:
                 limit, kind = ref * (1 - tolerance), "min"
             else:
@@ -274,7 +300,26 @@ def compare_to_baseline(current: dict[str, Any], baseline: dict[str, Any], toler
                 note += f", paired Wilcoxon p = {paired[cid]['wilcoxon_p']:.3g}"
             out.append(CheckResult(cid, None, metric, kind, limit, v, None, False,
                                    "pass" if ok else "fail", note, source="baseline"))
+        for cond, groups in current.get("conditions", {}).items():
+            ref_group = baseline.get("conditions", {}).get(cond, {}).get(cid)
+            if cid in groups and ref_group is not None:
+                out.append(_share_result(cid, cond, "success_rate", groups[cid].get("success_rate"),
+                                         ref_group["success_rate"], tolerance))
     return out
+
+
+_SHARES = {"success_rate": "failure share"}
+
+
+def _share_result(cid: str, cond: str | None, metric: str, v: float | None, ref: float,
+                  tolerance: float) -> CheckResult:
+    """A rate judged by its complement: 1 - v may be at most (1 - ref)(1 + tolerance)."""
+    allowed = (1.0 - ref) * (1.0 + tolerance)
+    ok = v is not None and 1.0 - v <= allowed * (1.0 + 1e-12) + 1e-12  # rates of counts: no rounding fails
+    note = (f"baseline {ref:.4g}: its {_SHARES[metric]} {1.0 - ref:.4g} may grow by {100 * tolerance:g}%"
+            if ref < 1.0 else "baseline had no failure: none may appear")
+    return CheckResult(cid, cond, metric, "min", max(0.0, 1.0 - allowed), v, None, False,
+                       "pass" if ok else "fail", note, source="baseline")
 
 
 def _fmt(v: float | None) -> str:
@@ -384,6 +429,8 @@ def check_run(run_dir: str | Path, *, thresholds: str | None = None, baseline: s
             for r in found:
                 r.note += ("; " if r.note else "") + "baseline ran other suite settings (seed, episodes, ...)"
         results += found
+    if not results:  # cannot happen with the refusals above; a check of nothing must not pass
+        raise ConfigError("dockbench check found nothing to check")
     doc = check_document(results, str(thresholds) if thresholds else None, str(baseline) if baseline else None)
     write_json(run_dir / "check.json", doc)
     return results, doc

@@ -142,6 +142,12 @@ def test_github_format(runs, tmp_path):
     ("[simple-pd]\n\"inference_us.p99\" = { max = 1, use_ci = true }\n", "use_ci needs a metric with a 95 % CI"),
     ("[simple-pd\n", "is not valid TOML"),
     ("", "has no bounds"),
+    ("[simple-pd]\n[simple-pd.conditions.ss3]\n", "[simple-pd.conditions.ss3] has no bounds"),
+    ("[simple-pd]\n", "[simple-pd] has no bounds"),
+    ('[simple-pd]\n"impact_velocity.p95" = { min = 0.4 }\n', "[simple-pd].impact_velocity.p95 has only a min, "
+     "but a lower impact_velocity.p95 is better, so no regression could fail it; write max = ..."),
+    ("[simple-pd.conditions.ss3]\nsuccess_rate = { max = 0.9 }\n", "[simple-pd.conditions.ss3].success_rate has "
+     "only a max, but a higher success_rate is better"),
 ])
 def test_bad_threshold_files_exit_2(runs, tmp_path, text, message):
     good, _ = runs
@@ -263,3 +269,38 @@ def test_a_baseline_of_other_suite_settings_is_compared_with_a_note(runs, tmp_pa
     assert notes and all("baseline ran other suite settings" in n for n in notes)
     r = cli("check", str(good), "--baseline", str(good), "--format", "json")
     assert not any("other suite settings" in c["note"] for c in json.loads(r.stdout)["checks"])
+
+
+def test_a_band_and_an_episode_count_are_bounds_in_either_direction(runs, tmp_path):
+    good, _ = runs
+    t = thresholds(tmp_path, '[simple-pd]\n"time_to_land.median" = { min = 0.0, max = 1000 }\n'
+                             'episodes = { min = 1 }\n')
+    r = cli("check", str(good), "--thresholds", str(t))
+    assert r.returncode == 0 and "3 passed, 0 failed" in r.stdout, r.stdout + r.stderr
+
+
+def test_the_baseline_gate_does_not_reward_failing_the_hard_scenarios():
+    """Review finding: with the tolerance on the success rate itself, 19 new timeouts of 200
+    (0.99 -> 0.905) passed a 10 % gate while the impact statistics, over landed episodes
+    only, improved. Success is judged by its failure share, pooled and per sea state."""
+    from dockbench.check import compare_to_baseline
+
+    base, cur = _summary(lqr=(0.99, 0.2)), _summary(lqr=(0.905, 0.15))
+    verdicts = {r.metric: r.verdict for r in compare_to_baseline(cur, base, 0.1)}
+    assert verdicts == {"success_rate": "fail", "impact_velocity.median": "pass", "impact_velocity.p95": "pass",
+                        "time_to_land.median": "pass"}
+    # a failure share of 0.1 may grow to 0.2 with 100 %, not beyond (no rounding at the limit)
+    for now, verdict in ((0.8, "pass"), (0.7, "fail")):
+        (r,) = [r for r in compare_to_baseline(_summary(lqr=(now, 0.2)), _summary(lqr=(0.9, 0.2)), 1.0)
+                if r.metric == "success_rate"]
+        assert r.verdict == verdict, now
+    # none may appear where the baseline had none
+    (r,) = [r for r in compare_to_baseline(_summary(lqr=(0.995, 0.2)), _summary(lqr=(1.0, 0.2)), 0.5)
+            if r.metric == "success_rate"]
+    assert r.verdict == "fail" and "no failure" in r.note
+    # per sea state: new failures in one sea state fail there even when the pooled share passes
+    base, cur = _summary(lqr=(0.9, 0.2)), _summary(lqr=(0.9, 0.2))
+    base["conditions"] = {"ss2": {"lqr": {"success_rate": 0.8}}, "ss5": {"lqr": {"success_rate": 1.0}}}
+    cur["conditions"] = {"ss2": {"lqr": {"success_rate": 0.9}}, "ss5": {"lqr": {"success_rate": 0.9}}}
+    per = {r.condition: r.verdict for r in compare_to_baseline(cur, base, 0.1) if r.metric == "success_rate"}
+    assert per == {None: "pass", "ss2": "pass", "ss5": "fail"}
