@@ -207,8 +207,11 @@ def _group_of(summary: dict[str, Any], b: Bound) -> dict[str, Any] | None:
 
 
 def _ci_in(summary: dict[str, Any], b: Bound) -> bool:
+    """Whether the run has the end of ``b``'s interval that judging it needs (the upper for a
+    max): a p95 from fewer than 72 landings has no upper end."""
     group = _group_of(summary, b)
-    return group is not None and bool(_metric_value(group, b.metric)[1])
+    ci = _metric_value(group, b.metric)[1] if group is not None else None
+    return bool(ci) and (ci[1] if b.kind == "max" else ci[0]) is not None
 
 
 def _judge(bound: Bound, value: float | None, ci: list[float] | None) -> tuple[str, str]:
@@ -218,9 +221,12 @@ def _judge(bound: Bound, value: float | None, ci: list[float] | None) -> tuple[s
         if bound.metric.startswith("inference_us"):
             return "fail", ("no confidence interval: fewer than 6 latency measurements (a batch of episodes "
                             "is timed once); gate the point value, or run more batches")
-        return "fail", "no confidence interval"
+        return "fail", "no confidence interval (too few landings: a median's needs 6, a mean's or IQM's 20)"
     # the pessimistic end: the upper end must respect a max, the lower end a min
     judged = (ci[1] if bound.kind == "max" else ci[0]) if bound.use_ci else value
+    if judged is None:  # a quantile's end that order statistics cannot give from so few values
+        return "fail", (f"the 95 % CI has no {'upper' if bound.kind == 'max' else 'lower'} end: too few "
+                        "landings to bound it (a p95's upper end needs 72); gate the point value")
     ok = judged <= bound.bound if bound.kind == "max" else judged >= bound.bound
     return ("pass" if ok else "fail"), ""
 
@@ -408,7 +414,7 @@ def check_run(run_dir: str | Path, *, thresholds: str | None = None, baseline: s
     metrics: dict[str, list[str]] | None = None
     if thresholds is not None:
         bounds = load_thresholds(thresholds, summary)
-        if use_ci:  # every bound that has an interval in this run (one batch's timing has none)
+        if use_ci:  # every bound whose interval end this run has (one batch's timing has none)
             bounds = [Bound(b.controller, b.condition, b.metric, b.kind, b.bound,
                             b.use_ci or (_has_ci(b.metric) and _ci_in(summary, b)))
                       for b in bounds]

@@ -159,7 +159,7 @@ def _add_check_parser(sub) -> None:
     p.add_argument("--baseline", metavar="DIR_B", help="an earlier run of the same suite")
     p.add_argument("--tolerance", default="10%", help="allowed relative regression vs --baseline (default 10%%)")
     p.add_argument("--use-ci", action="store_true",
-                   help="judge the pessimistic end of the 95%% CI for every bound that has one")
+                   help="judge the pessimistic end of the 95%% CI for every bound whose interval has it in this run")
     p.add_argument("--junit", metavar="FILE", help="write JUnit XML (one testcase per check)")
     p.add_argument("--format", default="text", choices=["text", "json", "github"])
     p.add_argument("--write-thresholds", metavar="FILE",

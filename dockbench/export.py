@@ -12,18 +12,11 @@ import io
 from pathlib import Path
 
 from dockbench.errors import ConfigError
-from dockbench.ranking import leaderboard_order
+from dockbench.ranking import leaderboard_order, success_ci, value_ci
 from dockbench.rundir import atomic_write_text, read_manifest
 from dockbench.store import EPISODE_COLUMNS, ResultStore
 
 __all__ = ["export_episodes"]
-
-
-def _ci(block: dict, stat: str, digits: int) -> str:
-    v, ci = block.get(stat), block.get(f"{stat}_ci95")
-    if v is None:
-        return "-"
-    return f"{v:.{digits}f} [{ci[0]:.{digits}f}, {ci[1]:.{digits}f}]" if ci else f"{v:.{digits}f}"
 
 
 def _us(v: float) -> str:
@@ -39,13 +32,12 @@ def leaderboard_markdown(summary: dict) -> str:
     rows = []
     for cid in order:
         g = groups[cid]
-        lo, hi = g["success_ci95"]
         inf = g["inference_us"]
         name = f"{cid} *(privileged bound)*" if g["privileged"] else f"`{cid}`"
         timing = "-" if inf["p50"] is None else f"{_us(inf['p50'])} / {_us(inf['p99'])}"
-        rows.append(f"| {name} | {100 * g['success_rate']:.1f} [{100 * lo:.0f}, {100 * hi:.0f}] "
-                    f"| {_ci(g['impact_velocity'], 'median', 3)} | {_ci(g['impact_velocity'], 'p95', 3)} "
-                    f"| {_ci(g['time_to_land'], 'median', 2)} | {timing} |")
+        rows.append(f"| {name} | {success_ci(g)} "
+                    f"| {value_ci(g['impact_velocity'], 'median', 3)} | {value_ci(g['impact_velocity'], 'p95', 3)} "
+                    f"| {value_ci(g['time_to_land'], 'median', 2)} | {timing} |")
     return "\n".join([head, *rows]) + "\n"
 
 

@@ -26,21 +26,13 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from dockbench.ranking import leaderboard_order
+from dockbench.ranking import leaderboard_order, success_ci, value_ci
 
 __all__ = ["RunProgress", "leaderboard_table", "print_leaderboard"]
 
 
 def _fmt(v: Any, digits: int = 3) -> str:
     return "-" if v is None else f"{v:.{digits}f}"
-
-
-def _ci(group: dict[str, Any], metric: str, stat: str, digits: int = 2) -> str:
-    m = group.get(metric) or {}
-    v, ci = m.get(stat), m.get(f"{stat}_ci95")
-    if v is None:
-        return "-"
-    return f"{v:.{digits}f} [{ci[0]:.{digits}f}, {ci[1]:.{digits}f}]" if ci else f"{v:.{digits}f}"
 
 
 def leaderboard_table(summary: dict[str, Any], title: str | None = None) -> Table:
@@ -53,15 +45,14 @@ def leaderboard_table(summary: dict[str, Any], title: str | None = None) -> Tabl
     ordered = leaderboard_order(groups, list(groups))
     for cid in ordered:
         g = groups[cid]
-        lo, hi = g["success_ci95"]
         inf = g["inference_us"]
         ci = inf.get("p50_ci95")
         inf_txt = "-" if inf["p50"] is None else f"{inf['p50']:.1f}" + (
             f" [{ci[0]:.1f}, {ci[1]:.1f}]" if ci else "")
         name = escape(f"{cid} (privileged bound)" if g["privileged"] else cid)  # ids are not markup
-        t.add_row(name, str(g["episodes"]), f"{100 * g['success_rate']:.1f} [{100 * lo:.0f}, {100 * hi:.0f}]",
-                  _ci(g, "impact_velocity", "median"), _ci(g, "impact_velocity", "p95"),
-                  _ci(g, "time_to_land", "median", 1), inf_txt)
+        t.add_row(name, str(g["episodes"]), success_ci(g),
+                  value_ci(g["impact_velocity"], "median", 2), value_ci(g["impact_velocity"], "p95", 2),
+                  value_ci(g["time_to_land"], "median", 1), inf_txt)
     return t
 
 

@@ -1,8 +1,9 @@
-"""The one ranking of controllers that every view of a run shares.
+"""The one ranking of controllers that every view of a run shares, and its text cells.
 
 Owns: :func:`leaderboard_order` -- the terminal table, the Markdown export and the HTML and
 PDF reports all list controllers in this order, so a reader never sees two rankings of one
-run. Kept apart from ``dockbench.summary`` so that light commands do not import the
+run -- and the text of the terminal's and the Markdown's cells (:func:`value_ci`,
+:func:`success_ci`), so the two leaderboards read alike. Kept apart from ``dockbench.summary`` so that light commands do not import the
 statistics stack.
 """
 
@@ -11,7 +12,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-__all__ = ["leaderboard_order"]
+__all__ = ["leaderboard_order", "value_ci", "success_ci"]
 
 
 def leaderboard_order(groups: dict[str, dict[str, Any]], ids: list[str]) -> list[str]:
@@ -23,3 +24,23 @@ def leaderboard_order(groups: dict[str, dict[str, Any]], ids: list[str]) -> list
                 med if med is not None else math.inf, cid)
 
     return sorted((c for c in ids if c in groups), key=key)
+
+
+def value_ci(block: dict[str, Any], stat: str, digits: int) -> str:
+    """``0.321 [0.300, 0.340]``: a statistic and its 95 % interval; ``-`` for an end the sample
+    cannot give (a p95's upper end below 72 landings), the point alone without an interval."""
+    v, ci = block.get(stat), block.get(f"{stat}_ci95")
+    if v is None:
+        return "-"
+    if not ci:
+        return f"{v:.{digits}f}"
+    lo, hi = ("-" if e is None else f"{e:.{digits}f}" for e in ci)
+    return f"{v:.{digits}f} [{lo}, {hi}]"
+
+
+def success_ci(group: dict[str, Any]) -> str:
+    """``87.5 [53, 98]``: the success rate in % and its Wilson interval, the ends rounded
+    outwards (a rounded interval never claims more than the computed one)."""
+    lo, hi = group["success_ci95"]
+    return (f"{100 * group['success_rate']:.1f} [{math.floor(100 * lo + 1e-9):.0f}, "
+            f"{math.ceil(100 * hi - 1e-9):.0f}]")

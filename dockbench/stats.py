@@ -1,7 +1,8 @@
 """Statistics for landing benchmarks: small pure functions, tested on hand-made cases.
 
-Owns: success-rate intervals (Wilson), location/tail statistics with seeded bootstrap CIs
-(``scipy.stats.bootstrap``, its ``rng`` actually used), the interquartile mean, paired
+Owns: success-rate intervals (Wilson), location/tail statistics with their CIs (order
+statistics for quantiles, ``scipy.stats.quantile_test``; seeded ``scipy.stats.bootstrap`` for
+the mean and the IQM, its ``rng`` actually used), the interquartile mean, paired
 comparisons on common scenarios (Wilcoxon signed-rank, Holm correction), the probability of
 improvement (rliable, Agarwal et al. 2021), and performance profiles. Does not own: reading
 the store or writing summaries (``dockbench.summary``).
@@ -13,6 +14,7 @@ landing (+inf), never as missing, so a controller cannot look better by failing.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 from collections.abc import Sequence
@@ -20,7 +22,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy import stats as sps
 
-__all__ = ["wilson_interval", "iqm", "describe", "STATISTICS", "paired_wilcoxon", "paired_direction", "holm",
+__all__ = ["wilson_interval", "iqm", "describe", "quantile_interval", "QUANTILES", "STATISTICS", "paired_wilcoxon", "paired_direction", "holm",
            "probability_of_improvement", "performance_profile", "pareto_front", "penalized"]
 
 Z95 = 1.959963984540054
@@ -77,15 +79,46 @@ def _all_statistics(sample: np.ndarray, axis: int = -1) -> np.ndarray:
     return np.stack([median, s.mean(axis=-1), iqm_, p95])
 
 
+QUANTILES = {"median": 0.5, "p95": 0.95}
+"""The statistics whose interval is the distribution-free one of order statistics."""
+
+
+@functools.lru_cache(maxsize=4096)
+def _order_statistic_ranks(n: int, p: float, confidence: float) -> tuple[float, float]:
+    """The 0-based ranks (NaN: none) of the ends of ``scipy.stats.quantile_test``'s two-sided
+    interval of the p-quantile from n values. They depend on (n, p, confidence) alone, so the
+    interval of ``arange(n)`` is the ranks themselves, computed once (a call costs ~0.8 ms)."""
+    ci = sps.quantile_test(np.arange(n, dtype=float), q=0.0, p=p).confidence_interval(confidence)
+    return float(ci.low), float(ci.high)
+
+
+def quantile_interval(a: Sequence[float], p: float, confidence: float = 0.95) -> list[float | None] | None:
+    """Distribution-free ``confidence`` interval of the p-quantile: two order statistics of
+    ``a`` (``scipy.stats.quantile_test``), covering the quantile with probability >=
+    ``confidence`` whatever the distribution: no resampling, so no shortfall on small samples.
+
+    An end the sample is too small to give is None: the median needs 6 values, a p95's upper
+    end 72 (below, even the sample maximum exceeds the p95 with probability < 97.5 %). Returns
+    None when neither end exists."""
+    s = np.sort(np.asarray(a, dtype=float))
+    if s.size == 0:
+        return None
+    lo, hi = (None if math.isnan(r) else float(s[int(r)]) for r in _order_statistic_ranks(s.size, p, confidence))
+    return None if lo is None and hi is None else [lo, hi]
+
+
 def describe(x: Sequence[float], *, seed: int = 0, n_resamples: int = 2000,
              confidence: float = 0.95) -> dict[str, object]:
-    """median, mean, IQM and p95 of ``x``, each with a seeded bootstrap CI (BCa from
-    ``BCA_MIN_N`` to ``BCA_MAX_N`` samples, the percentile interval outside).
+    """median, mean, IQM and p95 of ``x``, each with a 95 % CI where the sample can give one.
 
-    Returns ``{"n", "median", "median_ci95": [lo, hi], "mean", ..., "ci95"}`` where ``ci95``
-    repeats the median's interval (the headline statistic). With fewer than two distinct
-    values the interval collapses to the point (nothing to resample); with no data all are
-    None.
+    The median's and the p95's are distribution-free (:func:`quantile_interval`, order
+    statistics), so they hold their coverage at any n; an end the sample cannot give is None.
+    The mean's and the IQM's are seeded bootstrap intervals (BCa, the percentile interval above
+    ``BCA_MAX_N``) from ``BCA_MIN_N`` values on; below, bootstrap intervals cover well under
+    95 % (a percentile interval of the mean of 8 skewed values, ~85 %) and none is given.
+
+    Returns ``{"n", "median", "median_ci95": [lo, hi] | None, "mean", ..., "ci95"}`` where
+    ``ci95`` repeats the median's interval (the headline statistic); with no data all are None.
     """
     a = np.asarray([v for v in x if v is not None and math.isfinite(v)], dtype=float)
     out: dict[str, object] = {"n": int(a.size)}
@@ -96,17 +129,19 @@ def describe(x: Sequence[float], *, seed: int = 0, n_resamples: int = 2000,
         out["ci95"] = None
         return out
     points = [float(STATISTICS[k](a)) for k in names]
-    if a.size < 2 or np.ptp(a) == 0:
-        lows, highs = points, points
+    lows: list[float | None]
+    highs: list[float | None]
+    if a.size < BCA_MIN_N:
+        lows, highs = [None] * len(names), [None] * len(names)
+    elif np.ptp(a) == 0:
+        lows, highs = list(points), list(points)
     else:
         stat = _all_statistics
 
-        # BCa corrects bias and skew but extrapolates wildly on tiny samples (a median CI
-        # below the smallest observation at n = 4): below 20 use the percentile interval. Its
-        # jackknife holds an n x (n - 1) array (800 MB at n = 10 000); above BCA_MAX_N the
-        # corrections are negligible and the percentile interval is used too. Resamples are
-        # drawn in batches so memory stays ~n x 200 floats.
-        method = "BCa" if BCA_MIN_N <= a.size <= BCA_MAX_N else "percentile"
+        # The jackknife of BCa holds an n x (n - 1) array (800 MB at n = 10 000); above
+        # BCA_MAX_N its corrections are negligible and the percentile interval is used.
+        # Resamples are drawn in batches so memory stays ~n x 200 floats.
+        method = "BCa" if a.size <= BCA_MAX_N else "percentile"
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # BCa on heavily tied samples warns; we fall back
             res = sps.bootstrap((a,), stat, n_resamples=n_resamples, confidence_level=confidence,
@@ -124,7 +159,10 @@ def describe(x: Sequence[float], *, seed: int = 0, n_resamples: int = 2000,
             highs = [float(v) for v in res.confidence_interval.high]
     for k, p, lo, hi in zip(names, points, lows, highs):
         out[k] = p
-        out[f"{k}_ci95"] = [min(lo, p), max(hi, p)]
+        if k in QUANTILES:
+            out[f"{k}_ci95"] = quantile_interval(a, QUANTILES[k], confidence)
+        else:
+            out[f"{k}_ci95"] = None if lo is None or hi is None else [min(lo, p), max(hi, p)]
     out["ci95"] = out["median_ci95"]
     return out
 

@@ -161,10 +161,7 @@ def _median_ci(values: np.ndarray) -> list[float] | None:
     one measurement)."""
     if values.size < MIN_CI_MEASUREMENTS:
         return None
-    from scipy.stats import quantile_test
-
-    ci = quantile_test(values, q=float(np.median(values)), p=0.5).confidence_interval(0.95)
-    return [float(ci.low), float(ci.high)]
+    return stats.quantile_interval(values, 0.5)
 
 
 def _paired(by_ctrl: dict[str, list[dict]], reference: str, seed: int) -> dict[str, Any]:

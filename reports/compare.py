@@ -6,7 +6,7 @@ the per-(controller, sea state) differences B − A with 95 % CIs and p-values, 
 and the HTML page. Three cases:
 
 - same suite and seed -> **paired**: Wilcoxon signed-rank on impact velocity (failures rank
-  worst), exact McNemar on success, median of per-scenario differences with a BCa bootstrap CI;
+  worst), exact McNemar on success, median of per-scenario differences with an order-statistic CI;
 - same suite, other seed (or ``--unpaired``) -> **unpaired**, said in a note: Mann-Whitney U,
   Fisher's exact test, difference of medians with a two-sample bootstrap CI;
 - different suites -> refused (``ConfigError``, exit 2) unless ``--unpaired``; then sea
@@ -280,7 +280,8 @@ def _run_line(tag: str, run: RunData) -> str:
 
 _LEGEND = ("Differences are B − A: a negative Δ impact means B lands softer. Impact velocity: "
            "failures rank worst in the tests; medians and Δ over landed episodes. Holm: corrected over "
-           "all rows. Intervals are 95 % bootstrap CIs.")
+           "all rows. Intervals are 95 %: order statistics of the per-scenario differences (paired), "
+           "a two-sample bootstrap (unpaired); – marks an end too few values cannot give.")
 
 
 def format_comparison(cmp: Comparison) -> str:

@@ -149,8 +149,8 @@ def _leaderboard(run: RunData) -> Section:
     return Section("leaderboard", "Leaderboard", [
         _ranking_table(run, run.summary["controllers"], key="leaderboard",
                        caption=f"All sea states pooled; {crit}. Impact velocity and time to land are over "
-                               "landed episodes; intervals are 95 % (Wilson for rates, seeded BCa "
-                               "bootstrap for the rest)."),
+                               "landed episodes; intervals are 95 % (Wilson for rates, order statistics for "
+                               "medians and p95s; – marks an end too few landings cannot give)."),
     ])
 
 
@@ -232,8 +232,9 @@ def _figures(run: RunData) -> list[Section]:
     inference = Section("inference", "Inference time", [FigureBlock(
         "inference", lambda fig: plots.draw_inference(
             fig, order=order, groups=run.summary["controllers"], colors=colors),
-        (7.2, h_rows), caption="Compute time of one act() call: median over episodes of each "
-                               "episode's p50 and p99, and the largest single decision (max). Log scale.",
+        (7.2, h_rows), caption="Compute time of one act() call: p50, the median over timed episodes of "
+                               "each one's median decision; p99 over every timed decision pooled; max, "
+                               "the largest single decision. Log scale.",
         alt="inference time per controller")])
     taus, curves = analysis.profile_curves(run)
     profiles = Section("profiles", "Performance profiles", [FigureBlock(
@@ -341,8 +342,10 @@ def _paired(run: RunData) -> Section:
         "numbers), on impact velocity with failures ranked worst. Difference: median of the "
         "per-scenario differences (controller − reference, both landed; negative = softer). "
         "p: Wilcoxon signed-rank, two-sided; Holm: corrected over the controllers (pooled, and "
-        "within each sea state). P(improvement): probability that the controller lands softer "
-        "than the reference on a random scenario (rliable), 0.5 = no difference."))
+        "within each sea state). P(improvement): probability that an episode of the controller "
+        "drawn at random lands softer than one of the reference drawn independently (rliable's "
+        "unpaired statistic, ties counting ½; it ignores the pairing, the test uses it), 0.5 = no "
+        "difference; a significant row is coloured by the test's direction."))
     sec.blocks.append(Table(["controller", "sea state", "n", "median difference m/s [95% CI]", "p",
                              "Holm p", "P(improvement) [95% CI]"], [(None, rows)],
                             caption=f"Paired comparisons against {ref}.", key="paired"))
@@ -459,9 +462,12 @@ _HOW_TO_READ = [
     "velocity (relative closing speed at the first contact) and time to land exist only for "
     "landed episodes, so read them together with the success rate: a controller that rarely "
     "lands can show a soft median.",
-    "Intervals in brackets are 95 % confidence intervals from a seeded bootstrap (BCa): rebuilding "
-    "the report gives the same numbers. Overlapping intervals do not prove equality; the paired "
-    "table is the sharper test.",
+    "Intervals in brackets are 95 % confidence intervals. Rates: Wilson's. Medians and 95th "
+    "percentiles (and the median paired difference): distribution-free intervals of order "
+    "statistics, which hold their coverage at any sample size without resampling; an end that "
+    "too few landings cannot give is shown as – (a median needs 6 values, a p95's upper end 72). "
+    "P(improvement): a seeded bootstrap, so rebuilding the report gives the same numbers. "
+    "Overlapping intervals do not prove equality; the paired table is the sharper test.",
     "The privileged bound (oracle) sees the exact future deck motion, which no real controller "
     "can; it shows what is achievable, not a competitor, and is never ranked.",
     "Performance profiles show the whole distribution: the curve's height at τ is the share of "

@@ -104,10 +104,11 @@ def fmt(v: Any, digits: int = 3) -> str:
 
 
 def fmt_ci(v: Any, ci: Sequence[float] | None, digits: int = 3) -> str:
-    """``0.321 [0.300, 0.340]``; the point alone without an interval; ``–`` without a value."""
+    """``0.321 [0.300, 0.340]``; the point alone without an interval; ``–`` without a value,
+    and for an end of the interval that the sample cannot give (``0.45 [0.31, –]``)."""
     if v is None:
         return "–"
-    if not ci or any(x is None for x in ci):
+    if not ci or all(x is None for x in ci):
         return fmt(v, digits)
     return f"{fmt(v, digits)} [{fmt(ci[0], digits)}, {fmt(ci[1], digits)}]"
 

@@ -217,7 +217,8 @@ def draw_pareto(fig, *, points: dict[str, dict[str, Any]], front: Sequence[str],
 
 
 def _err(v: float, ci: Sequence[float] | None):
-    if not ci:
+    """Error bar lengths of an interval; None (no bar) when it lacks an end."""
+    if not ci or ci[0] is None or ci[1] is None:
         return None
     return [[max(v - ci[0], 0.0)], [max(ci[1] - v, 0.0)]]
 

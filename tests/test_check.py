@@ -304,3 +304,18 @@ def test_the_baseline_gate_does_not_reward_failing_the_hard_scenarios():
     cur["conditions"] = {"ss2": {"lqr": {"success_rate": 0.9}}, "ss5": {"lqr": {"success_rate": 0.9}}}
     per = {r.condition: r.verdict for r in compare_to_baseline(cur, base, 0.1) if r.metric == "success_rate"}
     assert per == {None: "pass", "ss2": "pass", "ss5": "fail"}
+
+
+def test_a_p95_without_an_upper_end_fails_an_explicit_use_ci_and_is_judged_on_its_point_under_use_ci():
+    """Fewer than 72 landings cannot bound a p95 from above (order statistics): a bound that
+    asks for that end fails and says why, rather than judging a collapsed or bootstrap end."""
+    from dockbench.check import Bound, _ci_in, evaluate
+
+    summary = {"controllers": {"lqr": {"impact_velocity": {"p95": 0.3, "p95_ci95": [0.2, None]}}},
+               "conditions": {}}
+    (r,) = evaluate(summary, [Bound("lqr", None, "impact_velocity.p95", "max", 0.5, use_ci=True)])
+    assert r.verdict == "fail" and "no upper end" in r.note
+    assert not _ci_in(summary, Bound("lqr", None, "impact_velocity.p95", "max", 0.5))
+    assert _ci_in(summary, Bound("lqr", None, "impact_velocity.p95", "min", 0.1))
+    (r,) = evaluate(summary, [Bound("lqr", None, "impact_velocity.p95", "min", 0.1, use_ci=True)])
+    assert r.verdict == "pass"

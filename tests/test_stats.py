@@ -29,27 +29,60 @@ def test_iqm_is_mean_of_middle_half():
 
 
 def test_describe_points_and_seeded_intervals():
-    x = [0.1, 0.2, 0.2, 0.3, 0.4, 0.5, 0.9, 1.1]
+    x = list(np.random.default_rng(7).gamma(4.0, 0.06, 30))
     a = stats.describe(x, seed=3)
     b = stats.describe(x, seed=3)
     c = stats.describe(x, seed=4)
     assert a == b  # one seed, one interval
-    assert a["median_ci95"] != c["median_ci95"] or a["mean_ci95"] != c["mean_ci95"]
-    assert a["median"] == pytest.approx(0.35) and a["mean"] == pytest.approx(np.mean(x))
+    assert a["mean_ci95"] != c["mean_ci95"]  # the bootstrap's seed is used...
+    assert a["median_ci95"] == c["median_ci95"] and a["p95_ci95"] == c["p95_ci95"]  # ...order statistics need none
+    assert a["median"] == pytest.approx(np.median(x)) and a["mean"] == pytest.approx(np.mean(x))
     assert a["p95"] == pytest.approx(np.percentile(x, 95))
-    for k in ("median", "mean", "iqm", "p95"):
+    for k in ("median", "mean", "iqm"):
         lo, hi = a[f"{k}_ci95"]
         assert lo <= a[k] <= hi
-    assert a["ci95"] == a["median_ci95"] and a["n"] == 8
+    lo, hi = a["p95_ci95"]  # 30 values cannot bound a p95 from above
+    assert lo <= a["p95"] and hi is None
+    assert set(a["median_ci95"]) <= set(x)  # two of the observations
+    assert a["ci95"] == a["median_ci95"] and a["n"] == 30
 
 
 def test_describe_degenerate_inputs():
     assert stats.describe([])["median"] is None
     one = stats.describe([0.3])
-    assert one["median"] == 0.3 and one["median_ci95"] == [0.3, 0.3]
+    assert one["median"] == 0.3 and one["median_ci95"] is None and one["mean_ci95"] is None
     same = stats.describe([0.2] * 5)
-    assert same["p95_ci95"] == [0.2, 0.2]
+    assert same["p95_ci95"] == [0.2, None] and same["median_ci95"] is None
+    assert stats.describe([0.2] * 25)["mean_ci95"] == pytest.approx([0.2, 0.2])
     assert stats.describe([0.1, None, float("nan"), 0.3])["n"] == 2
+
+
+@pytest.mark.parametrize("n,p", [(6, 0.5), (8, 0.5), (20, 0.5), (100, 0.95), (200, 0.95)])
+def test_quantile_intervals_hold_their_coverage_on_small_samples(n, p):
+    """Review finding: bootstrap intervals of a p95 covered 18 % at n = 4 and 62 % at 20 (the
+    median's 88 % at 4). The order-statistic intervals cover >= 95 % at every n where they
+    exist (binomial sd of the hit rate over 600 samples ~0.9 %)."""
+    rng = np.random.default_rng(n)
+    truth = sps.gamma(4.0, scale=0.06).ppf(p)
+    trials = 600
+    hits = 0
+    for _ in range(trials):
+        lo, hi = stats.quantile_interval(rng.gamma(4.0, 0.06, n), p)
+        hits += lo <= truth <= hi
+    assert hits / trials >= 0.93
+
+
+def test_a_quantile_interval_lacks_the_ends_the_sample_cannot_give():
+    assert stats.quantile_interval(np.arange(5.0), 0.5) is None  # 1 - 2 x 0.5^5 < 95 %
+    assert stats.quantile_interval(np.arange(6.0), 0.5) == [0.0, 5.0]
+    lo, hi = stats.quantile_interval(np.arange(71.0), 0.95)
+    assert lo is not None and hi is None
+    lo, hi = stats.quantile_interval(np.arange(72.0), 0.95)
+    assert hi == 71.0  # the maximum, first usable at n = 72 (0.95^72 < 2.5 %)
+    # the ranks are scipy's own, for any sample
+    x = np.random.default_rng(1).normal(size=200)
+    ci = sps.quantile_test(x, p=0.95).confidence_interval(0.95)
+    assert stats.quantile_interval(x, 0.95) == [ci.low, ci.high]
 
 
 def test_bootstrap_coverage_is_near_nominal():
@@ -113,11 +146,12 @@ def test_poi_two_failures_tie():
     assert stats.probability_of_improvement([[0.3]], [[math.inf]], seed=0, n_resamples=10)["poi"] == 1.0
 
 
-def test_small_samples_use_percentile_intervals_inside_the_data():
-    x = [0.36, 0.41, 0.355, 0.424]
-    d = stats.describe(x, seed=0)
+def test_small_samples_get_no_bootstrap_interval():
+    """Below BCA_MIN_N a bootstrap interval of the mean or IQM covers well under 95 %."""
+    d = stats.describe([0.36, 0.41, 0.355, 0.424, 0.5, 0.31, 0.39], seed=0)
+    assert d["mean_ci95"] is None and d["iqm_ci95"] is None
     lo, hi = d["median_ci95"]
-    assert min(x) <= lo <= d["median"] <= hi <= max(x)
+    assert 0.31 <= lo <= d["median"] <= hi <= 0.5
 
 
 @pytest.mark.parametrize("n", [2, 3, 4, 7, 20, 101])
