@@ -3,26 +3,28 @@
 Owns: the small, single-process evaluation loop used by ``dockbench train`` (held-out check
 at the end of training) and the agents' benchmark scripts -- ``run_episode`` over (condition,
 index) of one split -- and its summary: success rate with a Wilson 95 % interval; median and
-mean impact velocity and time to land (touched-down episodes) with seeded percentile-
-bootstrap 95 % intervals; inference p50 (median over episodes) and p99 (over every
-decision). Does not own: the parallel harness, the store or the report statistics
-(``dockbench.harness`` / ``dockbench.stats``); this is numpy only.
+mean impact velocity and time to land (touched-down episodes) with the report's 95 %
+intervals (``dockbench.stats.describe``: order statistics for the median, a seeded bootstrap
+for the mean from 20 values on); inference p50 (median over episodes) and p99 (over every
+decision). Does not own: the parallel harness, the store or the statistics themselves
+(``dockbench.harness`` / ``dockbench.stats``).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
+from dockbench import stats
 from dockbench.controller import Controller
 from dockbench.episode import EpisodeResult, run_episode
 from dockbench.scenarios import make_scenario
 from dockbench.suites import Suite
 
-__all__ = ["evaluate", "summarize", "bootstrap_ci", "wilson_interval", "format_summary"]
+__all__ = ["evaluate", "summarize", "format_summary"]
 
 
 def evaluate(controller: Controller, suite: Suite, *, conditions: Sequence[str] | None = None,
@@ -38,41 +40,14 @@ def evaluate(controller: Controller, suite: Suite, *, conditions: Sequence[str] 
             for c in names for i in range(start, start + n)]
 
 
-def wilson_interval(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """Wilson score interval for k successes in n trials (n > 0)."""
-    if n <= 0:
-        return (math.nan, math.nan)
-    p = k / n
-    denom = 1 + z * z / n
-    center = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, center - half), min(1.0, center + half))
-
-
-def bootstrap_ci(x: Iterable[float], stat: Callable[..., np.ndarray] = np.median, *,
-                 n_boot: int = 2000, seed: int = 0, level: float = 0.95) -> tuple[float, float]:
-    """Percentile-bootstrap interval of ``stat`` over ``x`` (seeded; NaN for < 2 values).
-
-    ``stat`` must take ``axis=`` (np.median, np.mean): resamples are evaluated at once.
-    """
-    a = np.asarray(list(x), dtype=float)
-    if a.size < 2:
-        return (math.nan, math.nan)
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, a.size, size=(n_boot, a.size))
-    stats = stat(a[idx], axis=1)
-    lo, hi = np.percentile(stats, [50 * (1 - level), 50 * (1 + level)])
-    return (float(lo), float(hi))
-
-
 def _stats(values: list[float], seed: int) -> dict[str, Any]:
-    if not values:
-        return {"n": 0, "median": None, "median_ci": [None, None], "mean": None, "mean_ci": [None, None],
-                "p95": None}
-    a = np.asarray(values, dtype=float)
-    return {"n": int(a.size), "median": float(np.median(a)), "median_ci": list(bootstrap_ci(a, np.median, seed=seed)),
-            "mean": float(a.mean()), "mean_ci": list(bootstrap_ci(a, np.mean, seed=seed)),
-            "p95": float(np.percentile(a, 95))}
+    """median (with its order-statistic interval), mean (with a seeded BCa interval from 20
+    values on) and p95 of ``values``: ``dockbench.stats.describe``, the report's statistics,
+    so a number here and in a run's report is computed the same way. A missing interval or end
+    is None."""
+    d = stats.describe(values, seed=seed)
+    return {"n": d["n"], "median": d["median"], "median_ci": d["median_ci95"] or [None, None],
+            "mean": d["mean"], "mean_ci": d["mean_ci95"] or [None, None], "p95": d["p95"]}
 
 
 def _group(results: Sequence[EpisodeResult], seed: int) -> dict[str, Any]:
@@ -91,7 +66,8 @@ def _group(results: Sequence[EpisodeResult], seed: int) -> dict[str, Any]:
     else:
         p99 = [r.inference_us_p99 for r in results if r.inference_us_p99 is not None]
     return {
-        "episodes": n, "success_rate": k / n if n else None, "success_ci": list(wilson_interval(k, n)),
+        "episodes": n, "success_rate": k / n if n else None,
+        "success_ci": list(stats.wilson_interval(k, n)) if n else [None, None],
         "landed_rate": len(landed) / n if n else None,
         "impact_velocity_mps": _stats([r.impact_velocity_mps for r in landed], seed),
         "uav_velocity_mps": _stats([abs(r.uav_velocity_mps) for r in landed], seed),
@@ -124,7 +100,7 @@ def format_summary(summary: dict[str, Any]) -> str:
              f"{'time to land s':>24} {'p50 us':>7}"]
     for c, s in summary.items():
         lo, hi = s["success_ci"]
-        succ = f"{100 * s['success_rate']:.0f}% [{100 * lo:.0f}, {100 * hi:.0f}]"
+        succ = f"{100 * s['success_rate']:.0f}% [{math.floor(100 * lo + 1e-9):.0f}, {math.ceil(100 * hi - 1e-9):.0f}]"
         inf = f"{s['inference_us_p50']:.1f}" if s["inference_us_p50"] is not None else "-"
         lines.append(f"{c:<10} {s['episodes']:>4} {succ:>16} {_fmt(s, 'impact_velocity_mps'):>30} "
                      f"{_fmt(s, 'time_to_land_s'):>24} {inf:>7}")

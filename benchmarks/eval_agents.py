@@ -49,7 +49,7 @@ def table(rows: list[tuple[str, str, dict]], paper: bool) -> str:
         lines[1] += "---|"
     for label, cond, s in rows:
         lo, hi = s["success_ci"]
-        succ = f"{100 * s['success_rate']:.0f}% [{100 * lo:.0f}, {100 * hi:.0f}]"
+        succ = f"{100 * s['success_rate']:.0f}% [{math.floor(100 * lo + 1e-9):.0f}, {math.ceil(100 * hi - 1e-9):.0f}]"
         p95 = s["impact_velocity_mps"]["p95"]
         inf = s["inference_us_p50"]
         p95_text = f"{p95:.3f}" if p95 is not None else "-"
