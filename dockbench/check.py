@@ -216,6 +216,9 @@ def _ci_in(summary: dict[str, Any], b: Bound) -> bool:
 
 def _judge(bound: Bound, value: float | None, ci: list[float] | None) -> tuple[str, str]:
     if value is None:
+        if bound.metric.startswith("inference_us"):
+            return "fail", ("no value: no latency measurement in this group (a batch of episodes is timed "
+                            "along one episode, maybe another sea state's); gate the pooled value")
         return "fail", "no value (no episode landed)"
     if bound.use_ci and not ci:
         if bound.metric.startswith("inference_us"):

@@ -319,3 +319,14 @@ def test_a_p95_without_an_upper_end_fails_an_explicit_use_ci_and_is_judged_on_it
     assert _ci_in(summary, Bound("lqr", None, "impact_velocity.p95", "min", 0.1))
     (r,) = evaluate(summary, [Bound("lqr", None, "impact_velocity.p95", "min", 0.1, use_ci=True)])
     assert r.verdict == "pass"
+
+
+def test_a_missing_latency_value_is_not_blamed_on_landings():
+    from dockbench.check import Bound, evaluate
+
+    summary = {"controllers": {}, "conditions": {"ss3": {"lqr": {"inference_us": {"p99": None},
+                                                                 "impact_velocity": {"median": None}}}}}
+    lat, imp = evaluate(summary, [Bound("lqr", "ss3", "inference_us.p99", "max", 100.0),
+                                  Bound("lqr", "ss3", "impact_velocity.median", "max", 0.4)])
+    assert lat.verdict == imp.verdict == "fail"
+    assert "no latency measurement" in lat.note and "no episode landed" in imp.note
