@@ -23,6 +23,7 @@ import numpy as np
 from scipy import stats as sps
 
 __all__ = ["wilson_interval", "iqm", "describe", "quantile_interval", "QUANTILES", "STATISTICS", "paired_wilcoxon", "paired_direction", "holm",
+           "holm_apart",
            "probability_of_improvement", "performance_profile", "pareto_front", "penalized"]
 
 Z95 = 1.959963984540054
@@ -223,6 +224,19 @@ def holm(pvalues: Sequence[float]) -> list[float]:
         running = max(running, (m - rank) * p[idx])
         adjusted[idx] = min(1.0, running)
     return adjusted.tolist()
+
+
+def holm_apart(pvalues: dict[str, float], apart: set[str]) -> dict[str, float]:
+    """:func:`holm` over the ids not in ``apart``, and separately over those in it.
+
+    The privileged bound (the oracle) is shown, never ranked, so it is no member of the family
+    that corrects the real controllers' tests. (Holm being step-down, an oracle with the
+    smallest p, the usual case, would not change their adjusted values; one with a larger p
+    would raise them.)"""
+    out: dict[str, float] = {}
+    for family in ([c for c in pvalues if c not in apart], [c for c in pvalues if c in apart]):
+        out.update(zip(family, holm([pvalues[c] for c in family]) if family else []))
+    return {c: out[c] for c in pvalues}
 
 
 def _poi(x: np.ndarray, y: np.ndarray) -> float:

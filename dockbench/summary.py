@@ -164,8 +164,10 @@ def _median_ci(values: np.ndarray) -> list[float] | None:
     return stats.quantile_interval(values, 0.5)
 
 
-def _paired(by_ctrl: dict[str, list[dict]], reference: str, seed: int) -> dict[str, Any]:
-    """Each controller vs the reference on the scenarios both ran (impact velocity, lower is better)."""
+def _paired(by_ctrl: dict[str, list[dict]], reference: str, seed: int,
+            privileged: set[str] = frozenset()) -> dict[str, Any]:
+    """Each controller vs the reference on the scenarios both ran (impact velocity, lower is
+    better); Holm corrects the real controllers as one family, the ``privileged`` apart."""
     def values(rows):
         return {(r["condition"], r["scenario"]):
                 (r["impact_velocity_mps"] if r["landed"] and r["impact_velocity_mps"] is not None
@@ -174,7 +176,7 @@ def _paired(by_ctrl: dict[str, list[dict]], reference: str, seed: int) -> dict[s
     ref = values(by_ctrl[reference])
     out: dict[str, Any] = {}
     names = [c for c in by_ctrl if c != reference]
-    raw_p = []
+    raw_p = {}
     for cid in names:
         mine = values(by_ctrl[cid])
         common = sorted(set(ref) & set(mine))
@@ -190,8 +192,8 @@ def _paired(by_ctrl: dict[str, list[dict]], reference: str, seed: int) -> dict[s
                     "direction": stats.paired_direction(a, b) if common else 0,
                     "poi": poi["poi"], "poi_ci95": poi["ci95"],
                     "median_difference_mps": _median_diff(a, b)}
-        raw_p.append(p)
-    for cid, adj in zip(names, stats.holm(raw_p) if raw_p else []):
+        raw_p[cid] = p
+    for cid, adj in stats.holm_apart(raw_p, set(privileged)).items():
         out[cid]["holm_p"] = adj
     return out
 
@@ -234,7 +236,8 @@ def build_summary(store: ResultStore, manifest: dict[str, Any], *, reference: st
     reference = reference or _default_reference(present, privileged)
     summary["reference"] = reference
     if reference in by_ctrl and len(present) > 1:
-        summary["paired"] = {"all": _paired(by_ctrl, reference, _seed(seed, "paired"))}
+        summary["paired"] = {"all": _paired(by_ctrl, reference, _seed(seed, "paired"),
+                                            {c for c in present if privileged.get(c)})}
     else:
         summary["paired"] = {}
     return summary

@@ -96,7 +96,8 @@ def paired_by_condition(run: RunData, *, n_resamples: int = 300) -> dict[str, di
                 continue
             rows[cid] = paired_row([mine[k] for k in common], [ref_vals[k] for k in common],
                                    seed=seed, cond=cond, cid=cid, n_resamples=n_resamples)
-        for cid, adj in zip(rows, stats.holm([r["wilcoxon_p"] for r in rows.values()]) if rows else []):
+        apart = {c for c in rows if (run.summary["controllers"].get(c) or {}).get("privileged")}
+        for cid, adj in stats.holm_apart({c: r["wilcoxon_p"] for c, r in rows.items()}, apart).items():
             rows[cid]["holm_p"] = adj
         if rows:
             out[cond] = rows

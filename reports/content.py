@@ -342,7 +342,7 @@ def _paired(run: RunData) -> Section:
         "numbers), on impact velocity with failures ranked worst. Difference: median of the "
         "per-scenario differences (controller − reference, both landed; negative = softer). "
         "p: Wilcoxon signed-rank, two-sided; Holm: corrected over the controllers (pooled, and "
-        "within each sea state). P(improvement): probability that an episode of the controller "
+        "within each sea state; the privileged bound in a family of its own). P(improvement): probability that an episode of the controller "
         "drawn at random lands softer than one of the reference drawn independently (rliable's "
         "unpaired statistic, ties counting ½; it ignores the pairing, the test uses it), 0.5 = no "
         "difference; a significant row is coloured by the test's direction."))

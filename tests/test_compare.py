@@ -241,3 +241,20 @@ def test_a_sea_states_paired_row_is_coloured_by_the_tests_direction():
     row["holm_p"] = row["wilcoxon_p"]
     (cells,) = _paired_rows({"pid": row}, "ss3", ["pid"])
     assert {c.tone for c in cells} - {""} == {"good"}
+
+
+def test_holm_families_in_the_summary_and_the_report_leave_the_oracle_apart(tmp_path):
+    from dockbench import stats
+    from dockbench.reports import analysis
+    from dockbench.reports.rundata import load_run
+
+    ctrls = (SyntheticController("lqr", 0.3, 5.0, 0.0), SyntheticController("pid", 0.32, 5.0, 0.0),
+             SyntheticController("mpc", 0.22, 5.0, 0.0),
+             SyntheticController("oracle-mpc", 0.05, 5.0, 0.0, privileged=True, kind="oracle"))
+    run = load_run(make_synthetic_run(tmp_path / "r", suite="smoke", episodes=10, trajectories=0,
+                                      controllers=ctrls))
+    assert run.summary["reference"] == "mpc"
+    for res in [run.summary["paired"]["all"], *analysis.paired_by_condition(run, n_resamples=100).values()]:
+        real = [c for c in ("lqr", "pid") if c in res]
+        assert [res[c]["holm_p"] for c in real] == pytest.approx(stats.holm([res[c]["wilcoxon_p"] for c in real]))
+        assert res["oracle-mpc"]["holm_p"] == pytest.approx(res["oracle-mpc"]["wilcoxon_p"])

@@ -170,3 +170,16 @@ def test_poi_from_ranks_equals_the_pairwise_definition():
     y = np.round(rng.gamma(2, 0.12, 30), 2)
     pairwise = np.mean((x[:, None] < y[None, :]) + 0.5 * (x[:, None] == y[None, :]))
     assert stats._poi(x, y) == pytest.approx(pairwise, abs=1e-12)
+
+
+def test_the_privileged_bound_is_corrected_apart_from_the_real_controllers():
+    """The oracle is not one of the compared controllers, so it is not in their family. (With
+    the smallest p it would not change their adjusted values, Holm being step-down; with a
+    larger one it would: here 0.03 and 0.06 in one family, 0.02 and 0.04 apart.)"""
+    p = {"pid": 0.01, "oracle-mpc": 0.03, "lqr": 0.04}
+    adj = stats.holm_apart(p, {"oracle-mpc"})
+    assert list(adj) == list(p)
+    assert [adj["pid"], adj["lqr"]] == pytest.approx([0.02, 0.04])
+    assert stats.holm(list(p.values())) == pytest.approx([0.03, 0.06, 0.06])
+    assert adj["oracle-mpc"] == pytest.approx(0.03)
+    assert stats.holm_apart(p, set()) == dict(zip(p, stats.holm(list(p.values()))))
