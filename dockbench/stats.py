@@ -32,7 +32,10 @@ BCA_MAX_N = 2000
 
 
 def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
-    """Wilson score interval for a binomial proportion (Wilson 1927). (0, 1) when n = 0."""
+    """Wilson score interval for a binomial proportion (Wilson 1927). (0, 1) when n = 0.
+
+    It always contains k/n: at k = 0 (k = n) its lower (upper) end is exactly 0 (1), where the
+    formula's rounding gives ~1e-17 (0.9999999999999999), which drew negative error bars."""
     if n <= 0:
         return (0.0, 1.0)
     if not 0 <= successes <= n:
@@ -42,7 +45,9 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
     denom = 1 + z * z / n
     centre = (p + z * z / (2 * n)) / denom
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    lo = 0.0 if successes == 0 else max(0.0, min(p, centre - half))
+    hi = 1.0 if successes == n else min(1.0, max(p, centre + half))
+    return (lo, hi)
 
 
 def iqm(x, axis: int = -1) -> np.ndarray | float:

@@ -146,8 +146,8 @@ def draw_success_vs_sea_state(fig, *, order: Sequence[str], conditions: Sequence
                 continue
             xs.append(x[j] + (i - (len(order) - 1) / 2) * width)
             ys.append(100 * g["success_rate"])
-            lo.append(100 * (g["success_rate"] - g["success_ci95"][0]))
-            hi.append(100 * (g["success_ci95"][1] - g["success_rate"]))
+            lo.append(max(0.0, 100 * (g["success_rate"] - g["success_ci95"][0])))  # ends of older
+            hi.append(max(0.0, 100 * (g["success_ci95"][1] - g["success_rate"])))  # summaries may cross the point by ~1e-16
         if xs:
             ax.errorbar(xs, ys, yerr=[lo, hi], marker="D" if cid in privileged else "o", ms=3.5,
                         lw=1.0, capsize=2, color=colors[cid], ls=":" if cid in privileged else "-",

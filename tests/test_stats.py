@@ -183,3 +183,13 @@ def test_the_privileged_bound_is_corrected_apart_from_the_real_controllers():
     assert stats.holm(list(p.values())) == pytest.approx([0.03, 0.06, 0.06])
     assert adj["oracle-mpc"] == pytest.approx(0.03)
     assert stats.holm_apart(p, set()) == dict(zip(p, stats.holm(list(p.values()))))
+
+
+@pytest.mark.parametrize("n", range(1, 60))
+def test_wilson_contains_the_rate_exactly_at_the_edges(n):
+    """The formula gave 0.9999999999999999 for 10/10 and 5.6e-17 for 0/3, and the report's
+    success-vs-sea-state figure refused the negative error bar (the report build failed)."""
+    assert stats.wilson_interval(n, n)[1] == 1.0 and stats.wilson_interval(0, n)[0] == 0.0
+    for k in range(n + 1):
+        lo, hi = stats.wilson_interval(k, n)
+        assert lo <= k / n <= hi
