@@ -8,6 +8,7 @@ SVG matplotlib writes (which escapes its own text). Does not own: content or sta
 
 from __future__ import annotations
 
+import re
 from typing import Any
 
 from dockbench.reports.document import Document, FigureBlock, KeyValues, Paragraph, Table
@@ -26,8 +27,20 @@ def _environment():
         undefined=jinja2.StrictUndefined, trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True)
 
 
-def figure_to_svg(block: FigureBlock) -> str:
-    """Draw a figure block into a new figure of its size and return the inline SVG."""
+_SVG_ID = re.compile(r'(\bid="|url\(#|href="#)([^")]+)')
+
+
+def _scope_ids(svg: str, prefix: str) -> str:
+    """Every element id of ``svg``, and every reference to one (``url(#..)``, ``href="#.."``),
+    with ``prefix``: matplotlib numbers ids per figure (``figure_1``, ``axes_1``, glyphs and
+    clip paths), so several inline figures would repeat them in one page. Text nodes cannot
+    match: matplotlib escapes their quotes."""
+    return _SVG_ID.sub(lambda m: f"{m.group(1)}{prefix}{m.group(2)}", svg)
+
+
+def figure_to_svg(block: FigureBlock, id_prefix: str = "") -> str:
+    """Draw a figure block into a new figure of its size and return the inline SVG (its ids
+    prefixed with ``id_prefix``)."""
     import matplotlib.pyplot as plt
     from dockbench.reports import plots
 
@@ -38,7 +51,8 @@ def figure_to_svg(block: FigureBlock) -> str:
         except Exception:
             plt.close(fig)
             raise
-        return plots.figure_svg(fig)
+        svg = plots.figure_svg(fig)
+    return _scope_ids(svg, id_prefix) if id_prefix else svg
 
 
 def _text_columns(t: Table) -> list[bool]:
@@ -54,6 +68,7 @@ def _blocks(doc: Document) -> list[dict[str, Any]]:
     from markupsafe import Markup
 
     sections = []
+    figures = 0
     for s in doc.sections:
         blocks = []
         for b in s.blocks:
@@ -65,7 +80,9 @@ def _blocks(doc: Document) -> list[dict[str, Any]]:
                 blocks.append({"type": "table", "obj": b, "text_cols": _text_columns(b)})
             elif isinstance(b, FigureBlock):
                 # matplotlib's SVG writer escapes its text nodes, so the markup is trusted here
-                blocks.append({"type": "figure", "obj": b, "svg": Markup(figure_to_svg(b))})
+                figures += 1
+                svg = figure_to_svg(b, id_prefix=f"f{figures}-")
+                blocks.append({"type": "figure", "obj": b, "svg": Markup(svg)})
         sections.append({"key": s.key, "title": s.title, "blocks": blocks})
     return sections
 

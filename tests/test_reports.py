@@ -71,6 +71,18 @@ def test_html_is_self_contained(hostile_run):
     assert html.count("<svg") >= 8  # figures are inline SVG
 
 
+def test_html_ids_are_unique_and_every_reference_resolves(hostile_run):
+    """matplotlib numbers its SVG ids per figure (figure_1, axes_1, glyphs, clip paths); inline
+    in one page they must not repeat, and every url(#...) / href="#..." must name one."""
+    import collections
+
+    html = (hostile_run / "report.html").read_text()
+    ids = collections.Counter(re.findall(r'\bid="([^"]+)"', html))
+    assert ids and not [i for i, n in ids.items() if n > 1]
+    refs = set(re.findall(r'url\(#([^)]+)\)', html)) | set(re.findall(r'href="#([^"]+)"', html))
+    assert refs and refs <= set(ids), sorted(refs - set(ids))[:5]
+
+
 def test_html_escapes_every_user_string(hostile_run):
     html = (hostile_run / "report.html").read_text()
     for raw in (EVIL_ID, EVIL_AGENT, EVIL_SUITE, EVIL_DESC, "<svg onload", "<i>desc", "<b>bold"):
@@ -356,3 +368,14 @@ def test_an_incomplete_run_is_flagged(tmp_path):
                               summary=False)
     (html,) = build_reports(full, formats=("html",))
     assert "Incomplete run" not in html.read_text()
+
+
+def test_a_sea_state_every_episode_of_which_succeeds_or_fails_is_drawn(tmp_path):
+    """10/10 and 0/10 successes: Wilson's ends rounded across the rate (0.9999999999999999)
+    gave a negative error bar, and the success-vs-sea-state figure failed the report build."""
+    from dockbench.reports import build_reports
+
+    out = make_synthetic_run(tmp_path / "r", suite="smoke", episodes=10, trajectories=0, controllers=(
+        SyntheticController("pid", 0.01, timeout_share=0.0), SyntheticController("lqr", 0.3, timeout_share=1.0)))
+    paths = build_reports(out, ["html"])
+    assert "success rate per sea state" in paths[0].read_text()
