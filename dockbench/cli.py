@@ -127,18 +127,26 @@ def _cmd_check(args: argparse.Namespace) -> int:
     if args.write_thresholds:
         from dockbench.rundir import atomic_write_text
 
-        if args.thresholds or args.baseline or args.junit:
+        unused = [name for name, given in (("--thresholds", args.thresholds), ("--baseline", args.baseline),
+                                           ("--junit", args.junit), ("--use-ci", args.use_ci),
+                                           ("--format", args.format), ("--tolerance", args.tolerance)) if given]
+        if unused:
             raise ConfigError("--write-thresholds writes a threshold file instead of checking: leave out "
-                              "--thresholds, --baseline and --junit (check against the file in a second call)")
+                              f"{', '.join(unused)} (check against the file in a second call)")
         _writable("--write-thresholds", args.write_thresholds)
-        atomic_write_text(args.write_thresholds, suggest_thresholds(args.run_dir, margin=args.margin))
+        atomic_write_text(args.write_thresholds, suggest_thresholds(args.run_dir, margin=args.margin or "5%"))
         print(f"wrote {args.write_thresholds}")
         return EXIT_OK
 
+    if args.margin is not None:
+        raise ConfigError("--margin is the slack of --write-thresholds; without it nothing uses it")
+    if args.tolerance is not None and args.baseline is None:
+        raise ConfigError("--tolerance is the allowed regression against --baseline DIR_B; give a baseline "
+                          "or leave it out")
     if args.junit:  # before check.json is rewritten: a bad path must leave the run as it was
         _writable("--junit", args.junit)
     results, doc = check_run(args.run_dir, thresholds=args.thresholds, baseline=args.baseline,
-                             tolerance=args.tolerance, use_ci=args.use_ci)
+                             tolerance=args.tolerance or "10%", use_ci=args.use_ci)
     if args.junit:
         write_junit(results, args.junit)
     if args.format == "json":
@@ -157,14 +165,14 @@ def _add_check_parser(sub) -> None:
     p.add_argument("run_dir", help="run directory")
     p.add_argument("--thresholds", metavar="FILE", help="threshold file (TOML)")
     p.add_argument("--baseline", metavar="DIR_B", help="an earlier run of the same suite")
-    p.add_argument("--tolerance", default="10%", help="allowed relative regression vs --baseline (default 10%%)")
+    p.add_argument("--tolerance", default=None, help="allowed relative regression vs --baseline (default 10%%)")
     p.add_argument("--use-ci", action="store_true",
                    help="judge the pessimistic end of the 95%% CI for every bound whose interval has it in this run")
     p.add_argument("--junit", metavar="FILE", help="write JUnit XML (one testcase per check)")
-    p.add_argument("--format", default="text", choices=["text", "json", "github"])
+    p.add_argument("--format", default=None, choices=["text", "json", "github"], help="output (default text)")
     p.add_argument("--write-thresholds", metavar="FILE",
                    help="instead of checking, write a threshold file this run passes (review, then commit)")
-    p.add_argument("--margin", default="5%", help="slack of --write-thresholds on landing quality (default 5%%)")
+    p.add_argument("--margin", default=None, help="slack of --write-thresholds on landing quality (default 5%%)")
     p.set_defaults(func=_cmd_check)
 
 

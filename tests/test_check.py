@@ -330,3 +330,20 @@ def test_a_missing_latency_value_is_not_blamed_on_landings():
                                   Bound("lqr", "ss3", "impact_velocity.median", "max", 0.4)])
     assert lat.verdict == imp.verdict == "fail"
     assert "no latency measurement" in lat.note and "no episode landed" in imp.note
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--write-thresholds", "T", "--use-ci"], "leave out --use-ci"),
+    (["--write-thresholds", "T", "--format", "json"], "leave out --format"),
+    (["--write-thresholds", "T", "--tolerance", "5%"], "leave out --tolerance"),
+    (["--thresholds", "T", "--margin", "10%"], "--margin is the slack of --write-thresholds"),
+    (["--thresholds", "T", "--tolerance", "5%"], "--tolerance is the allowed regression against --baseline"),
+])
+def test_options_that_would_be_ignored_are_refused(runs, tmp_path, args, message):
+    good, _ = runs
+    t = thresholds(tmp_path, '[simple-pd]\nsuccess_rate = { min = 0.1 }\n')
+    before = (good / "check.json").read_bytes() if (good / "check.json").exists() else None
+    r = cli("check", str(good), *[str(t) if a == "T" else a for a in args])
+    assert r.returncode == 2 and message in r.stderr, r.stderr
+    assert ((good / "check.json").read_bytes() if (good / "check.json").exists() else None) == before
+    assert t.read_text() == '[simple-pd]\nsuccess_rate = { min = 0.1 }\n'  # not overwritten
