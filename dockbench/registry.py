@@ -151,8 +151,9 @@ def resolve_controller(text: str, *, trust_model: bool = False) -> ControllerSpe
 
 
 def _suggest_id(text: str) -> str:
-    """A controller id made from a name or class name: HoverThenDrop -> hover-then-drop."""
-    kebab = re.sub(r"(?<=[a-z0-9])(?=[A-Z])", "-", text)
+    """A controller id made from a name or class name: HoverThenDrop -> hover-then-drop,
+    PDController -> pd-controller (an acronym ends before its last capital's word)."""
+    kebab = re.sub(r"(?<=[a-z0-9])(?=[A-Z])|(?<=[A-Z])(?=[A-Z][a-z])", "-", text)
     kebab = re.sub(r"[^a-z0-9]+", "-", kebab.lower()).strip("-")[:48].strip("-")
     return kebab or "controller"
 
