@@ -13,6 +13,7 @@ from __future__ import annotations
 import importlib
 import inspect
 import re
+import sys
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -87,7 +88,13 @@ def available_controllers() -> dict[str, ControllerEntry]:
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         if ep.name in out:
             continue  # built-in ids are stable; a plugin cannot shadow them
-        out[ep.name] = ControllerEntry(ep.name, ep.value, "user", f"from {ep.dist.name if ep.dist else 'plugin'}")
+        source = ep.dist.name if ep.dist else "plugin"
+        if not _ID_RE.match(ep.name):  # reports, stores and threshold files key on the id
+            print(f"dockbench: warning: {source} registers controller {ep.name!r}, which is not a controller "
+                  f"id (lowercase letters, digits and '-', e.g. {_suggest_id(ep.name)!r}); it is ignored",
+                  file=sys.stderr)
+            continue
+        out[ep.name] = ControllerEntry(ep.name, ep.value, "user", f"from {source}")
     return out
 
 

@@ -11,3 +11,17 @@ def test_a_suggested_id_splits_words_and_acronyms(text, want):
     from dockbench.registry import _ID_RE, _suggest_id
 
     assert _suggest_id(text) == want and _ID_RE.match(want)
+
+
+def test_a_plugin_controller_whose_name_is_not_an_id_is_ignored_with_a_warning(monkeypatch, capsys):
+    from importlib.metadata import EntryPoint
+
+    from dockbench import registry
+
+    eps = [EntryPoint("Fancy PD", "tests.fixtures.user_controllers:SimplePD", registry.ENTRY_POINT_GROUP),
+           EntryPoint("fancy-pd", "tests.fixtures.user_controllers:SimplePD", registry.ENTRY_POINT_GROUP)]
+    monkeypatch.setattr(registry, "entry_points", lambda group: eps)
+    found = registry.available_controllers()
+    assert "fancy-pd" in found and "Fancy PD" not in found
+    err = capsys.readouterr().err
+    assert "registers controller 'Fancy PD', which is not a controller id" in err and "'fancy-pd'" in err
