@@ -67,22 +67,17 @@ STATISTICS = {
 }
 
 
-def _all_statistics(sample: np.ndarray, axis: int = -1) -> np.ndarray:
-    """median, mean, IQM, p95 along ``axis`` from one sort (the bootstrap's hot path).
+BOOTSTRAPPED = ("mean", "iqm")
+"""The statistics whose interval is a bootstrap one (the quantiles' are order statistics)."""
 
-    Equal to ``np.median``, ``np.mean``, ``scipy.stats.trim_mean(., 0.25)`` and
-    ``np.percentile(., 95)`` (linear interpolation); a test pins them together."""
+
+def _bootstrapped_statistics(sample: np.ndarray, axis: int = -1) -> np.ndarray:
+    """mean and IQM along ``axis`` from one sort (the bootstrap's hot path); equal to
+    ``np.mean`` and ``scipy.stats.trim_mean(., 0.25)``, which a test pins them to."""
     s = np.sort(np.moveaxis(np.asarray(sample, dtype=float), axis, -1), axis=-1)
     n = s.shape[-1]
-    lo, hi = (n - 1) // 2, n // 2
-    median = 0.5 * (s[..., lo] + s[..., hi])
     cut = int(0.25 * n)
-    iqm_ = s[..., cut:n - cut].mean(axis=-1)
-    pos = 0.95 * (n - 1)
-    j = int(np.floor(pos))
-    frac = pos - j
-    p95 = s[..., j] if j + 1 >= n else s[..., j] + frac * (s[..., j + 1] - s[..., j])
-    return np.stack([median, s.mean(axis=-1), iqm_, p95])
+    return np.stack([s.mean(axis=-1), s[..., cut:n - cut].mean(axis=-1)])
 
 
 QUANTILES = {"median": 0.5, "p95": 0.95}
@@ -134,15 +129,15 @@ def describe(x: Sequence[float], *, seed: int = 0, n_resamples: int = 2000,
             out[k], out[f"{k}_ci95"] = None, None
         out["ci95"] = None
         return out
-    points = [float(STATISTICS[k](a)) for k in names]
+    points = {k: float(STATISTICS[k](a)) for k in names}
     lows: list[float | None]
     highs: list[float | None]
     if a.size < BCA_MIN_N:
-        lows, highs = [None] * len(names), [None] * len(names)
+        lows, highs = [None] * len(BOOTSTRAPPED), [None] * len(BOOTSTRAPPED)
     elif np.ptp(a) == 0:
-        lows, highs = list(points), list(points)
+        lows, highs = [points[k] for k in BOOTSTRAPPED], [points[k] for k in BOOTSTRAPPED]
     else:
-        stat = _all_statistics
+        stat = _bootstrapped_statistics
 
         # The jackknife of BCa holds an n x (n - 1) array (800 MB at n = 10 000); above
         # BCA_MAX_N its corrections are negligible and the percentile interval is used.
@@ -163,11 +158,13 @@ def describe(x: Sequence[float], *, seed: int = 0, n_resamples: int = 2000,
                                     rng=np.random.default_rng(seed))
             lows = [float(v) for v in res.confidence_interval.low]
             highs = [float(v) for v in res.confidence_interval.high]
-    for k, p, lo, hi in zip(names, points, lows, highs):
-        out[k] = p
+    boot = dict(zip(BOOTSTRAPPED, zip(lows, highs)))
+    for k in names:
+        p = out[k] = points[k]
         if k in QUANTILES:
             out[f"{k}_ci95"] = quantile_interval(a, QUANTILES[k], confidence)
         else:
+            lo, hi = boot[k]
             out[f"{k}_ci95"] = None if lo is None or hi is None else [min(lo, p), max(hi, p)]
     out["ci95"] = out["median_ci95"]
     return out

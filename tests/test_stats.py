@@ -158,9 +158,8 @@ def test_small_samples_get_no_bootstrap_interval():
 def test_one_sort_statistics_equal_numpy_and_scipy(n):
     rng = np.random.default_rng(n)
     x = rng.gamma(2.0, 0.1, (5, n))
-    got = stats._all_statistics(x, axis=-1)
-    want = np.stack([np.median(x, axis=-1), x.mean(axis=-1), sps.trim_mean(x, 0.25, axis=-1),
-                     np.percentile(x, 95, axis=-1)])
+    got = stats._bootstrapped_statistics(x, axis=-1)
+    want = np.stack([x.mean(axis=-1), sps.trim_mean(x, 0.25, axis=-1)])
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=0)
 
 
@@ -193,3 +192,16 @@ def test_wilson_contains_the_rate_exactly_at_the_edges(n):
     for k in range(n + 1):
         lo, hi = stats.wilson_interval(k, n)
         assert lo <= k / n <= hi
+
+
+def test_ties_at_the_top_do_not_switch_the_mean_to_a_percentile_interval():
+    """Review finding: the bootstrap also computed the quantiles (whose intervals are order
+    statistics); a BCa end of those that was NaN on ties sent the mean to the percentile
+    fallback. Only the mean and the IQM are resampled now."""
+    a = np.round(np.random.default_rng(0).gamma(2.0, 0.1, 40), 2)
+    a[:15] = a.max()
+    got = stats.describe(a, seed=1)["mean_ci95"]
+    alone = sps.bootstrap((a,), lambda x, axis=-1: stats._bootstrapped_statistics(x, axis)[0],
+                          n_resamples=2000, method="BCa", vectorized=True, batch=200,
+                          rng=np.random.default_rng(1))
+    assert got == pytest.approx([alone.confidence_interval.low, alone.confidence_interval.high])
