@@ -396,9 +396,16 @@ def _load_summary(run_dir: Path) -> dict[str, Any]:
                                 "resume it with dockbench run --out DIR --resume)") from None
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise RunDirectoryError(f"{p} is not valid JSON ({exc})") from None
-    from dockbench.summary import check_summary
+    from dockbench.summary import STATISTICS_VERSION, build_summary, check_summary
 
     check_summary(summary, str(p))
+    if summary.get("statistics") != STATISTICS_VERSION:  # judged on today's statistics, never old intervals
+        from dockbench.store import ResultStore
+
+        print(f"dockbench: note: {p} was made by an earlier version of the statistics; judging a summary "
+              "rebuilt from the store (dockbench run --out DIR --resume rewrites the file)", file=sys.stderr)
+        with ResultStore(run_dir / "results.sqlite", readonly=True) as store:
+            summary = build_summary(store, manifest, reference=summary.get("reference"))
     summary["_manifest"] = manifest
     return summary
 

@@ -4,7 +4,7 @@ Owns: grouping episodes per controller and per condition, the statistics of each
 (``dockbench.stats``), paired comparisons against a reference controller, and the JSON
 contract that reports and ``dockbench check`` rely on::
 
-    {"suite": str, "seed": int, "reference": ID,
+    {"suite": str, "seed": int, "reference": ID, "statistics": STATISTICS_VERSION,
      "controllers": {ID: GROUP}, "conditions": {CONDITION: {ID: GROUP}},
      "paired": {"all": {ID: {"wilcoxon_p", "holm_p", "direction" (+1: ID lands softer than the
                              reference by the test's signed ranks), "poi", "poi_ci95", "n",
@@ -16,6 +16,8 @@ contract that reports and ``dockbench check`` rely on::
              "inference_us": {"p50", "p50_ci95", "p99", "max", "measurements", "decisions"},
              "solver_fallbacks": int}
     STATS = {"n", "median", "mean", "iqm", "p95", "ci95" (of the median), "<stat>_ci95"}
+    an interval is [lo, hi], or null where the sample gives none, and an end the sample
+    cannot give is null ([lo, null]: a p95 from fewer than 72 values has no upper end)
 
 Impact velocity, time to land and touchdown velocities are over *landed* episodes (they do
 not exist otherwise); the success rate and the paired tests count every episode. Paired comparisons are pooled
@@ -37,7 +39,12 @@ import numpy as np
 from dockbench import stats
 from dockbench.store import ResultStore
 
-__all__ = ["build_summary", "group_stats", "check_summary", "METRIC_PATHS"]
+__all__ = ["build_summary", "group_stats", "check_summary", "METRIC_PATHS", "STATISTICS_VERSION"]
+
+STATISTICS_VERSION = 2
+"""How the statistics are computed; a summary.json with another (or none) is stale, and
+reports and ``dockbench check`` rebuild it from the store. 2: order-statistic intervals for
+medians and p95s, Holm with the privileged bound apart (1, unmarked: bootstrap intervals)."""
 
 _METRICS = {
     "impact_velocity": "impact_velocity_mps",
@@ -220,7 +227,7 @@ def build_summary(store: ResultStore, manifest: dict[str, Any], *, reference: st
         by_cond[r["condition"]][r["controller"]].append(r)
     present = [c for c in order if c in by_ctrl] + sorted(set(by_ctrl) - set(order))
     summary: dict[str, Any] = {
-        "suite": suite["suite"]["name"], "seed": seed,
+        "suite": suite["suite"]["name"], "seed": seed, "statistics": STATISTICS_VERSION,
         "conditions_meta": {c["name"]: {k: c[k] for k in ("hs_m", "tp_s", "gamma", "description")}
                             for c in suite["conditions"]},
         "controllers": {cid: group_stats(by_ctrl[cid], privileged=privileged.get(cid, False),

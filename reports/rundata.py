@@ -112,9 +112,14 @@ def _read_summary(run_dir: Path, store: ResultStore, manifest: dict[str, Any],
                 counts[r["controller"]] += 1
             stored = {cid: int(g.get("episodes", -1)) for cid, g in data["controllers"].items()
                       if isinstance(g, dict)}
-            if stored == dict(counts) and data.get("suite") == manifest["suite"]["suite"]["name"]:
+            from dockbench.summary import STATISTICS_VERSION
+
+            if data.get("statistics") != STATISTICS_VERSION:
+                reason = "summary.json was made by an earlier version of the statistics"
+            elif stored == dict(counts) and data.get("suite") == manifest["suite"]["suite"]["name"]:
                 return data, "summary.json"
-            reason = "summary.json does not match the store"
+            else:
+                reason = "summary.json does not match the store"
         elif data is not None:
             reason = "summary.json is not a dockbench summary"
     from dockbench.summary import build_summary

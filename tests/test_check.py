@@ -347,3 +347,25 @@ def test_options_that_would_be_ignored_are_refused(runs, tmp_path, args, message
     assert r.returncode == 2 and message in r.stderr, r.stderr
     assert ((good / "check.json").read_bytes() if (good / "check.json").exists() else None) == before
     assert t.read_text() == '[simple-pd]\nsuccess_rate = { min = 0.1 }\n'  # not overwritten
+
+
+def test_a_summary_of_an_earlier_statistics_version_is_rebuilt_not_judged(runs, tmp_path):
+    """An old summary.json carries bootstrap intervals; the gate judges today's statistics,
+    rebuilt from the store, and says so. The report does the same."""
+    import shutil
+
+    good, _ = runs
+    old = tmp_path / "old"
+    shutil.copytree(good, old)
+    doc = json.loads((old / "summary.json").read_text())
+    del doc["statistics"]
+    doc["controllers"]["simple-pd"]["impact_velocity"]["median_ci95"] = [0.0, 0.0]  # what the old file says
+    (old / "summary.json").write_text(json.dumps(doc))
+    t = thresholds(tmp_path, '[simple-pd]\n"impact_velocity.median" = { max = 0.001, use_ci = true }\n')
+    r = cli("check", str(old), "--thresholds", str(t))
+    assert r.returncode == 1 and "earlier version of the statistics" in r.stderr, r.stdout + r.stderr
+    from dockbench.reports.rundata import load_run
+
+    run = load_run(old)
+    assert "earlier version of the statistics" in run.summary_source
+    assert run.summary["controllers"]["simple-pd"]["impact_velocity"]["median_ci95"] != [0.0, 0.0]
