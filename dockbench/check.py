@@ -9,7 +9,7 @@ Threshold file::
 
     [lqr]                                   # a controller id
     success_rate = { min = 0.95 }
-    "impact_velocity.p95" = { max = 0.40, use_ci = true }
+    "impact_velocity.median" = { max = 0.30, use_ci = true }
     "inference_us.p99" = { max = 200 }
 
     [lqr.conditions.ss5]                    # optional per-condition bounds
@@ -224,7 +224,8 @@ def _judge(bound: Bound, value: float | None, ci: list[float] | None) -> tuple[s
         if bound.metric.startswith("inference_us"):
             return "fail", ("no confidence interval: fewer than 6 latency measurements (a batch of episodes "
                             "is timed once); gate the point value, or run more batches")
-        return "fail", "no confidence interval (too few landings: a median's needs 6, a mean's or IQM's 20)"
+        return "fail", ("no confidence interval (too few landings: a median's needs 6, a mean's or IQM's 20, "
+                        "a p95's lower end 2)")
     # the pessimistic end: the upper end must respect a max, the lower end a min
     judged = (ci[1] if bound.kind == "max" else ci[0]) if bound.use_ci else value
     if judged is None:  # a quantile's end that order statistics cannot give from so few values

@@ -1,7 +1,7 @@
 """Terminal output of a run: a progress bar with a live leaderboard, and the final table.
 
 Owns: presentation on stderr/stdout with rich. Does not own: statistics (the live board
-shows running medians only; the final table reads summary.json's bootstrap intervals).
+shows running medians only; the final table reads summary.json's intervals).
 On a non-terminal (CI logs) the bar becomes one line every 10 % so logs stay readable.
 """
 

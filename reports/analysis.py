@@ -73,8 +73,9 @@ def paired_by_condition(run: RunData, *, n_resamples: int = 300) -> dict[str, di
     """Each controller vs the summary's reference on each sea state's common scenarios.
 
     Impact velocity, failures +inf (as ``dockbench.summary``); Wilcoxon signed-rank, Holm over
-    the controllers within a sea state, probability of improvement with its bootstrap CI, and
-    the median of the paired differences (both landed) with a bootstrap CI.
+    the controllers within a sea state (the privileged bound apart), probability of
+    improvement with its bootstrap CI, and the median of the paired differences (both landed)
+    with its order-statistic CI.
     """
     from dockbench import stats
 

@@ -162,13 +162,17 @@ def _median(v: list[float]) -> float | None:
 
 
 def _median_diff_ci(a: list[float], b: list[float], seed: int) -> tuple[float | None, list[float] | None]:
-    """median(b) - median(a) with a two-sample percentile bootstrap 95 % CI (independent samples)."""
+    """median(b) - median(a) with a two-sample percentile bootstrap 95 % CI (independent samples),
+    from ``stats.BCA_MIN_N`` values on each side: below, a bootstrap interval covers well under
+    95 % and none is given."""
     from scipy import stats as sps
+
+    from dockbench import stats
 
     if not a or not b:
         return None, None
     point = float(np.median(b) - np.median(a))
-    if len(a) < 2 or len(b) < 2:
+    if min(len(a), len(b)) < stats.BCA_MIN_N:
         return point, None
     res = sps.bootstrap((np.asarray(b), np.asarray(a)),
                         lambda x, y, axis=-1: np.median(x, axis=axis) - np.median(y, axis=axis),
@@ -280,8 +284,9 @@ def _run_line(tag: str, run: RunData) -> str:
 
 _LEGEND = ("Differences are B − A: a negative Δ impact means B lands softer. Impact velocity: "
            "failures rank worst in the tests; medians and Δ over landed episodes. Holm: corrected over "
-           "all rows. Intervals are 95 %: order statistics of the per-scenario differences (paired), "
-           "a two-sample bootstrap (unpaired); – marks an end too few values cannot give.")
+           "all rows. Intervals are 95 %: order statistics of the per-scenario differences (paired; "
+           "from 6 differences on, – marking an end too few cannot give), a two-sample bootstrap "
+           "(unpaired; from 20 values a side); without enough values only the point is shown.")
 
 
 def format_comparison(cmp: Comparison) -> str:

@@ -258,3 +258,14 @@ def test_holm_families_in_the_summary_and_the_report_leave_the_oracle_apart(tmp_
         real = [c for c in ("lqr", "pid") if c in res]
         assert [res[c]["holm_p"] for c in real] == pytest.approx(stats.holm([res[c]["wilcoxon_p"] for c in real]))
         assert res["oracle-mpc"]["holm_p"] == pytest.approx(res["oracle-mpc"]["wilcoxon_p"])
+
+
+def test_an_unpaired_median_difference_gets_a_bootstrap_interval_only_from_20_values_a_side():
+    from dockbench.reports.compare import _median_diff_ci
+
+    rng = np.random.default_rng(0)
+    a, b = list(rng.gamma(4, 0.06, 25)), list(rng.gamma(4, 0.05, 25))
+    point, ci = _median_diff_ci(a[:5], b[:5], seed=0)
+    assert point == pytest.approx(np.median(b[:5]) - np.median(a[:5])) and ci is None
+    point, ci = _median_diff_ci(a, b, seed=0)
+    assert ci[0] <= point <= ci[1]
