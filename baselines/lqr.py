@@ -11,13 +11,16 @@ period, e+ = Phi e + Gamma (U - U_ff), with Phi, Gamma the ZOH of the nominal pl
 (``models.discretize``). ``control.dlqr(Phi, Gamma, Q, R)`` gives the gain K minimising
 sum e' Q e + R (U - U_ff)^2 with Q = diag(q_h, q_v, 0); the law is
 
-    U = U_ff - K e,     U_ff = U_0 + c_v h_ref' + h_ref'' - a_hat
+    U = U_ff - K e,     U_ff = U_0 + c_v z_hat' + h_ref'' - a_hat
 
-with U_0 the nominal hover thrust, c_v h_ref' the drag at the reference rate, h_ref'' the
+with U_0 the nominal hover thrust, c_v z_hat' the drag at the estimated UAV rate, h_ref'' the
 reference's acceleration and a_hat the observer's unexplained relative acceleration (the
 mass/drag error and the deck's acceleration, as a slow random walk): offset-free tracking
-without an integrator. The observer (``RelativeObserver``) uses the altimeter and the
-commands only -- no deck model -- and bridges the sensor latency with the nominal model.
+without an integrator. The observer (``observers.SteadyStateObserver``) fuses the three
+sensors with a kinematic deck model (no wave model) and bridges the sensor latency with the
+nominal model and the commands sent. (The gain is designed on the nominal model with its
+drag term, which the feed-forward cancels; at c_v = 0.1 1/s beside a rate gain ~8 the
+difference is negligible.)
 
 Tuning (defaults): Q = diag(400, 40), R = 1 -- the prototype's weights, kept: the actuator
 state gets weight 0, so the gain acts on the lag rather than fighting it -- and the

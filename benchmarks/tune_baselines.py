@@ -7,7 +7,7 @@ Prints every grid point sorted by the objective; the defaults in ``baselines/`` 
 from these tables (see each module's docstring).
 
     python benchmarks/tune_baselines.py pid --episodes 30
-    python benchmarks/tune_baselines.py lqr --grid 'accel_noise=[0.3,1,3]' --grid 'q_rate=[10,40]'
+    python benchmarks/tune_baselines.py lqr --grid 'deck_accel_noise=[1,3,10]' --grid 'q_rate=[10,40]'
 
 Uses at most ``--workers`` processes (default 2: the machine is shared).
 """
@@ -26,12 +26,12 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from eval_baselines import evaluate  # noqa: E402
 
-DEFAULT_GRIDS: dict[str, dict[str, list]] = {
-    "pid": {"kp": [2.0, 4.0, 6.0], "kd": [3.0, 4.0, 5.0, 6.0], "derivative_filter_s": [0.1, 0.15, 0.25]},
-    "lqr": {"accel_noise": [0.1, 0.3, 1.0], "bias_noise": [0.3, 1.0, 3.0], "q_rate": [10.0, 40.0]},
-    "mpc": {"accel_noise": [0.1, 0.3, 1.0], "w_rate": [10.0, 20.0, 40.0]},
+DEFAULT_GRIDS: dict[str, dict[str, list]] = {  # around each controller's defaults (a test builds every point)
+    "pid": {"kp": [4.0, 6.0, 8.0], "kd": [4.0, 6.0, 8.0], "derivative_filter_s": [0.05, 0.1, 0.15]},
+    "lqr": {"deck_accel_noise": [1.0, 3.0, 10.0], "q_rate": [10.0, 40.0, 100.0]},
+    "mpc": {"deck_accel_noise": [0.3, 1.0, 3.0], "q_rate": [10.0, 20.0, 40.0]},
     "kf-lqr": {"q_rate": [10.0, 40.0, 100.0], "accel_feedforward": [0.0, 0.5, 1.0]},
-    "kf-mpc": {"w_rate": [10.0, 20.0, 40.0], "w_terminal": [0.0, 100.0]},
+    "kf-mpc": {"q_rate": [20.0, 60.0, 100.0], "w_terminal": [0.0, 100.0], "closing_speed_mps": [0.13, 0.2]},
 }
 
 

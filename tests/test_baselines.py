@@ -212,3 +212,22 @@ def test_a_plugin_controller_keeps_its_privileged_flag(monkeypatch):
     assert registry.resolve_controller("my-oracle").privileged is True
     assert registry.resolve_controller("my-pd").privileged is False
     assert registry.resolve_controller("lqr").privileged is False
+
+
+def test_every_point_of_the_tuning_scripts_default_grids_builds():
+    """Review finding: the default grids of benchmarks/tune_baselines.py named options that no
+    longer exist (accel_noise, bias_noise, w_rate), so the documented tuning did not run."""
+    import importlib.util
+    import itertools
+    from pathlib import Path
+
+    from dockbench.registry import ControllerSpec, build_controller, resolve_controller
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "tune_baselines.py"
+    spec = importlib.util.spec_from_file_location("tune_baselines", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    for cid, grid in mod.DEFAULT_GRIDS.items():
+        base = resolve_controller(cid)
+        for values in itertools.product(*grid.values()):
+            build_controller(ControllerSpec(base.id, base.target, tuple(sorted(zip(grid, values))), base.privileged))
