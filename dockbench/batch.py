@@ -154,7 +154,7 @@ class BatchLandingSim:
     def step(self, u_cmd: np.ndarray) -> BatchObservation | None:
         """Advance every active episode with its command (rows as in the last observation)."""
         u = np.minimum(np.maximum(u_cmd, self.u_min), self.u_max)
-        sat = u != u_cmd
+        sat = (u <= self.u_min) | (u >= self.u_max)  # as LandingSim.step: at a limit
         rc = self._rows_cache()
         d = u - rc["u0"]
         self.effort_sq[self.ids] += d * d

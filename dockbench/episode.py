@@ -57,6 +57,7 @@ class EpisodeResult:
     control_effort_mps2: float | None = None
     """RMS of (applied U - nominal hover) over the episode."""
     saturation_share: float | None = None
+    """Share of the episode's steps whose applied command was at a thrust limit."""
     steps: int = 0
     solver_fallbacks: int = 0
     error: str | None = None

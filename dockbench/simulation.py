@@ -50,6 +50,7 @@ class StepOutcome:
     u_applied: float
     """The command after saturation."""
     saturated: bool
+    """The applied command is at a thrust limit (``saturation_share`` counts these steps)."""
     done: bool
     reason: str | None
     """None while running; "landed", "timeout" or "out_of_bounds" when done."""
@@ -111,7 +112,9 @@ class LandingSim:
         if not math.isfinite(u_cmd):
             raise ValueError(f"thrust command must be finite, got {u_cmd!r}")
         u = min(max(u_cmd, self.u_min), self.u_max)
-        saturated = u != u_cmd
+        # at a thrust limit, whether the harness clipped the command or the controller did (every
+        # baseline clips its own, so "clipped here" alone counted nothing)
+        saturated = u <= self.u_min or u >= self.u_max
         deck = self.scenario.deck
         t_next = (self.k + 1) * self.dt
         zw, vw, aw = self._deck_at_step(self.k + 1)

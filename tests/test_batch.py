@@ -181,3 +181,19 @@ def test_a_controller_fault_keeps_the_episode_metrics_so_far(smoke_suite):
     for a, b in zip(batch, single):
         for k in b.trajectory:
             np.testing.assert_array_equal(a.trajectory[k], b.trajectory[k])
+
+
+def test_saturation_counts_steps_at_a_thrust_limit_even_when_the_controller_clips_itself(smoke_suite):
+    """Review finding: saturation was 'the harness clipped the command', and every baseline
+    clips its own, so saturation_share was always 0. It is the share of steps whose applied
+    command is at a limit, on both paths."""
+    scs = _scenarios(smoke_suite, 4)
+    lo, hi = smoke_suite.dynamics.u_min_mps2, smoke_suite.dynamics.u_max_mps2
+    single = [run_episode(sc, BatchPD(), controller_id="pd", record_trajectory=True) for sc in scs]
+    batch = run_batch(scs, BatchPD(), controller_id="pd", controller_factory=BatchPD,
+                      record_trajectory=[True] * len(scs))
+    assert [r.comparable() for r in batch] == [r.comparable() for r in single]
+    for r in single:
+        u = np.array(r.trajectory["u"][:-1])  # the applied commands (the last sample is the end)
+        assert r.saturation_share == pytest.approx(np.count_nonzero((u <= lo) | (u >= hi)) / r.steps)
+    assert max(r.saturation_share for r in single) > 0
