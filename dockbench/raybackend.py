@@ -87,15 +87,23 @@ def probe_address(address: str | None, timeout_s: float = 5.0) -> None:
                           "start the head with ray start --head, or check the address") from None
 
 
-class _TaskClock:
-    """Which pending Ray tasks have overrun: a task gets ``limit_s`` per episode (twice the
-    local pool's per-episode deadline, as Ray's order is not guaranteed), counted from when
-    it is among the oldest ``cpus`` pending tasks -- Ray runs them about in submission order,
-    so a task waiting behind others (a crashed batch's episodes, retried one by one, wait
-    behind the big batches already submitted) is not charged for the wait."""
+TASK_STARTUP_S = 60.0
+"""What a Ray task may take before its first episode: a fresh worker process (Ray starts one
+for each that a crashing controller kills) imports dockbench, numpy and scipy first, and on a
+loaded machine that took more than the episodes' own allowance -- healthy episodes were
+cancelled before they began. The in-episode alarm stops a slow episode on time; this clock
+is only the backstop for a controller that swallows the alarm."""
 
-    def __init__(self, cpus: int, limit_s: float):
-        self.cpus, self.limit_s = max(1, int(cpus)), float(limit_s)
+
+class _TaskClock:
+    """Which pending Ray tasks have overrun: a task gets ``startup_s`` plus ``limit_s`` per
+    episode (twice the local pool's per-episode deadline, as Ray's order is not guaranteed),
+    counted from when it is among the oldest ``cpus`` pending tasks -- Ray runs them about in
+    submission order, so a task waiting behind others (a crashed batch's episodes, retried one
+    by one, wait behind the big batches already submitted) is not charged for the wait."""
+
+    def __init__(self, cpus: int, limit_s: float, startup_s: float = TASK_STARTUP_S):
+        self.cpus, self.limit_s, self.startup_s = max(1, int(cpus)), float(limit_s), float(startup_s)
         self._since: dict[Any, float] = {}
         self._overdue: set[Any] = set()
 
@@ -105,9 +113,13 @@ class _TaskClock:
         for ref in pending[:self.cpus]:
             self._since.setdefault(ref, now)
         late = [ref for ref in pending if ref not in self._overdue and ref in self._since
-                and now - self._since[ref] > self.limit_s * episodes.get(ref, 1)]
+                and now - self._since[ref] > self.allowed_s(episodes.get(ref, 1))]
         self._overdue.update(late)
         return late
+
+    def allowed_s(self, episodes: int) -> float:
+        """How long a task of ``episodes`` episodes may run."""
+        return self.startup_s + self.limit_s * episodes
 
     def finished(self, ref: Any) -> bool:
         """Forget a task that left the pending list; whether it had overrun (was cancelled)."""
@@ -174,7 +186,7 @@ def run_items_ray(suite: Suite, specs: list[ControllerSpec], items: list[WorkIte
                 item = batch[0]
                 spec = specs[item.controller]
                 results = [_failure(spec, item.key, "wall_timeout",
-                                    f"Ray task cancelled after {clock.limit_s:g} s without finishing the episode")
+                                    f"Ray task cancelled after {clock.allowed_s(1):g} s without finishing the episode")
                            if overdue else _failure(spec, item.key, "worker_crash", WORKER_CRASH_ERROR)]
             else:
                 submitted.pop(ref, None)

@@ -489,7 +489,7 @@ def test_a_ray_task_is_not_charged_for_waiting_behind_others():
     batch's retries) are not cancelled for the wait; a running task that overruns is, once."""
     from dockbench.raybackend import _TaskClock
 
-    clock = _TaskClock(cpus=1, limit_s=10.0)
+    clock = _TaskClock(cpus=1, limit_s=10.0, startup_s=0.0)
     pending, episodes = ["big", "retry-1", "retry-2"], {"big": 3, "retry-1": 1, "retry-2": 1}
     assert clock.tick(pending, episodes, now=0.0) == []
     assert clock.tick(pending, episodes, now=25.0) == []  # big has 30 s; the others wait
@@ -503,6 +503,18 @@ def test_a_ray_task_is_not_charged_for_waiting_behind_others():
     assert clock.finished("retry-1") is True  # its failure is wall_timeout, not a crash
     assert clock.tick(pending, episodes, now=50.0) == []
     assert clock.tick(pending, episodes, now=61.0) == ["retry-2"]
+
+
+def test_a_ray_task_is_allowed_its_workers_start_up_before_its_episodes():
+    """Review of a flaky test: under load a fresh Ray worker's imports took longer than one
+    episode's allowance, and healthy episodes were cancelled before they began."""
+    from dockbench.raybackend import TASK_STARTUP_S, _TaskClock
+
+    clock = _TaskClock(cpus=1, limit_s=10.0)
+    assert clock.allowed_s(3) == TASK_STARTUP_S + 30.0 and TASK_STARTUP_S >= 30.0
+    assert clock.tick(["t"], {"t": 1}, now=0.0) == []
+    assert clock.tick(["t"], {"t": 1}, now=10.0 + TASK_STARTUP_S - 1.0) == []
+    assert clock.tick(["t"], {"t": 1}, now=10.0 + TASK_STARTUP_S + 1.0) == ["t"]
 
 
 @pytest.mark.parametrize("workers", ["0", "1"])
