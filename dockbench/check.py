@@ -278,11 +278,16 @@ def compare_to_baseline(current: dict[str, Any], baseline: dict[str, Any], toler
     A controller of the baseline that this run lacks fails: a gate must not pass because a
     controller stopped being run. ``paired`` may carry a paired test per controller (noted only).
 
-    Success is compared as its failure share, pooled and per sea state: the share of failed
-    episodes may grow by ``tolerance`` relative to the baseline's (none when it had none).
-    A relative tolerance on the success rate itself would let 10 % mean ten points of new
-    failures, and the landing statistics, over landed episodes only, improve when the hardest
-    scenarios stop landing: a controller must not pass the gate by failing them instead.
+    Success is compared as its failure share, pooled and per sea state: it fails when the
+    share of failed episodes grew by more than ``tolerance`` relative to the baseline's *and*
+    the drop in success is significant (one-sided, 5 %): the exact McNemar test on the
+    scenarios both ran when ``paired`` carries their outcomes (same suite settings), else
+    Fisher's exact test on the counts. A relative tolerance on the success rate itself would
+    let 10 % mean ten points of new failures, and the landing statistics, over landed
+    episodes only, improve when the hardest scenarios stop landing: a controller must not
+    pass the gate by failing them instead. The test keeps the gate from failing on a new
+    failure or two, which a baseline without failures would otherwise allow none of. A sea
+    state of the baseline that this run lacks fails.
     """
     common = [c for c in current["controllers"] if c in baseline["controllers"]]
     if not common:
@@ -298,7 +303,8 @@ def compare_to_baseline(current: dict[str, Any], baseline: dict[str, Any], toler
             if ref is None:
                 continue
             if metric in _SHARES:
-                out.append(_share_result(cid, None, metric, v, ref, tolerance))
+                out.append(_success_result(cid, None, current["controllers"][cid], baseline["controllers"][cid],
+                                           tolerance, (paired or {}).get(cid, {}).get("success", {}).get(None)))
                 continue
             if metric in HIGHER_IS_BETTER:
                 limit, kind = ref * (1 - tolerance), "min"
@@ -310,25 +316,51 @@ def compare_to_baseline(current: dict[str, Any], baseline: dict[str, Any], toler
                 note += f", paired Wilcoxon p = {paired[cid]['wilcoxon_p']:.3g}"
             out.append(CheckResult(cid, None, metric, kind, limit, v, None, False,
                                    "pass" if ok else "fail", note, source="baseline"))
-        for cond, groups in current.get("conditions", {}).items():
-            ref_group = baseline.get("conditions", {}).get(cond, {}).get(cid)
-            if cid in groups and ref_group is not None:
-                out.append(_share_result(cid, cond, "success_rate", groups[cid].get("success_rate"),
-                                         ref_group["success_rate"], tolerance))
+        for cond, ref_groups in baseline.get("conditions", {}).items():
+            if cid not in ref_groups:
+                continue
+            group = current.get("conditions", {}).get(cond, {}).get(cid)
+            if group is None:
+                out.append(CheckResult(cid, cond, "episodes", "min", float(ref_groups[cid].get("episodes", 0)),
+                                       None, None, False, "fail", "sea state in the baseline but not in this run",
+                                       source="baseline"))
+                continue
+            out.append(_success_result(cid, cond, group, ref_groups[cid], tolerance,
+                                       (paired or {}).get(cid, {}).get("success", {}).get(cond)))
     return out
 
 
 _SHARES = {"success_rate": "failure share"}
+SIGNIFICANCE = 0.05
+"""One-sided level at which a drop in success counts as a regression (with the tolerance)."""
 
 
-def _share_result(cid: str, cond: str | None, metric: str, v: float | None, ref: float,
-                  tolerance: float) -> CheckResult:
-    """A rate judged by its complement: 1 - v may be at most (1 - ref)(1 + tolerance)."""
+def _success_result(cid: str, cond: str | None, group: dict[str, Any], ref_group: dict[str, Any],
+                    tolerance: float, discordant: tuple[int, int] | None) -> CheckResult:
+    """Success against the baseline: a regression when the failure share 1 - v exceeds
+    (1 - ref)(1 + tolerance) and the drop is significant. ``discordant``: (scenarios the
+    baseline succeeded on and this run failed, the other way round), for McNemar's test."""
+    from scipy import stats as sps
+
+    v, ref = group.get("success_rate"), ref_group["success_rate"]
     allowed = (1.0 - ref) * (1.0 + tolerance)
-    ok = v is not None and 1.0 - v <= allowed * (1.0 + 1e-12) + 1e-12  # rates of counts: no rounding fails
-    note = (f"baseline {ref:.4g}: its {_SHARES[metric]} {1.0 - ref:.4g} may grow by {100 * tolerance:g}%"
-            if ref < 1.0 else "baseline had no failure: none may appear")
-    return CheckResult(cid, cond, metric, "min", max(0.0, 1.0 - allowed), v, None, False,
+    grew = v is None or 1.0 - v > allowed * (1.0 + 1e-12) + 1e-12  # rates of counts: no rounding fails
+    if discordant is not None:
+        worse, better = discordant
+        p = float(sps.binomtest(worse, worse + better, 0.5, alternative="greater").pvalue) if worse else 1.0
+        test = f"McNemar p = {p:.3g} ({worse} scenarios newly failed, {better} newly succeeded)"
+    else:
+        n, n_ref = int(group.get("episodes", 0)), int(ref_group.get("episodes", 0))
+        k, k_ref = round((v or 0.0) * n), round(ref * n_ref)
+        p = float(sps.fisher_exact([[k, n - k], [k_ref, n_ref - k_ref]], alternative="less").pvalue) \
+            if n and n_ref else 1.0
+        test = f"Fisher p = {p:.3g}"
+    ok = not (grew and p < SIGNIFICANCE)
+    share = f"failure share {1.0 - ref:.4g} may grow by {100 * tolerance:g}%" if ref < 1.0 else "no failure"
+    note = f"baseline {ref:.4g} ({share}); {test}" + ("" if ok or not grew else ": a significant drop")
+    if grew and ok:
+        note += ": beyond the tolerance, not significant"
+    return CheckResult(cid, cond, "success_rate", "min", max(0.0, 1.0 - allowed), v, None, False,
                        "pass" if ok else "fail", note, source="baseline")
 
 
@@ -454,7 +486,9 @@ def check_run(run_dir: str | Path, *, thresholds: str | None = None, baseline: s
 
 
 def _paired_between(run_a: Path, run_b: Path) -> dict[str, dict[str, Any]]:
-    """Wilcoxon on impact velocity per controller over the scenarios both runs share."""
+    """Per controller over the scenarios both runs share: Wilcoxon on impact velocity, and the
+    success outcomes' discordant counts (a failed where b succeeded, the other way round),
+    pooled (key None) and per sea state, for McNemar's test."""
     from dockbench.stats import paired_wilcoxon
     from dockbench.store import ResultStore
 
@@ -463,15 +497,20 @@ def _paired_between(run_a: Path, run_b: Path) -> dict[str, dict[str, Any]]:
             out: dict[str, dict] = {}
             for r in s.episodes():
                 v = r["impact_velocity_mps"] if r["landed"] and r["impact_velocity_mps"] is not None else math.inf
-                out.setdefault(r["controller"], {})[(r["condition"], r["scenario"])] = v
+                out.setdefault(r["controller"], {})[(r["condition"], r["scenario"])] = (v, bool(r["success"]))
             return out
 
     a, b = values(run_a), values(run_b)
     out = {}
     for cid in set(a) & set(b):
         keys = sorted(set(a[cid]) & set(b[cid]))
-        _, p, n = paired_wilcoxon([a[cid][k] for k in keys], [b[cid][k] for k in keys])
-        out[cid] = {"wilcoxon_p": p, "n": n}
+        _, p, n = paired_wilcoxon([a[cid][k][0] for k in keys], [b[cid][k][0] for k in keys])
+        success: dict[str | None, tuple[int, int]] = {}
+        for cond in [None, *sorted({k[0] for k in keys})]:
+            sel = [k for k in keys if cond is None or k[0] == cond]
+            success[cond] = (sum(1 for k in sel if b[cid][k][1] and not a[cid][k][1]),
+                             sum(1 for k in sel if a[cid][k][1] and not b[cid][k][1]))
+        out[cid] = {"wilcoxon_p": p, "n": n, "success": success}
     return out
 
 

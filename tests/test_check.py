@@ -282,28 +282,44 @@ def test_a_band_and_an_episode_count_are_bounds_in_either_direction(runs, tmp_pa
 def test_the_baseline_gate_does_not_reward_failing_the_hard_scenarios():
     """Review finding: with the tolerance on the success rate itself, 19 new timeouts of 200
     (0.99 -> 0.905) passed a 10 % gate while the impact statistics, over landed episodes
-    only, improved. Success is judged by its failure share, pooled and per sea state."""
+    only, improved. Success is judged by its failure share, pooled and per sea state, and a
+    drop must also be significant (so one new failure does not fail a clean baseline)."""
     from dockbench.check import compare_to_baseline
 
-    base, cur = _summary(lqr=(0.99, 0.2)), _summary(lqr=(0.905, 0.15))
+    def summary(rate, n=200, **conds):
+        s = _summary(lqr=(rate, 0.2))
+        s["controllers"]["lqr"]["episodes"] = n
+        s["conditions"] = {c: {"lqr": {"success_rate": r, "episodes": m}} for c, (r, m) in conds.items()}
+        return s
+
+    def success(cur, base, tol, paired=None):
+        return {r.condition: r for r in compare_to_baseline(cur, base, tol, paired=paired)
+                if r.metric == "success_rate"}
+
+    base, cur = summary(0.99), summary(0.905)
+    cur["controllers"]["lqr"]["impact_velocity"] = {"median": 0.15, "p95": 0.15}
     verdicts = {r.metric: r.verdict for r in compare_to_baseline(cur, base, 0.1)}
     assert verdicts == {"success_rate": "fail", "impact_velocity.median": "pass", "impact_velocity.p95": "pass",
                         "time_to_land.median": "pass"}
-    # a failure share of 0.1 may grow to 0.2 with 100 %, not beyond (no rounding at the limit)
-    for now, verdict in ((0.8, "pass"), (0.7, "fail")):
-        (r,) = [r for r in compare_to_baseline(_summary(lqr=(now, 0.2)), _summary(lqr=(0.9, 0.2)), 1.0)
-                if r.metric == "success_rate"]
-        assert r.verdict == verdict, now
-    # none may appear where the baseline had none
-    (r,) = [r for r in compare_to_baseline(_summary(lqr=(0.995, 0.2)), _summary(lqr=(1.0, 0.2)), 0.5)
-            if r.metric == "success_rate"]
-    assert r.verdict == "fail" and "no failure" in r.note
-    # per sea state: new failures in one sea state fail there even when the pooled share passes
-    base, cur = _summary(lqr=(0.9, 0.2)), _summary(lqr=(0.9, 0.2))
-    base["conditions"] = {"ss2": {"lqr": {"success_rate": 0.8}}, "ss5": {"lqr": {"success_rate": 1.0}}}
-    cur["conditions"] = {"ss2": {"lqr": {"success_rate": 0.9}}, "ss5": {"lqr": {"success_rate": 0.9}}}
-    per = {r.condition: r.verdict for r in compare_to_baseline(cur, base, 0.1) if r.metric == "success_rate"}
-    assert per == {None: "pass", "ss2": "pass", "ss5": "fail"}
+    assert "Fisher p" in success(cur, base, 0.1)[None].note
+    # within the tolerance: a failure share of 0.1 may grow to 0.2 with 100 % (no rounding at the limit)
+    assert success(summary(0.8), summary(0.9), 1.0)[None].verdict == "pass"
+    assert success(summary(0.7), summary(0.9), 1.0)[None].verdict == "fail"  # 60 vs 20 failures of 200
+    # beyond it but one failure of 200 where the baseline had none: not significant, passes, says so
+    r = success(summary(0.995), summary(1.0), 0.5)[None]
+    assert r.verdict == "pass" and "not significant" in r.note
+    # paired outcomes: McNemar on the discordant scenarios (5 newly failed, none newly succeeded)
+    paired = {"lqr": {"wilcoxon_p": 1.0, "success": {None: (5, 0)}}}
+    r = success(summary(0.975), summary(1.0), 0.1, paired)[None]
+    assert r.verdict == "fail" and "McNemar p = 0.0312" in r.note
+    paired["lqr"]["success"][None] = (3, 0)
+    assert success(summary(0.985), summary(1.0), 0.1, paired)[None].verdict == "pass"
+    # per sea state: a significant drop in one sea state fails there even when the pooled share passes
+    base, cur = summary(0.9, ss2=(0.8, 100), ss5=(1.0, 100)), summary(0.9, ss2=(0.9, 100), ss5=(0.9, 100))
+    assert {c: r.verdict for c, r in success(cur, base, 0.1).items()} == {None: "pass", "ss2": "pass", "ss5": "fail"}
+    # a sea state of the baseline that the run lacks fails
+    lost = [r for r in compare_to_baseline(summary(0.9, ss2=(0.9, 100)), base, 0.1) if r.condition == "ss5"]
+    assert [(r.metric, r.verdict) for r in lost] == [("episodes", "fail")] and "not in this run" in lost[0].note
 
 
 def test_a_p95_without_an_upper_end_fails_an_explicit_use_ci_and_is_judged_on_its_point_under_use_ci():
