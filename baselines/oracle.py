@@ -13,7 +13,9 @@ y_h + z_w(t_m), because the deck is known), and the nominal model still errs by 
 mass and drag draw. Flagged ``privileged = True``: reports show it as the bound.
 
 Plan (ipopt, nonlinear because the touchdown time T is free). From the current estimate
-x_0 at t_0, over K intervals of length T/K (RK4, the nominal model with d held):
+x_0 at t_0, over K intervals of length T/K (the nominal model's exact zero-order-hold
+transition with d held, e^(Z T/K) by scaling and squaring -- RK4, used before, was stable
+only for T/K below ~2.8 actuator time constants and damped the lag wrongly near it):
 
     min  sum_k (T/K) (U_k - U_0)^2 + r_du sum_k (U_k - U_(k-1))^2 + w_time T
     s.t. U_min <= U_k <= U_max,   z_k - z_w(t_0 + k T/K) >= 0   (k < K),
@@ -342,14 +344,11 @@ class _PlanNLP:
             return a_m @ xx + b_m @ ca.vertcat(uu, 1.0) + f_col * d
 
         dt = T / K
+        phi, gam_u, gam_c = _zoh_transition(a_m, b_m, f_col, d, dt)
         eq, ineq = [X[:, 0] - x0], []
         for k in range(K):
             xk = X[:, k]
-            k1 = f(xk, U[k])
-            k2 = f(xk + dt / 2 * k1, U[k])
-            k3 = f(xk + dt / 2 * k2, U[k])
-            k4 = f(xk + dt * k3, U[k])
-            eq.append(X[:, k + 1] - (xk + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)))
+            eq.append(X[:, k + 1] - (phi @ xk + gam_u * U[k] + gam_c))
             if k > 0:
                 ineq.append(X[0, k] - zw(t0 + k * dt))
         t_end = t0 + T
@@ -363,6 +362,34 @@ class _PlanNLP:
         self.solver = ca.nlpsol("oracle_plan", "ipopt", nlp, {
             "print_time": False, "error_on_fail": False,
             "ipopt": {"print_level": 0, "max_iter": 300, "tol": 1e-6, "sb": "yes"}})
+
+
+ZOH_SQUARINGS, ZOH_TERMS = 6, 12
+"""e^(Z dt) = (sum_j (Z dt / 2^s)^j / j!)^(2^s): with |Z dt| <= ~25 (T/K up to 0.75 s, the
+plan's bound, beside a 20 1/s actuator pole) the scaled matrix has norm < 0.4 and 12 terms
+leave < 1e-13 of it; a test holds it to scipy's expm."""
+
+
+def _zoh_transition(a_m, b_m, f_col, d, dt):
+    """(Phi, Gamma_u, gamma_c) of x+ = Phi x + Gamma_u U + gamma_c over a step ``dt`` with U
+    and the unknown acceleration ``d`` held: blocks of e^(Z dt), Z = [[A, b_u, b_1 + f d],
+    [0, 0, 0]]. ``dt`` and ``d`` may be CasADi symbols (the plan's free time, a parameter)."""
+    import casadi as ca
+
+    n = a_m.shape[0]
+    z = ca.SX.zeros(n + 2, n + 2) if isinstance(dt, ca.SX) or isinstance(d, ca.SX) else ca.DM.zeros(n + 2, n + 2)
+    z[:n, :n] = a_m
+    z[:n, n] = b_m[:, 0]
+    z[:n, n + 1] = b_m[:, 1] + f_col * d
+    y = z * (dt / 2 ** ZOH_SQUARINGS)
+    term = ca.DM.eye(n + 2)
+    e = ca.DM.eye(n + 2)
+    for j in range(1, ZOH_TERMS + 1):
+        term = term @ y / j
+        e = e + term
+    for _ in range(ZOH_SQUARINGS):
+        e = e @ e
+    return e[:n, :n], e[:n, n], e[:n, n + 1]
 
 
 def _violation(ax: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> float:
