@@ -280,7 +280,7 @@ def compare_to_baseline(current: dict[str, Any], baseline: dict[str, Any], toler
 
     Success is compared as its failure share, pooled and per sea state: it fails when the
     share of failed episodes grew by more than ``tolerance`` relative to the baseline's *and*
-    the drop in success is significant (one-sided, 5 %): the exact McNemar test on the
+    the drop in success is significant (one-sided, 5 %, mid-p): McNemar's exact test on the
     scenarios both ran when ``paired`` carries their outcomes (same suite settings), else
     Fisher's exact test on the counts. A relative tolerance on the success rate itself would
     let 10 % mean ten points of new failures, and the landing statistics, over landed
@@ -345,16 +345,24 @@ def _success_result(cid: str, cond: str | None, group: dict[str, Any], ref_group
     v, ref = group.get("success_rate"), ref_group["success_rate"]
     allowed = (1.0 - ref) * (1.0 + tolerance)
     grew = v is None or 1.0 - v > allowed * (1.0 + 1e-12) + 1e-12  # rates of counts: no rounding fails
+    # mid-p versions of both exact tests (Fagerland, Lydersen & Laake 2013): the exact p of a
+    # few discordant scenarios cannot go below 0.05 (4 of 4 newly failed: 0.0625), so a sea
+    # state going from 4/4 to 0/4 would pass; the mid-p keeps the level close to nominal
     if discordant is not None:
         worse, better = discordant
-        p = float(sps.binomtest(worse, worse + better, 0.5, alternative="greater").pvalue) if worse else 1.0
-        test = f"McNemar p = {p:.3g} ({worse} scenarios newly failed, {better} newly succeeded)"
+        m = worse + better
+        p = (float(sps.binomtest(worse, m, 0.5, alternative="greater").pvalue)
+             - 0.5 * float(sps.binom.pmf(worse, m, 0.5))) if worse else 1.0
+        test = f"McNemar mid-p = {p:.3g} ({worse} scenarios newly failed, {better} newly succeeded)"
     else:
         n, n_ref = int(group.get("episodes", 0)), int(ref_group.get("episodes", 0))
         k, k_ref = round((v or 0.0) * n), round(ref * n_ref)
-        p = float(sps.fisher_exact([[k, n - k], [k_ref, n_ref - k_ref]], alternative="less").pvalue) \
-            if n and n_ref else 1.0
-        test = f"Fisher p = {p:.3g}"
+        if n and n_ref:  # the run's successes among all: hypergeometric under no difference
+            exact = float(sps.fisher_exact([[k, n - k], [k_ref, n_ref - k_ref]], alternative="less").pvalue)
+            p = exact - 0.5 * float(sps.hypergeom.pmf(k, n + n_ref, k + k_ref, n))
+        else:
+            p = 1.0
+        test = f"Fisher mid-p = {p:.3g}"
     ok = not (grew and p < SIGNIFICANCE)
     share = f"failure share {1.0 - ref:.4g} may grow by {100 * tolerance:g}%" if ref < 1.0 else "no failure"
     note = f"baseline {ref:.4g} ({share}); {test}" + ("" if ok or not grew else ": a significant drop")

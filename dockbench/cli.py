@@ -129,12 +129,13 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
         unused = [name for name, given in (("--thresholds", args.thresholds), ("--baseline", args.baseline),
                                            ("--junit", args.junit), ("--use-ci", args.use_ci),
-                                           ("--format", args.format), ("--tolerance", args.tolerance)) if given]
+                                           ("--format", args.format), ("--tolerance", args.tolerance))
+                  if given is not None and given is not False]
         if unused:
             raise ConfigError("--write-thresholds writes a threshold file instead of checking: leave out "
                               f"{', '.join(unused)} (check against the file in a second call)")
         _writable("--write-thresholds", args.write_thresholds)
-        atomic_write_text(args.write_thresholds, suggest_thresholds(args.run_dir, margin=args.margin or "5%"))
+        atomic_write_text(args.write_thresholds, suggest_thresholds(args.run_dir, margin="5%" if args.margin is None else args.margin))
         print(f"wrote {args.write_thresholds}")
         return EXIT_OK
 
@@ -146,7 +147,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
     if args.junit:  # before check.json is rewritten: a bad path must leave the run as it was
         _writable("--junit", args.junit)
     results, doc = check_run(args.run_dir, thresholds=args.thresholds, baseline=args.baseline,
-                             tolerance=args.tolerance or "10%", use_ci=args.use_ci)
+                             tolerance="10%" if args.tolerance is None else args.tolerance, use_ci=args.use_ci)
     if args.junit:
         write_junit(results, args.junit)
     if args.format == "json":

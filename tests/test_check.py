@@ -169,6 +169,8 @@ def test_bad_cli_input(runs, tmp_path):
     assert r.returncode == 2 and "--tolerance must be a fraction" in r.stderr
     r = cli("check", str(good), "--baseline", str(good), "--tolerance", "-5%")  # a value, not an option
     assert r.returncode == 2 and "--tolerance must be in [0, 1000%], got '-5%'" in r.stderr
+    r = cli("check", str(good), "--baseline", str(good), "--tolerance", "")  # not the default
+    assert r.returncode == 2 and "--tolerance must be a fraction" in r.stderr
 
 
 def test_run_with_check_gates_in_one_command(tmp_path):
@@ -301,7 +303,7 @@ def test_the_baseline_gate_does_not_reward_failing_the_hard_scenarios():
     verdicts = {r.metric: r.verdict for r in compare_to_baseline(cur, base, 0.1)}
     assert verdicts == {"success_rate": "fail", "impact_velocity.median": "pass", "impact_velocity.p95": "pass",
                         "time_to_land.median": "pass"}
-    assert "Fisher p" in success(cur, base, 0.1)[None].note
+    assert "Fisher mid-p" in success(cur, base, 0.1)[None].note
     # within the tolerance: a failure share of 0.1 may grow to 0.2 with 100 % (no rounding at the limit)
     assert success(summary(0.8), summary(0.9), 1.0)[None].verdict == "pass"
     assert success(summary(0.7), summary(0.9), 1.0)[None].verdict == "fail"  # 60 vs 20 failures of 200
@@ -311,9 +313,15 @@ def test_the_baseline_gate_does_not_reward_failing_the_hard_scenarios():
     # paired outcomes: McNemar on the discordant scenarios (5 newly failed, none newly succeeded)
     paired = {"lqr": {"wilcoxon_p": 1.0, "success": {None: (5, 0)}}}
     r = success(summary(0.975), summary(1.0), 0.1, paired)[None]
-    assert r.verdict == "fail" and "McNemar p = 0.0312" in r.note
-    paired["lqr"]["success"][None] = (3, 0)
+    assert r.verdict == "fail" and "McNemar mid-p = 0.0156" in r.note
+    paired["lqr"]["success"][None] = (3, 0)  # mid-p 0.0625
     assert success(summary(0.985), summary(1.0), 0.1, paired)[None].verdict == "pass"
+    # review finding: a smoke sea state going from 4/4 to 0/4 (exact p 0.0625) must fail
+    base, cur = summary(1.0, 8, ss3=(1.0, 4), ss5=(1.0, 4)), summary(0.5, 8, ss3=(1.0, 4), ss5=(0.0, 4))
+    paired = {"lqr": {"wilcoxon_p": 1.0, "success": {None: (4, 0), "ss3": (0, 0), "ss5": (4, 0)}}}
+    got = {c: r.verdict for c, r in success(cur, base, 0.1, paired).items()}
+    assert got == {None: "fail", "ss3": "pass", "ss5": "fail"}
+    assert {c: r.verdict for c, r in success(cur, base, 0.1).items()} == got  # Fisher agrees
     # per sea state: a significant drop in one sea state fails there even when the pooled share passes
     base, cur = summary(0.9, ss2=(0.8, 100), ss5=(1.0, 100)), summary(0.9, ss2=(0.9, 100), ss5=(0.9, 100))
     assert {c: r.verdict for c, r in success(cur, base, 0.1).items()} == {None: "pass", "ss2": "pass", "ss5": "fail"}
@@ -354,6 +362,7 @@ def test_a_missing_latency_value_is_not_blamed_on_landings():
     (["--write-thresholds", "T", "--tolerance", "5%"], "leave out --tolerance"),
     (["--thresholds", "T", "--margin", "10%"], "--margin is the slack of --write-thresholds"),
     (["--thresholds", "T", "--tolerance", "5%"], "--tolerance is the allowed regression against --baseline"),
+    (["--write-thresholds", "T", "--thresholds", ""], "leave out --thresholds"),
 ])
 def test_options_that_would_be_ignored_are_refused(runs, tmp_path, args, message):
     good, _ = runs
