@@ -263,11 +263,12 @@ class OracleMPCController:
 
     def _solve_plan(self, t0: float, x0: np.ndarray, d: float):
         spec, deck = self._spec, self._deck
-        key = (spec.plant, spec.u_min_mps2, spec.u_max_mps2, deck.freqs_hz.size)
+        key = (spec.plant, spec.u_min_mps2, spec.u_max_mps2, deck.freqs_hz.size, spec.time_limit_s)
         plan = self._plans.get(key)
-        if plan is None:
+        if plan is None:  # T <= max(time limit - 0.5, 1) s (the plan's bound below)
             plan = self._plans[key] = _PlanNLP(spec.plant, self.k_plan, deck.freqs_hz.size,
-                                               self._u0, self.w_time, self.r_slew)
+                                               self._u0, self.w_time, self.r_slew,
+                                               t_max=max(spec.time_limit_s - 0.5, 1.0))
         n, K = plan.n, self.k_plan
         T0, X0, U0 = self._initial_guess(t0, x0, n)
         t_left = spec.time_limit_s - t0
@@ -318,7 +319,7 @@ class _PlanNLP:
     ~0.17 s a plan, most of an oracle episode.
     """
 
-    def __init__(self, plant, K: int, m: int, u0: float, w_time: float, r_slew: float):
+    def __init__(self, plant, K: int, m: int, u0: float, w_time: float, r_slew: float, t_max: float = 30.0):
         import casadi as ca
 
         a_c, b_c = augmented_model(plant)
@@ -344,7 +345,8 @@ class _PlanNLP:
             return a_m @ xx + b_m @ ca.vertcat(uu, 1.0) + f_col * d
 
         dt = T / K
-        phi, gam_u, gam_c = _zoh_transition(a_m, b_m, f_col, d, dt)
+        squarings = _zoh_squarings(a_c[:n, :n], t_max / K)
+        phi, gam_u, gam_c = _zoh_transition(a_m, b_m, f_col, d, dt, squarings)
         eq, ineq = [X[:, 0] - x0], []
         for k in range(K):
             xk = X[:, k]
@@ -364,13 +366,19 @@ class _PlanNLP:
             "ipopt": {"print_level": 0, "max_iter": 300, "tol": 1e-6, "sb": "yes"}})
 
 
-ZOH_SQUARINGS, ZOH_TERMS = 6, 12
-"""e^(Z dt) = (sum_j (Z dt / 2^s)^j / j!)^(2^s): with |Z dt| <= ~25 (T/K up to 0.75 s, the
-plan's bound, beside a 20 1/s actuator pole) the scaled matrix has norm < 0.4 and 12 terms
-leave < 1e-13 of it; a test holds it to scipy's expm."""
+ZOH_TERMS = 12
+"""e^(Z dt) = (sum_j (Z dt / 2^s)^j / j!)^(2^s), with s (:func:`_zoh_squarings`) such that
+the scaled plant matrix has norm <= 1/2 at the longest step: 12 terms then leave < 1e-13;
+a test holds it to scipy's expm over actuator lags and step lengths."""
 
 
-def _zoh_transition(a_m, b_m, f_col, d, dt):
+def _zoh_squarings(a: np.ndarray, dt_max: float) -> int:
+    """Squarings s with |A dt_max / 2^s|_1 <= 1/2 (the input columns of Z do not feed back)."""
+    norm = float(np.abs(a).sum(axis=0).max()) * float(dt_max)
+    return max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
+
+
+def _zoh_transition(a_m, b_m, f_col, d, dt, squarings: int):
     """(Phi, Gamma_u, gamma_c) of x+ = Phi x + Gamma_u U + gamma_c over a step ``dt`` with U
     and the unknown acceleration ``d`` held: blocks of e^(Z dt), Z = [[A, b_u, b_1 + f d],
     [0, 0, 0]]. ``dt`` and ``d`` may be CasADi symbols (the plan's free time, a parameter)."""
@@ -381,13 +389,13 @@ def _zoh_transition(a_m, b_m, f_col, d, dt):
     z[:n, :n] = a_m
     z[:n, n] = b_m[:, 0]
     z[:n, n + 1] = b_m[:, 1] + f_col * d
-    y = z * (dt / 2 ** ZOH_SQUARINGS)
+    y = z * (dt / 2 ** squarings)
     term = ca.DM.eye(n + 2)
     e = ca.DM.eye(n + 2)
     for j in range(1, ZOH_TERMS + 1):
         term = term @ y / j
         e = e + term
-    for _ in range(ZOH_SQUARINGS):
+    for _ in range(squarings):
         e = e @ e
     return e[:n, :n], e[:n, n], e[:n, n + 1]
 

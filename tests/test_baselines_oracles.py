@@ -276,27 +276,31 @@ def test_a_filter_told_the_rao_estimates_the_deck_rate_better(offshore_suite):
     assert aware < 0.5 * unaware, (aware, unaware)  # measured 0.018 vs 0.064 m/s
 
 
-@pytest.mark.parametrize("dt", [0.01, 0.1, 0.5, 0.75])
-def test_the_oracle_plans_with_the_exact_zero_order_hold_transition(dt):
+@pytest.mark.parametrize("tau,dt", [(0.05, 0.01), (0.05, 0.1), (0.05, 0.75), (0.05, 7.4), (0.01, 7.4),
+                                    (0.002, 0.75), (0.002, 2.0), (0.0, 0.5)])
+def test_the_oracle_plans_with_the_exact_zero_order_hold_transition(tau, dt):
     """Controls review: the plan's RK4 step damped the 50 ms actuator lag by 0.95 where the
     exact factor is 0.06 (T/K = 0.14 s) and went unstable beyond ~0.14 s. The transition is
-    now e^(Z dt), held to scipy's expm."""
+    now e^(Z dt), held to scipy's expm; the squarings follow the longest step, so fast
+    actuators and few plan intervals (a review found 3e240 with fixed squarings) stay exact."""
     import casadi as ca
     import scipy.linalg
 
     from dockbench.baselines.models import augmented_model
-    from dockbench.baselines.oracle import _zoh_transition
+    from dockbench.baselines.oracle import _zoh_squarings, _zoh_transition
     from dockbench.dynamics import PlantParams
 
-    plant = PlantParams(mass_kg=1.5, drag_coeff=0.1, drag_model="linear", thrust_gain=1.0, actuator_tau_s=0.05)
+    plant = PlantParams(mass_kg=1.5, drag_coeff=0.1, drag_model="linear", thrust_gain=1.0, actuator_tau_s=tau)
     a_c, b_c = augmented_model(plant)
     n = a_c.shape[0] - 1
     a_m, b_m, f_col = ca.DM(a_c[:n, :n]), ca.DM(b_c[:n]), ca.DM(a_c[:n, n])
     d = 0.3
-    phi, gu, gc = (np.array(ca.evalf(m)) for m in _zoh_transition(a_m, b_m, f_col, d, dt))
+    s = _zoh_squarings(a_c[:n, :n], dt)
+    phi, gu, gc = (np.array(ca.evalf(m)) for m in _zoh_transition(a_m, b_m, f_col, d, dt, s))
     z = np.zeros((n + 2, n + 2))
     z[:n, :n], z[:n, n], z[:n, n + 1] = a_c[:n, :n], b_c[:n, 0], b_c[:n, 1] + a_c[:n, n] * d
     e = scipy.linalg.expm(z * dt)
-    np.testing.assert_allclose(phi, e[:n, :n], rtol=0, atol=1e-11)
-    np.testing.assert_allclose(gu.ravel(), e[:n, n], rtol=0, atol=1e-11)
-    np.testing.assert_allclose(gc.ravel(), e[:n, n + 1], rtol=0, atol=1e-11)
+    scale = max(1.0, float(np.abs(e).max()))
+    np.testing.assert_allclose(phi, e[:n, :n], rtol=0, atol=1e-11 * scale)
+    np.testing.assert_allclose(gu.ravel(), e[:n, n], rtol=0, atol=1e-11 * scale)
+    np.testing.assert_allclose(gc.ravel(), e[:n, n + 1], rtol=0, atol=1e-11 * scale)
