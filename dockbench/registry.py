@@ -82,6 +82,9 @@ class ControllerSpec:
         return dict(self.options)
 
 
+_WARNED: set[str] = set()  # plugin names already warned about in this process
+
+
 def available_controllers() -> dict[str, ControllerEntry]:
     """Built-in ids plus those registered by installed packages (entry points)."""
     out = dict(BUILTIN)
@@ -90,6 +93,9 @@ def available_controllers() -> dict[str, ControllerEntry]:
             continue  # built-in ids are stable; a plugin cannot shadow them
         source = ep.dist.name if ep.dist else "plugin"
         if not _ID_RE.match(ep.name):  # reports, stores and threshold files key on the id
+            if ep.name in _WARNED:
+                continue
+            _WARNED.add(ep.name)
             print(f"dockbench: warning: {source} registers controller {ep.name!r}, which is not a controller "
                   f"id (lowercase letters, digits and '-', e.g. {_suggest_id(ep.name)!r}); it is ignored",
                   file=sys.stderr)

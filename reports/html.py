@@ -28,14 +28,18 @@ def _environment():
 
 
 _SVG_ID = re.compile(r'(\bid="|url\(#|href="#)([^")]+)')
+_SVG_TAG = re.compile(r"<[^>]+>")
 
 
 def _scope_ids(svg: str, prefix: str) -> str:
     """Every element id of ``svg``, and every reference to one (``url(#..)``, ``href="#.."``),
     with ``prefix``: matplotlib numbers ids per figure (``figure_1``, ``axes_1``, glyphs and
-    clip paths), so several inline figures would repeat them in one page. Text nodes cannot
-    match: matplotlib escapes their quotes."""
-    return _SVG_ID.sub(lambda m: f"{m.group(1)}{prefix}{m.group(2)}", svg)
+    clip paths), so several inline figures would repeat them in one page. Only inside tags:
+    text nodes keep what they say (matplotlib escapes their ``<``, so no tag starts in one)."""
+    def in_tag(tag: re.Match) -> str:
+        return _SVG_ID.sub(lambda m: f"{m.group(1)}{prefix}{m.group(2)}", tag.group())
+
+    return _SVG_TAG.sub(in_tag, svg)
 
 
 def figure_to_svg(block: FigureBlock, id_prefix: str = "") -> str:

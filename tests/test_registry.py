@@ -21,7 +21,10 @@ def test_a_plugin_controller_whose_name_is_not_an_id_is_ignored_with_a_warning(m
     eps = [EntryPoint("Fancy PD", "tests.fixtures.user_controllers:SimplePD", registry.ENTRY_POINT_GROUP),
            EntryPoint("fancy-pd", "tests.fixtures.user_controllers:SimplePD", registry.ENTRY_POINT_GROUP)]
     monkeypatch.setattr(registry, "entry_points", lambda group: eps)
+    monkeypatch.setattr(registry, "_WARNED", set())
     found = registry.available_controllers()
     assert "fancy-pd" in found and "Fancy PD" not in found
+    registry.available_controllers()  # resolved again later in the run: warned once
     err = capsys.readouterr().err
     assert "registers controller 'Fancy PD', which is not a controller id" in err and "'fancy-pd'" in err
+    assert err.count("registers controller") == 1

@@ -379,3 +379,15 @@ def test_a_sea_state_every_episode_of_which_succeeds_or_fails_is_drawn(tmp_path)
         SyntheticController("pid", 0.01, timeout_share=0.0), SyntheticController("lqr", 0.3, timeout_share=1.0)))
     paths = build_reports(out, ["html"])
     assert "success rate per sea state" in paths[0].read_text()
+
+
+def test_svg_id_scoping_leaves_text_alone():
+    """Review finding: the prefix was applied to text too (matplotlib does not escape quotes)."""
+    from dockbench.reports.document import FigureBlock
+    from dockbench.reports.html import figure_to_svg
+
+    def draw(fig):
+        fig.suptitle('see url(#a) and id="b"')
+
+    svg = figure_to_svg(FigureBlock("t", draw, (2.0, 1.0)), id_prefix="f9-")
+    assert 'see url(#a) and id="b"' in svg and 'id="f9-figure_1"' in svg
