@@ -124,6 +124,10 @@ def _parse_bounds(where: str, table: dict[str, Any], controller: str, condition:
         if metric == "conditions" and condition is None:
             continue
         if metric not in METRIC_PATHS:
+            if condition is None and isinstance(rule, dict) and closest(metric, ["conditions"]) \
+                    and all(isinstance(v, dict) for v in rule.values()):  # [pid.condition.ss3]
+                raise ConfigError(f"{where}.{metric} is not a metric; per sea state bounds go in "
+                                  f"{where[:-1]}.conditions.SEA_STATE] (did you mean 'conditions'?)")
             raise ConfigError(unknown_key_message(metric, where, METRIC_PATHS).replace("unknown key", "unknown metric"))
         if not isinstance(rule, dict):
             raise ConfigError(f"{where}.{metric} must be a table like {{ max = 0.4 }}, got {rule!r}")

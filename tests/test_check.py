@@ -144,6 +144,8 @@ def test_github_format(runs, tmp_path):
     ("", "has no bounds"),
     ("[simple-pd]\n[simple-pd.conditions.ss3]\n", "[simple-pd.conditions.ss3] has no bounds"),
     ("[simple-pd]\n", "[simple-pd] has no bounds"),
+    ("[simple-pd.condition.ss3]\nsuccess_rate = { min = 0.5 }\n", "[simple-pd].condition is not a metric; per sea "
+     "state bounds go in [simple-pd.conditions.SEA_STATE] (did you mean 'conditions'?)"),
     ('[simple-pd]\n"impact_velocity.p95" = { min = 0.4 }\n', "[simple-pd].impact_velocity.p95 has only a min, "
      "but a lower impact_velocity.p95 is better, so no regression could fail it; write max = ..."),
     ("[simple-pd.conditions.ss3]\nsuccess_rate = { max = 0.9 }\n", "[simple-pd.conditions.ss3].success_rate has "
