@@ -21,6 +21,7 @@ import numpy as np
 from dockbench import stats
 from dockbench.controller import Controller
 from dockbench.episode import EpisodeResult, run_episode
+from dockbench.ranking import percent_interval
 from dockbench.scenarios import make_scenario
 from dockbench.suites import Suite
 
@@ -99,8 +100,7 @@ def format_summary(summary: dict[str, Any]) -> str:
     lines = [f"{'condition':<10} {'n':>4} {'success':>16} {'impact m/s (median, 95% CI)':>30} "
              f"{'time to land s':>24} {'p50 us':>7}"]
     for c, s in summary.items():
-        lo, hi = s["success_ci"]
-        succ = f"{100 * s['success_rate']:.0f}% [{math.floor(100 * lo + 1e-9):.0f}, {math.ceil(100 * hi - 1e-9):.0f}]"
+        succ = f"{100 * s['success_rate']:.0f}% {percent_interval(s['success_ci'])}"
         inf = f"{s['inference_us_p50']:.1f}" if s["inference_us_p50"] is not None else "-"
         lines.append(f"{c:<10} {s['episodes']:>4} {succ:>16} {_fmt(s, 'impact_velocity_mps'):>30} "
                      f"{_fmt(s, 'time_to_land_s'):>24} {inf:>7}")

@@ -22,6 +22,7 @@ from pathlib import Path
 from dockbench.agents.evaluation import evaluate, summarize
 from dockbench.agents.policy import load_controller
 from dockbench.agents.policyfile import AGENTS
+from dockbench.ranking import percent_interval
 from dockbench.suites import load_suite
 
 PAPER_TABLE_3 = {  # impact velocity m/s, time to land s, inference ms (reported, not reproduced)
@@ -48,8 +49,7 @@ def table(rows: list[tuple[str, str, dict]], paper: bool) -> str:
         lines[0] += " paper impact / time / inference |"
         lines[1] += "---|"
     for label, cond, s in rows:
-        lo, hi = s["success_ci"]
-        succ = f"{100 * s['success_rate']:.0f}% [{math.floor(100 * lo + 1e-9):.0f}, {math.ceil(100 * hi - 1e-9):.0f}]"
+        succ = f"{100 * s['success_rate']:.0f}% {percent_interval(s['success_ci'])}"
         p95 = s["impact_velocity_mps"]["p95"]
         inf = s["inference_us_p50"]
         p95_text = f"{p95:.3f}" if p95 is not None else "-"

@@ -29,7 +29,7 @@ from xml.etree import ElementTree as ET
 
 from dockbench.config import closest, unknown_key_message
 from dockbench.errors import ConfigError
-from dockbench.summary import METRIC_PATHS
+from dockbench.summary import METRIC_PATHS, MIN_CI_MEASUREMENTS
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -226,8 +226,8 @@ def _judge(bound: Bound, value: float | None, ci: list[float] | None) -> tuple[s
         return "fail", "no value (no episode landed)"
     if bound.use_ci and not ci:
         if bound.metric.startswith("inference_us"):
-            return "fail", ("no confidence interval: fewer than 6 latency measurements (a batch of episodes "
-                            "is timed once); gate the point value, or run more batches")
+            return "fail", (f"no confidence interval: fewer than {MIN_CI_MEASUREMENTS} latency measurements (a "
+                            "batch of episodes is timed once); gate the point value, or run more batches")
         return "fail", ("no confidence interval (too few landings: a median's needs 6, a mean's or IQM's 20, "
                         "a p95's lower end 2)")
     # the pessimistic end: the upper end must respect a max, the lower end a min
@@ -490,8 +490,6 @@ def check_run(run_dir: str | Path, *, thresholds: str | None = None, baseline: s
             for r in found:
                 r.note += ("; " if r.note else "") + "baseline ran other suite settings (seed, episodes, ...)"
         results += found
-    if not results:  # cannot happen with the refusals above; a check of nothing must not pass
-        raise ConfigError("dockbench check found nothing to check")
     doc = check_document(results, str(thresholds) if thresholds else None, str(baseline) if baseline else None)
     write_json(run_dir / "check.json", doc)
     return results, doc

@@ -45,10 +45,7 @@ def leaderboard_table(summary: dict[str, Any], title: str | None = None) -> Tabl
     ordered = leaderboard_order(groups, list(groups))
     for cid in ordered:
         g = groups[cid]
-        inf = g["inference_us"]
-        ci = inf.get("p50_ci95")
-        inf_txt = "-" if inf["p50"] is None else f"{inf['p50']:.1f}" + (
-            f" [{ci[0]:.1f}, {ci[1]:.1f}]" if ci else "")
+        inf_txt = value_ci(g["inference_us"], "p50", 1)
         name = escape(f"{cid} (privileged bound)" if g["privileged"] else cid)  # ids are not markup
         t.add_row(name, str(g["episodes"]), success_ci(g),
                   value_ci(g["impact_velocity"], "median", 2), value_ci(g["impact_velocity"], "p95", 2),

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-__all__ = ["leaderboard_order", "value_ci", "success_ci"]
+__all__ = ["leaderboard_order", "value_ci", "success_ci", "percent_interval"]
 
 
 def leaderboard_order(groups: dict[str, dict[str, Any]], ids: list[str]) -> list[str]:
@@ -38,9 +38,13 @@ def value_ci(block: dict[str, Any], stat: str, digits: int) -> str:
     return f"{v:.{digits}f} [{lo}, {hi}]"
 
 
+def percent_interval(ci) -> str:
+    """``[53, 98]``: an interval of rates in whole %, its ends rounded outwards (a rounded
+    interval never claims more than the computed one)."""
+    lo, hi = ci
+    return f"[{math.floor(100 * lo + 1e-9):.0f}, {math.ceil(100 * hi - 1e-9):.0f}]"
+
+
 def success_ci(group: dict[str, Any]) -> str:
-    """``87.5 [53, 98]``: the success rate in % and its Wilson interval, the ends rounded
-    outwards (a rounded interval never claims more than the computed one)."""
-    lo, hi = group["success_ci95"]
-    return (f"{100 * group['success_rate']:.1f} [{math.floor(100 * lo + 1e-9):.0f}, "
-            f"{math.ceil(100 * hi - 1e-9):.0f}]")
+    """``87.5 [53, 98]``: the success rate in % and its Wilson interval (:func:`percent_interval`)."""
+    return f"{100 * group['success_rate']:.1f} {percent_interval(group['success_ci95'])}"

@@ -97,8 +97,7 @@ def available_controllers() -> dict[str, ControllerEntry]:
                 continue
             _WARNED.add(ep.name)
             print(f"dockbench: warning: {source} registers controller {ep.name!r}, which is not a controller "
-                  f"id (lowercase letters, digits and '-', e.g. {_suggest_id(ep.name)!r}); it is ignored",
-                  file=sys.stderr)
+                  f"id ({_id_rule(ep.name)}); it is ignored", file=sys.stderr)
             continue
         out[ep.name] = ControllerEntry(ep.name, ep.value, "user", f"from {source}")
     return out
@@ -152,15 +151,19 @@ def resolve_controller(text: str, *, trust_model: bool = False) -> ControllerSpe
             raise ControllerNotFoundError(f"{text!r} is not a class or factory")
         name = getattr(obj, "name", None)
         if isinstance(name, str) and not _ID_RE.match(name):  # reports and threshold files use the id
-            raise ConfigError(f"{text}: name {name!r} is not a controller id (lowercase letters, digits "
-                              f"and '-', starting with a letter or digit, at most 48 characters, e.g. "
-                              f"{_suggest_id(name)!r})")
+            raise ConfigError(f"{text}: name {name!r} is not a controller id ({_id_rule(name)})")
         cid = name if isinstance(name, str) else text.rsplit(":", 1)[1].lower()  # (ids of earlier runs)
         return ControllerSpec(cid, text, (), bool(getattr(obj, "privileged", False)))
     if text in registry:
         e = registry[text]
         return ControllerSpec(e.id, e.target, (), _privileged(e))
     raise _unknown(text, registry)
+
+
+def _id_rule(name: str) -> str:
+    """What an id is (``_ID_RE``), with the id suggested for ``name``."""
+    return ("lowercase letters, digits and '-', starting with a letter or digit, at most 48 characters, "
+            f"e.g. {_suggest_id(name)!r}")
 
 
 def _suggest_id(text: str) -> str:

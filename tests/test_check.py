@@ -127,6 +127,12 @@ def test_github_format(runs, tmp_path):
     assert r.stdout.startswith("::error title=dockbench check fail::simple-pd impact_velocity.median max 0.001")
 
 
+def _check_json(run):
+    """The run's check.json bytes, or None: a refused check must leave it as it was."""
+    p = run / "check.json"
+    return p.read_bytes() if p.exists() else None
+
+
 @pytest.mark.parametrize("text,message", [
     ("[simple-pdd]\nsuccess_rate = { min = 0.5 }\n",
      "controller 'simple-pdd' is not in this run; the run has simple-pd (did you mean 'simple-pd'?)"),
@@ -153,12 +159,12 @@ def test_github_format(runs, tmp_path):
 ])
 def test_bad_threshold_files_exit_2(runs, tmp_path, text, message):
     good, _ = runs
-    before = (good / "check.json").read_bytes() if (good / "check.json").exists() else None
+    before = _check_json(good)
     t = thresholds(tmp_path, text)
     r = cli("check", str(good), "--thresholds", str(t))
     assert r.returncode == 2
     assert message in r.stderr and len(r.stderr.strip().splitlines()) == 1
-    after = (good / "check.json").read_bytes() if (good / "check.json").exists() else None
+    after = _check_json(good)
     assert before == after
 
 
@@ -369,10 +375,10 @@ def test_a_missing_latency_value_is_not_blamed_on_landings():
 def test_options_that_would_be_ignored_are_refused(runs, tmp_path, args, message):
     good, _ = runs
     t = thresholds(tmp_path, '[simple-pd]\nsuccess_rate = { min = 0.1 }\n')
-    before = (good / "check.json").read_bytes() if (good / "check.json").exists() else None
+    before = _check_json(good)
     r = cli("check", str(good), *[str(t) if a == "T" else a for a in args])
     assert r.returncode == 2 and message in r.stderr, r.stderr
-    assert ((good / "check.json").read_bytes() if (good / "check.json").exists() else None) == before
+    assert _check_json(good) == before
     assert t.read_text() == '[simple-pd]\nsuccess_rate = { min = 0.1 }\n'  # not overwritten
 
 
