@@ -33,7 +33,7 @@ from dockbench.rundir import (
     suite_fingerprint,
     write_json,
 )
-from dockbench.scenarios import make_scenario, scenario_keys
+from dockbench.scenarios import make_scenario, make_scenarios, scenario_keys
 from dockbench.store import ResultStore
 from dockbench.suites import Suite, load_suite, parse_suite, suite_to_dict
 
@@ -397,8 +397,14 @@ def _run_in(out: Path, opts: RunOptions, suite: Suite, specs: list[ControllerSpe
 
 def _scenario_rows(suite: Suite) -> list[dict[str, Any]]:
     """The store's scenario facts of every evaluation scenario, building each one:
-    make_scenario refuses a start below the deck."""
-    return [make_scenario(suite, key.condition, key.index).facts() for key in scenario_keys(suite)]
+    make_scenario refuses a start below the deck. Built ``_FACTS_CHUNK`` at a time, so a
+    suite of many episodes never holds all its deck records."""
+    keys = scenario_keys(suite)
+    return [sc.facts() for i in range(0, len(keys), _FACTS_CHUNK)
+            for sc in make_scenarios(suite, keys[i:i + _FACTS_CHUNK])]
+
+
+_FACTS_CHUNK = 256
 
 
 def _store_scenarios(store: ResultStore, rows: list[dict[str, Any]]) -> None:

@@ -31,7 +31,7 @@ from typing import Any
 
 from dockbench.episode import CONTROLLER_FAULTS, EpisodeResult, run_episode
 from dockbench.registry import ControllerSpec, build_controller
-from dockbench.scenarios import ScenarioKey, make_scenario, scenario_keys
+from dockbench.scenarios import ScenarioKey, make_scenario, make_scenarios, scenario_keys
 from dockbench.suites import Suite
 
 __all__ = ["WorkItem", "plan_work", "run_items", "default_workers"]
@@ -96,12 +96,23 @@ class _Runner:
         sc = self._scenarios.get(key)
         if sc is None:
             sc = make_scenario(self.suite, key.condition, key.index, key.split)
-            if len(self._scenarios) >= self._SCENARIO_CACHE:
-                self._scenarios.pop(next(iter(self._scenarios)))
-            self._scenarios[key] = sc
-            if self._facts is not None:  # the store's facts, made where the scenario is built anyway
-                self._facts[key] = sc.facts()
+            self._keep(key, sc)
         return sc
+
+    def scenarios(self, keys: list[ScenarioKey]) -> list:
+        """The scenarios of ``keys``, the missing ones built together (:func:`make_scenarios`)."""
+        missing = list(dict.fromkeys(k for k in keys if k not in self._scenarios))
+        made = dict(zip(missing, make_scenarios(self.suite, missing))) if missing else {}
+        for key, sc in made.items():
+            self._keep(key, sc)
+        return [made[k] if k in made else self._scenarios[k] for k in keys]
+
+    def _keep(self, key: ScenarioKey, sc) -> None:
+        if len(self._scenarios) >= self._SCENARIO_CACHE:
+            self._scenarios.pop(next(iter(self._scenarios)))
+        self._scenarios[key] = sc
+        if self._facts is not None:  # the store's facts, made where the scenario is built anyway
+            self._facts[key] = sc.facts()
 
     def _with_facts(self, res: EpisodeResult, key: ScenarioKey) -> EpisodeResult:
         """Attach the facts of ``key``'s scenario to its first result from this process."""
@@ -141,7 +152,7 @@ class _Runner:
             controller = self._controller(items[0].controller)
         except Exception:  # noqa: BLE001 - reported per episode by run()
             return None
-        scenarios = [self.scenario(it.key) for it in items]
+        scenarios = self.scenarios([it.key for it in items])
         if not supports_batch(controller, scenarios):
             return None
 

@@ -15,7 +15,9 @@ seeds never overlap.
 
 from __future__ import annotations
 
+import threading
 import zlib
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -27,7 +29,8 @@ from dockbench.errors import ConfigError
 from dockbench.suites import Condition, Suite
 from dockbench.waves import DeckMotion, HeaveRAO, jonswap_spectrum
 
-__all__ = ["ScenarioKey", "Scenario", "SensorNoise", "make_scenario", "scenario_keys", "STREAMS", "SPLITS"]
+__all__ = ["ScenarioKey", "Scenario", "SensorNoise", "make_scenario", "make_scenarios", "scenario_keys",
+           "STREAMS", "SPLITS"]
 
 SPLITS = {"eval": 0, "train": 1}
 STREAMS = {"waves": 0, "sensors": 1, "initial": 2, "dynamics": 3, "controller": 4}
@@ -65,6 +68,80 @@ def _stream(suite: Suite, split: str, condition: str, index: int, stream: str,
     return np.random.Generator(np.random.PCG64(np.random.SeedSequence(entropy)))
 
 
+# numpy's SeedSequence (numpy/random/bit_generator.pyx: hashmix, mix, mix_entropy,
+# generate_state) and PCG64's seeding (pcg64.h: pcg_setseq_128_srandom_r), vectorised over
+# many entropy arrays for :func:`make_scenarios`; held to numpy's own by tests/test_scenarios.py
+_INIT_A, _MULT_A, _INIT_B, _MULT_B = 0x43B0D7E5, 0x931E8875, 0x8B51F9DD, 0x58F38DED
+_MIX_L, _MIX_R, _POOL = 0xCA01F9DD, 0x4973F715, 4
+_PCG_MULT, _M128 = 0x2360ED051FC65DA44385DF649FCCF645, (1 << 128) - 1
+_M32 = np.uint64(0xFFFFFFFF)
+
+
+def _pcg64_states(entropy: np.ndarray) -> list[dict]:
+    """``PCG64(SeedSequence(row)).state`` for every row of ``entropy`` ((m, L) uint32, L >= 4),
+    at ~1 us a row where numpy takes ~9 (its SeedSequence and seeding run per generator).
+
+    The 32-bit arithmetic runs in uint64 columns masked to 32 bits (the products of two
+    32-bit words fit), so nothing overflows and no error state is touched.
+    """
+    e = np.asarray(entropy, dtype=np.uint64)
+    if e.ndim != 2 or e.shape[1] < _POOL:
+        raise ValueError(f"entropy must be (m, >= {_POOL}) words, got shape {e.shape}")
+    hc = _INIT_A
+
+    def hashmix(v):
+        nonlocal hc
+        v = v ^ np.uint64(hc)
+        hc = (hc * _MULT_A) & 0xFFFFFFFF
+        v = (v * np.uint64(hc)) & _M32
+        return v ^ (v >> np.uint64(16))
+
+    def mix(x, y):
+        r = (np.uint64(_MIX_L) * x - np.uint64(_MIX_R) * y) & _M32  # wraps mod 2^64, then masked
+        return r ^ (r >> np.uint64(16))
+
+    pool = [hashmix(e[:, i]) for i in range(_POOL)]
+    for src in range(_POOL):
+        for dst in range(_POOL):
+            if src != dst:
+                pool[dst] = mix(pool[dst], hashmix(pool[src]))
+    for src in range(_POOL, e.shape[1]):
+        for dst in range(_POOL):
+            pool[dst] = mix(pool[dst], hashmix(e[:, src]))
+    hb, words = _INIT_B, []
+    for i in range(8):  # generate_state(4, uint64): eight 32-bit words, low word first
+        v = pool[i % _POOL] ^ np.uint64(hb)
+        hb = (hb * _MULT_B) & 0xFFFFFFFF
+        v = (v * np.uint64(hb)) & _M32
+        words.append(v ^ (v >> np.uint64(16)))
+    s0, s1, i0, i1 = ((words[2 * i] | (words[2 * i + 1] << np.uint64(32))).tolist() for i in range(4))
+    out = []
+    for a, b, c, d in zip(s0, s1, i0, i1):
+        inc = ((((c << 64) | d) << 1) | 1) & _M128
+        state = ((inc + ((a << 64) | b)) * _PCG_MULT + inc) & _M128  # step from 0, add, step
+        out.append({"bit_generator": "PCG64", "state": {"state": state, "inc": inc},
+                    "has_uint32": 0, "uinteger": 0})
+    return out
+
+
+_SCRATCH = threading.local()
+
+
+def _scratch_generator() -> np.random.Generator:
+    """This thread's generator for drawing from a stream given by its state (setting a state
+    costs ~1 us, making a generator ~7)."""
+    g = getattr(_SCRATCH, "generator", None)
+    if g is None:
+        g = _SCRATCH.generator = np.random.Generator(np.random.PCG64())
+    return g
+
+
+def _at(state: dict) -> np.random.Generator:
+    g = _scratch_generator()
+    g.bit_generator.state = state
+    return g
+
+
 @dataclass(frozen=True, order=True)
 class ScenarioKey:
     """Identifies a scenario within a suite."""
@@ -87,11 +164,29 @@ class SensorNoise:
     episode that lands after 100 steps draws ~128 rows, not 601.
     """
 
-    __slots__ = ("rows", "_rng", "_sigma", "_drawn")
+    __slots__ = ("rows", "_rng", "_state", "_sigma", "_drawn")
 
-    def __init__(self, rng: np.random.Generator, sigma: np.ndarray, rows: int):
-        self.rows, self._rng, self._sigma = int(rows), rng, sigma
+    def __init__(self, rng: np.random.Generator | dict, sigma: np.ndarray, rows: int):
+        """``rng``: the sensors stream, as a generator or as its ``bit_generator.state`` (then
+        drawn through this thread's scratch generator, and the state kept between draws)."""
+        self.rows, self._sigma = int(rows), sigma
+        self._rng, self._state = (None, rng) if isinstance(rng, dict) else (rng, None)
         self._drawn = np.empty((0, 3))
+
+    def _standard_normal(self, m: int) -> np.ndarray:
+        """The stream's next m rows; an interrupted draw (e.g. the episode's wall-clock alarm)
+        leaves the stream where it was, or the cached scenario's next rows would shift."""
+        if self._rng is None:
+            g = _at(self._state)
+            more = g.standard_normal((m, 3))
+            self._state = g.bit_generator.state  # only once the draw is complete
+            return more
+        state = self._rng.bit_generator.state
+        try:
+            return self._rng.standard_normal((m, 3))
+        except BaseException:
+            self._rng.bit_generator.state = state
+            raise
 
     def head(self, n: int) -> np.ndarray:
         """Rows 0 .. min(n, rows) - 1 (read-only)."""
@@ -99,12 +194,7 @@ class SensorNoise:
         have = self._drawn.shape[0]
         if n > have:
             m = min(self.rows, max(n, 2 * have, 128)) - have
-            state = self._rng.bit_generator.state
-            try:
-                more = self._rng.standard_normal((m, 3))
-            except BaseException:  # e.g. the episode's wall-clock alarm: leave the stream where it was,
-                self._rng.bit_generator.state = state  # or the cached scenario's next rows would shift
-                raise
+            more = self._standard_normal(m)
             more *= self._sigma
             drawn = np.concatenate([self._drawn, more]) if have else more
             drawn.setflags(write=False)
@@ -193,18 +283,77 @@ class Scenario:
         }
 
 
-def make_scenario(suite: Suite, condition: str, index: int, split: str = "eval") -> Scenario:
-    """The scenario ``index`` of ``condition`` in ``suite`` (``split`` "eval" or "train")."""
+def _checked_key(suite: Suite, condition: str, index, split: str) -> tuple[Condition, int]:
     if split not in SPLITS:
         raise ConfigError(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
     if isinstance(index, bool) or not isinstance(index, (int, np.integer)) or index < 0:
         raise ConfigError(f"scenario index must be an integer >= 0, got {index!r}")
-    index = int(index)
-    cond = suite.condition(condition)
-    d, w = suite.dynamics, suite.waves
+    return suite.condition(condition), int(index)
 
+
+def make_scenario(suite: Suite, condition: str, index: int, split: str = "eval") -> Scenario:
+    """The scenario ``index`` of ``condition`` in ``suite`` (``split`` "eval" or "train")."""
+    cond, index = _checked_key(suite, condition, index, split)
     words = _key_words(suite, split, cond.name, index)
-    rng_dyn = _stream(suite, split, cond.name, index, "dynamics", words)
+
+    def rng(stream: str) -> np.random.Generator:
+        return _stream(suite, split, cond.name, index, stream, words)
+
+    deck = _decks(suite, cond, [rng("waves")])[0]
+    return _assemble(suite, cond, ScenarioKey(cond.name, index, split), rng, deck, rng("sensors"))
+
+
+def make_scenarios(suite: Suite, keys: Sequence[ScenarioKey]) -> list[Scenario]:
+    """``[make_scenario(suite, k.condition, k.index, k.split) for k in keys]``, bit for bit,
+    built together: the streams' seeding is vectorised over the keys (:func:`_pcg64_states`)
+    and each sea state's spectrum is evaluated once for all its records. ~2x faster than one
+    at a time; the batched harness builds its scenarios this way."""
+    checked = [_checked_key(suite, k.condition, k.index, k.split) for k in keys]
+    keys = [ScenarioKey(c.name, i, k.split) for (c, i), k in zip(checked, keys)]
+    names = list(STREAMS)
+    entropy = [[*words, STREAMS[n]] for words in (_key_words(suite, k.split, k.condition, k.index) for k in keys)
+               for n in names]
+    states: list[dict | None] = [None] * len(entropy)
+    by_length: dict[int, list[int]] = {}
+    for i, e in enumerate(entropy):  # indices past 2^32 (or seeds past 2^128) add words
+        by_length.setdefault(len(e), []).append(i)
+    for rows in by_length.values():
+        for i, st in zip(rows, _pcg64_states(np.array([entropy[i] for i in rows], dtype=np.uint64))):
+            states[i] = st
+
+    def state(j: int, stream: str) -> dict:
+        return states[j * len(names) + STREAMS[stream]]
+
+    decks: list[DeckMotion | None] = [None] * len(keys)
+    by_condition: dict[str, list[int]] = {}
+    for j, k in enumerate(keys):
+        by_condition.setdefault(k.condition, []).append(j)
+    for rows in by_condition.values():
+        made = _decks(suite, checked[rows[0]][0], (_at(state(j, "waves")) for j in rows))
+        for j, deck in zip(rows, made):
+            decks[j] = deck
+    return [_assemble(suite, cond, k, lambda stream, j=j: _at(state(j, stream)), decks[j], state(j, "sensors"))
+            for j, ((cond, _), k) in enumerate(zip(checked, keys))]
+
+
+def _decks(suite: Suite, cond: Condition, rngs) -> list[DeckMotion]:
+    """The deck records of ``cond`` drawn from the waves streams ``rngs`` (one each, in order)."""
+    d, w = suite.dynamics, suite.waves
+    duration = suite.success.time_limit_s + (suite.sensors.latency_steps + 2) * d.dt_s
+    rao = HeaveRAO(w.rao_natural_period_s, w.rao_damping_ratio) if w.rao_natural_period_s > 0 else None
+    return DeckMotion.many_from_spectrum(
+        lambda f: jonswap_spectrum(f, cond.hs_m, cond.tp_s, cond.gamma),
+        fp_hz=1.0 / cond.tp_s, duration_s=duration, rngs=rngs,
+        n_components=w.n_components, f_min_factor=w.f_min_factor, f_max_factor=w.f_max_factor,
+        jitter=w.jitter, amplitudes=w.amplitudes, rao=rao)
+
+
+def _assemble(suite: Suite, cond: Condition, key: ScenarioKey, rng: Callable[[str], np.random.Generator],
+              deck: DeckMotion, sensors: np.random.Generator | dict) -> Scenario:
+    """The scenario of ``key`` from its deck, its sensors stream and ``rng(stream)``, the
+    generator of another stream (each is drawn from before the next is asked for)."""
+    d = suite.dynamics
+    rng_dyn = rng("dynamics")
     mass_factor = 1.0 + rng_dyn.uniform(-1.0, 1.0) * suite.randomization.mass_rel
     drag_factor = 1.0 + rng_dyn.uniform(-1.0, 1.0) * suite.randomization.drag_rel
     nominal = PlantParams(mass_kg=d.mass_kg, drag_coeff=d.drag_coeff, drag_model=d.drag_model,
@@ -214,35 +363,25 @@ def make_scenario(suite: Suite, condition: str, index: int, split: str = "eval")
                         drag_model=d.drag_model, thrust_gain=d.mass_kg / true_mass,
                         actuator_tau_s=d.actuator_tau_s, g_mps2=d.g_mps2)
 
-    duration = suite.success.time_limit_s + (suite.sensors.latency_steps + 2) * d.dt_s
-    rao = HeaveRAO(w.rao_natural_period_s, w.rao_damping_ratio) if w.rao_natural_period_s > 0 else None
-    deck = DeckMotion.from_spectrum(
-        lambda f: jonswap_spectrum(f, cond.hs_m, cond.tp_s, cond.gamma),
-        fp_hz=1.0 / cond.tp_s, duration_s=duration,
-        rng=_stream(suite, split, cond.name, index, "waves", words),
-        n_components=w.n_components, f_min_factor=w.f_min_factor, f_max_factor=w.f_max_factor,
-        jitter=w.jitter, amplitudes=w.amplitudes, rao=rao)
-
-    rng_init = _stream(suite, split, cond.name, index, "initial", words)
     lo, hi = suite.initial.height_m
-    h0 = float(rng_init.uniform(lo, hi)) if hi > lo else float(lo)
+    h0 = float(rng("initial").uniform(lo, hi)) if hi > lo else float(lo)
     if suite.initial.reference == "deck":
         z0 = h0 + deck.position(0.0)
     else:  # above mean sea level: a high crest can be above the start, which is no landing problem
         z0, deck0 = h0, deck.position(0.0)
         if z0 <= deck0:
             raise ConfigError(
-                f"scenario {cond.name}/{index}: initial.height_m = {h0:.3g} m above mean sea level is "
+                f"scenario {cond.name}/{key.index}: initial.height_m = {h0:.3g} m above mean sea level is "
                 f"not above the deck, which is at {deck0:.3g} m at t = 0; raise initial.height_m "
                 f"(now [{lo:g}, {hi:g}]) or set initial.reference = \"deck\"")
 
     sigma = np.array([suite.sensors.height_noise_m, suite.sensors.altitude_noise_m,
                       suite.sensors.velocity_noise_mps])
-    noise = SensorNoise(_stream(suite, split, cond.name, index, "sensors", words), sigma, suite.max_steps + 1)
-    ctrl_seed = int(_stream(suite, split, cond.name, index, "controller", words).integers(0, 2**31 - 1))
-    return Scenario(suite=suite, key=ScenarioKey(cond.name, index, split), condition=cond,
-                    plant=plant, nominal=nominal, z0_m=z0, vz0_mps=suite.initial.velocity_mps,
-                    deck=deck, sensor_noise=noise, controller_seed=ctrl_seed)
+    noise = SensorNoise(sensors, sigma, suite.max_steps + 1)
+    ctrl_seed = int(rng("controller").integers(0, 2**31 - 1))
+    return Scenario(suite=suite, key=key, condition=cond, plant=plant, nominal=nominal, z0_m=z0,
+                    vz0_mps=suite.initial.velocity_mps, deck=deck, sensor_noise=noise,
+                    controller_seed=ctrl_seed)
 
 
 def scenario_keys(suite: Suite, split: str = "eval", episodes: int | None = None) -> list[ScenarioKey]:

@@ -15,6 +15,7 @@ about 2.4e10 times too large (see ../shared/research/waves.md). We implement (2 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -199,13 +200,18 @@ class DeckMotion:
             raise ConfigError(
                 "DeckMotion: freqs_hz, amplitudes_m and phases_rad must be 1-D of one length, got "
                 f"{self.freqs_hz.shape}, {self.amplitudes_m.shape}, {self.phases_rad.shape}")
+        w = 2 * math.pi * self.freqs_hz
+        aw = self.amplitudes_m * w
+        self._own(self.freqs_hz, self.amplitudes_m, self.phases_rad, w, aw, aw * w, repeat_period_s)
+
+    def _own(self, freqs, amplitudes, phases, w, aw, aw2, repeat_period_s: float) -> None:
+        """Take arrays no one else holds: the record's, and its w = 2 pi f, a w and a w^2."""
+        self.freqs_hz, self.amplitudes_m, self.phases_rad = freqs, amplitudes, phases
+        self._w, self._aw, self._aw2 = w, aw, aw2
         self.repeat_period_s = float(repeat_period_s)
-        self._w = 2 * math.pi * self.freqs_hz
-        self._aw = self.amplitudes_m * self._w
-        self._aw2 = self._aw * self._w
         # read-only: one record is shared by every controller of a run (and handed to the
         # privileged ones), so no controller can change the sea the next one lands on
-        for a in (self.freqs_hz, self.amplitudes_m, self.phases_rad, self._w, self._aw, self._aw2):
+        for a in (freqs, amplitudes, phases, w, aw, aw2):
             a.setflags(write=False)
 
     @classmethod
@@ -235,6 +241,37 @@ class DeckMotion:
             amplitudes: "deterministic" (sqrt(2 S df)) or "rayleigh".
             rao: optional platform heave response applied to each component.
         """
+        return cls.many_from_spectrum(
+            spectrum, fp_hz=fp_hz, duration_s=duration_s, rngs=[rng], n_components=n_components,
+            f_min_factor=f_min_factor, f_max_factor=f_max_factor, jitter=jitter,
+            amplitudes=amplitudes, rao=rao)[0]
+
+    @classmethod
+    def many_from_spectrum(
+        cls,
+        spectrum,
+        *,
+        fp_hz: float,
+        duration_s: float,
+        rngs: Iterable[np.random.Generator],
+        n_components: int = 200,
+        f_min_factor: float = 0.5,
+        f_max_factor: float = 4.0,
+        jitter: bool = True,
+        amplitudes: str = "deterministic",
+        rao: HeaveRAO | None = None,
+    ) -> list[DeckMotion]:
+        """``[from_spectrum(spectrum, rng=r, ...) for r in rngs]`` bit for bit, built together.
+
+        Each record draws from its own generator exactly as :meth:`from_spectrum` does (and
+        is done drawing before the next generator is taken from ``rngs``, so an iterator may
+        hand out one generator re-seeded each time); the
+        spectrum, the amplitudes and the RAO are then evaluated once on the stacked
+        frequencies (``spectrum`` must accept a 2-D array when there is more than one
+        generator). They are elementwise functions,
+        and numpy computes an element the same whatever the array's shape
+        (``tests/test_scenarios.py`` holds the records of a batch to the one-at-a-time ones).
+        """
         _require("duration_s", duration_s, duration_s > 0, "> 0", "s")
         _require("f_min_factor", f_min_factor, 0 <= f_min_factor < f_max_factor, f"in [0, {f_max_factor})")
         if amplitudes not in ("deterministic", "rayleigh"):
@@ -242,23 +279,40 @@ class DeckMotion:
         f_lo, f_hi = f_min_factor * fp_hz, f_max_factor * fp_hz
         n = max(int(n_components), math.ceil((f_hi - f_lo) * duration_s) + 1)
         df = (f_hi - f_lo) / n
-        if jitter:
-            freqs = f_lo + (np.arange(n) + rng.uniform(0.0, 1.0, n)) * df
-        else:
+        if not jitter:
             # integer multiples of df (as an inverse FFT): the record repeats exactly after 1/df
-            m0 = max(1, round(f_lo / df))
-            freqs = (m0 + np.arange(n)) * df
-        phases = rng.uniform(0.0, 2 * math.pi, n)
-        s = np.asarray(spectrum(freqs), dtype=float)
+            grid = (max(1, round(f_lo / df)) + np.arange(n)) * df
+        draws = []
+        for rng in rngs:  # each record's draws, in from_spectrum's order
+            f = f_lo + (np.arange(n) + rng.uniform(0.0, 1.0, n)) * df if jitter else grid
+            draws.append((f, rng.uniform(0.0, 2 * math.pi, n),
+                          rng.exponential(1.0, n) if amplitudes == "rayleigh" else None))
+        m = len(draws)
+        if not m:
+            return []
+        freqs, phases = np.array([f for f, _, _ in draws]), np.array([p for _, p, _ in draws])
+        # one record's spectrum gets the 1-D frequencies, so a 1-D spectrum function still works
+        s = np.asarray(spectrum(freqs[0] if m == 1 else freqs), dtype=float).reshape(m, n)
         amp = np.sqrt(2.0 * s * df)
         if amplitudes == "rayleigh":
+            chi = np.array([c for _, _, c in draws])
             # |X| with X complex Gaussian, E[a^2] = 2 S df (Tucker, Challenor & Carter 1984)
-            amp = amp * np.sqrt(rng.exponential(1.0, n))
+            amp = amp * np.sqrt(chi)
         if rao is not None:
             h = rao.response(freqs)
             amp = amp * np.abs(h)
             phases = np.mod(phases + np.angle(h), 2 * math.pi)
-        return cls(freqs, amp, phases, repeat_period_s=math.inf if jitter else 1.0 / df)
+        period = math.inf if jitter else 1.0 / df
+        w = 2 * math.pi * freqs  # DeckMotion's derived arrays, elementwise as in __init__
+        aw = amp * w
+        aw2 = aw * w
+        out = []
+        for i in range(m):
+            deck = cls.__new__(cls)
+            deck._own(freqs[i].copy(), amp[i].copy(), phases[i].copy(), w[i].copy(), aw[i].copy(), aw2[i].copy(),
+                      period)
+            out.append(deck)
+        return out
 
     @classmethod
     def from_jonswap(

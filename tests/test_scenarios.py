@@ -163,3 +163,90 @@ def test_streams_are_the_documented_seed_sequences(offshore_suite, seed, index):
             ours = _stream(suite, split, "ss4", index, stream)
             assert ours.bit_generator.state == documented.bit_generator.state, (split, stream)
             assert np.array_equal(ours.random(4), documented.random(4))
+
+
+def _everything(sc):
+    d = sc.deck
+    return (sc.key, sc.condition, sc.plant, sc.nominal, sc.z0_m, sc.vz0_mps, sc.controller_seed,
+            d.repeat_period_s, *(a.tobytes() for a in (d.freqs_hz, d.amplitudes_m, d.phases_rad, d._w, d._aw, d._aw2)),
+            sc.sensor_noise.head(7).tobytes(), sc.noise.tobytes())
+
+
+@pytest.mark.parametrize("section, changes", [
+    (None, {}), ("waves", {"jitter": False}), ("waves", {"amplitudes": "rayleigh"}),
+    ("waves", {"rao_natural_period_s": 8.0, "rao_damping_ratio": 0.3}),
+    ("initial", {"reference": "msl", "height_m": (9.0, 12.0)}), ("seed", {"seed": 2**63 - 1})])
+def test_scenarios_built_together_are_the_ones_built_alone(offshore_suite, section, changes):
+    """make_scenarios seeds the streams with its own vectorised SeedSequence and evaluates
+    each sea state's spectrum once: every field must still be make_scenario's, bit for bit
+    (the batched harness builds its scenarios this way, the one-episode path the other)."""
+    from dockbench.scenarios import ScenarioKey, make_scenarios
+    from dockbench.waves import DeckMotion
+
+    suite = offshore_suite
+    if section == "seed":
+        suite = suite.with_overrides(**changes)
+    elif section:
+        suite = dataclasses.replace(suite, **{section: dataclasses.replace(getattr(suite, section), **changes)})
+    keys = (scenario_keys(suite, episodes=12) + scenario_keys(suite, "train", episodes=3)
+            + [ScenarioKey("ss4", 2**32 + 9), ScenarioKey("ss3", 2**64 + 1, "train"), ScenarioKey("ss4", 5)])
+    together = make_scenarios(suite, keys)
+    alone = [make_scenario(suite, k.condition, k.index, k.split) for k in keys]
+    assert [_everything(a) for a in alone] == [_everything(b) for b in together]
+    for sc in together[:6]:  # the derived arrays, made in bulk, are DeckMotion's own
+        d = sc.deck
+        own = DeckMotion(d.freqs_hz, d.amplitudes_m, d.phases_rad, repeat_period_s=d.repeat_period_s)
+        assert [a.tobytes() for a in (own._w, own._aw, own._aw2)] == [a.tobytes() for a in (d._w, d._aw, d._aw2)]
+    # the sensors stream, kept as a state, goes on drawing the same rows past its first block
+    assert np.array_equal(together[0].sensor_noise.head(suite.max_steps + 1), alone[0].noise)
+    assert make_scenarios(suite, []) == []
+
+
+def test_scenarios_built_together_refuse_what_make_scenario_refuses(offshore_suite):
+    from dockbench.scenarios import ScenarioKey, make_scenarios
+
+    for key, match in [(ScenarioKey("ss4", -1), "index"), (ScenarioKey("ss9", 0), "ss9"),
+                       (ScenarioKey("ss4", 0, "test"), "split")]:
+        with pytest.raises(ConfigError, match=match):
+            make_scenarios(offshore_suite, [ScenarioKey("ss4", 0), key])
+
+
+def test_vectorised_seeding_is_numpys():
+    """_pcg64_states re-implements SeedSequence's mixing and PCG64's seeding for many
+    entropy arrays at once: it must give numpy's generator state for any words."""
+    from dockbench.scenarios import _pcg64_states
+
+    rng = np.random.default_rng(11)
+    for length in (4, 5, 8, 9, 10, 13):
+        entropy = rng.integers(0, 2**32, size=(200, length), dtype=np.uint64)
+        entropy[:5] = [0] * length  # zero words and the extremes
+        entropy[5:10] = [2**32 - 1] * length
+        for row, state in zip(entropy, _pcg64_states(entropy)):
+            assert state == np.random.PCG64(np.random.SeedSequence(row.astype(np.uint32))).state, row
+    with pytest.raises(ValueError, match="entropy"):
+        _pcg64_states(np.zeros((3, 2), dtype=np.uint64))
+
+
+def test_an_interrupted_noise_draw_from_a_state_leaves_the_stream_where_it_was(smoke_suite):
+    """A scenario built by make_scenarios keeps its sensors stream as a state: a draw that
+    is interrupted must not move it either."""
+    from dockbench import scenarios
+    from dockbench.scenarios import ScenarioKey, make_scenarios
+
+    sc = make_scenarios(smoke_suite, [ScenarioKey("ss3", 2)])[0]
+    real = scenarios._scratch_generator()
+
+    class Interrupted:  # advances the scratch stream, then is interrupted
+        bit_generator = real.bit_generator
+
+        def standard_normal(self, shape):
+            real.standard_normal(shape)
+            raise KeyboardInterrupt
+
+    scenarios._SCRATCH.generator = Interrupted()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            sc.sensor_noise.head(10)
+    finally:
+        scenarios._SCRATCH.generator = real
+    assert np.array_equal(sc.sensor_noise.head(300), make_scenario(smoke_suite, "ss3", 2).noise[:300])
