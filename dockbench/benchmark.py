@@ -33,7 +33,7 @@ from dockbench.rundir import (
     suite_fingerprint,
     write_json,
 )
-from dockbench.scenarios import make_scenario, make_scenarios, scenario_keys
+from dockbench.scenarios import make_scenario, make_scenarios, scenario_facts, scenario_keys
 from dockbench.store import ResultStore
 from dockbench.suites import Suite, load_suite, parse_suite, suite_to_dict
 
@@ -400,8 +400,8 @@ def _scenario_rows(suite: Suite) -> list[dict[str, Any]]:
     make_scenario refuses a start below the deck. Built ``_FACTS_CHUNK`` at a time, so a
     suite of many episodes never holds all its deck records."""
     keys = scenario_keys(suite)
-    return [sc.facts() for i in range(0, len(keys), _FACTS_CHUNK)
-            for sc in make_scenarios(suite, keys[i:i + _FACTS_CHUNK])]
+    return [f for i in range(0, len(keys), _FACTS_CHUNK)
+            for f in scenario_facts(make_scenarios(suite, keys[i:i + _FACTS_CHUNK]))]
 
 
 _FACTS_CHUNK = 256

@@ -31,7 +31,13 @@ from typing import Any
 
 from dockbench.episode import CONTROLLER_FAULTS, EpisodeResult, run_episode
 from dockbench.registry import ControllerSpec, build_controller
-from dockbench.scenarios import ScenarioKey, make_scenario, make_scenarios, scenario_keys
+from dockbench.scenarios import (
+    ScenarioKey,
+    make_scenario,
+    make_scenarios,
+    scenario_facts,
+    scenario_keys,
+)
 from dockbench.suites import Suite
 
 __all__ = ["WorkItem", "plan_work", "run_items", "default_workers"]
@@ -103,16 +109,17 @@ class _Runner:
         """The scenarios of ``keys``, the missing ones built together (:func:`make_scenarios`)."""
         missing = list(dict.fromkeys(k for k in keys if k not in self._scenarios))
         made = dict(zip(missing, make_scenarios(self.suite, missing))) if missing else {}
-        for key, sc in made.items():
-            self._keep(key, sc)
+        facts = scenario_facts(list(made.values())) if self._facts is not None else [None] * len(made)
+        for (key, sc), f in zip(made.items(), facts):
+            self._keep(key, sc, f)
         return [made[k] if k in made else self._scenarios[k] for k in keys]
 
-    def _keep(self, key: ScenarioKey, sc) -> None:
+    def _keep(self, key: ScenarioKey, sc, facts: dict | None = None) -> None:
         if len(self._scenarios) >= self._SCENARIO_CACHE:
             self._scenarios.pop(next(iter(self._scenarios)))
         self._scenarios[key] = sc
         if self._facts is not None:  # the store's facts, made where the scenario is built anyway
-            self._facts[key] = sc.facts()
+            self._facts[key] = sc.facts() if facts is None else facts
 
     def _with_facts(self, res: EpisodeResult, key: ScenarioKey) -> EpisodeResult:
         """Attach the facts of ``key``'s scenario to its first result from this process."""

@@ -27,10 +27,10 @@ from dockbench.controller import EpisodeSpec
 from dockbench.dynamics import PlantParams
 from dockbench.errors import ConfigError
 from dockbench.suites import Condition, Suite
-from dockbench.waves import DeckMotion, HeaveRAO, jonswap_spectrum
+from dockbench.waves import DeckMotion, HeaveRAO, decks_on_grid, jonswap_spectrum
 
-__all__ = ["ScenarioKey", "Scenario", "SensorNoise", "make_scenario", "make_scenarios", "scenario_keys",
-           "STREAMS", "SPLITS"]
+__all__ = ["ScenarioKey", "Scenario", "SensorNoise", "make_scenario", "make_scenarios", "scenario_facts",
+           "scenario_keys", "STREAMS", "SPLITS"]
 
 SPLITS = {"eval": 0, "train": 1}
 STREAMS = {"waves": 0, "sensors": 1, "initial": 2, "dynamics": 3, "controller": 4}
@@ -266,21 +266,40 @@ class Scenario:
 
     def facts(self) -> dict:
         """The store's row of this scenario: its key and :meth:`metadata`."""
-        return {"condition": self.key.condition, "scenario": self.key.index, "split": self.key.split,
-                **self.metadata()}
+        return scenario_facts([self])[0]
 
     def metadata(self) -> dict:
         """Scenario facts for the store (hidden draws included, for analysis after the run)."""
-        # the realized deck over the episode window (short windows are not sea states),
-        # sampled every second: a rough standard deviation, but the driver computes it for
-        # every scenario of a run, so it must be cheap (phasor rotation, not 200 cosines each)
-        n = max(8, int(self.suite.success.time_limit_s) + 1)
-        z, v, _ = self.deck.on_grid(0.0, self.suite.success.time_limit_s / (n - 1), n)
-        return {
-            "hs_m": self.condition.hs_m, "tp_s": self.condition.tp_s, "gamma": self.condition.gamma,
-            "mass_kg": self.plant.mass_kg, "drag_coeff": self.plant.drag_coeff,
-            "h0_m": self.h0_m, "deck_sigma_m": float(np.std(z)), "deck_rate_sigma_mps": float(np.std(v)),
-        }
+        return _metadata([self])[0]
+
+
+def scenario_facts(scenarios: Sequence[Scenario]) -> list[dict]:
+    """``[sc.facts() for sc in scenarios]``, bit for bit, the deck statistics computed
+    together (~10x faster than one at a time: the harness makes the facts of every scenario
+    it builds)."""
+    return [{"condition": sc.key.condition, "scenario": sc.key.index, "split": sc.key.split, **meta}
+            for sc, meta in zip(scenarios, _metadata(scenarios))]
+
+
+def _metadata(scenarios: Sequence[Scenario]) -> list[dict]:
+    # the realized deck over the episode window (short windows are not sea states), sampled
+    # every second: a rough standard deviation, but made for every scenario of a run, so it
+    # must be cheap (phasor rotation, not 200 cosines per sample). Scenarios of one suite
+    # share a grid; np.std along the rows of a stack is np.std of each row (tested)
+    out: list[dict | None] = [None] * len(scenarios)
+    by_grid: dict[tuple[float, int], list[int]] = {}
+    for i, sc in enumerate(scenarios):
+        n = max(8, int(sc.suite.success.time_limit_s) + 1)
+        by_grid.setdefault((sc.suite.success.time_limit_s / (n - 1), n), []).append(i)
+    for (dt, n), rows in by_grid.items():
+        grid = decks_on_grid([scenarios[i].deck for i in rows], 0.0, dt, n)
+        z_sigma, v_sigma = np.std(grid[:, 0], axis=1).tolist(), np.std(grid[:, 1], axis=1).tolist()
+        for r, i in enumerate(rows):
+            sc = scenarios[i]
+            out[i] = {"hs_m": sc.condition.hs_m, "tp_s": sc.condition.tp_s, "gamma": sc.condition.gamma,
+                      "mass_kg": sc.plant.mass_kg, "drag_coeff": sc.plant.drag_coeff, "h0_m": sc.h0_m,
+                      "deck_sigma_m": z_sigma[r], "deck_rate_sigma_mps": v_sigma[r]}
+    return out
 
 
 def _checked_key(suite: Suite, condition: str, index, split: str) -> tuple[Condition, int]:

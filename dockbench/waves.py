@@ -366,9 +366,7 @@ class DeckMotion:
         See :func:`_on_grid`: a few rotations and one matrix product instead of n x K cosines;
         the start is exact, the rotations add ~(sqrt(n) + 2) x 1e-16 relative error.
         """
-        w = self._w[None]
-        right_t, qr, qi = _grid_powers(w, self._grid_weights()[None], dt, _grid_split(n)[1])
-        z, v, a = _on_grid(w, self.phases_rad[None], t0, n, right_t, qr, qi)[0]
+        z, v, a = decks_on_grid([self], t0, dt, n)[0]
         return z, v, a
 
     def _grid_weights(self) -> np.ndarray:
@@ -386,6 +384,23 @@ class DeckMotion:
     def variance_m2(self) -> float:
         """Ensemble variance of the heave, sum a_k^2 / 2, m^2."""
         return float(0.5 * np.sum(self.amplitudes_m**2))
+
+
+def decks_on_grid(decks: list[DeckMotion], t0: float, dt: float, n: int) -> np.ndarray:
+    """``[d.on_grid(t0, dt, n) for d in decks]`` bit for bit, as one (m, 3, n) array.
+
+    Records of one component count are stacked: :func:`_grid_powers` and :func:`_on_grid`
+    compute each record of a stack as they compute it alone.
+    """
+    out = np.empty((len(decks), 3, n))
+    groups: dict[int, list[int]] = {}
+    for i, d in enumerate(decks):
+        groups.setdefault(d.freqs_hz.size, []).append(i)
+    for rows in groups.values():
+        w = np.array([decks[i]._w for i in rows])
+        right_t, qr, qi = _grid_powers(w, np.array([decks[i]._grid_weights() for i in rows]), dt, _grid_split(n)[1])
+        out[rows] = _on_grid(w, np.array([decks[i].phases_rad for i in rows]), t0, n, right_t, qr, qi)
+    return out
 
 
 def _rotate(ar, ai, br, bi):

@@ -250,3 +250,19 @@ def test_an_interrupted_noise_draw_from_a_state_leaves_the_stream_where_it_was(s
     finally:
         scenarios._SCRATCH.generator = real
     assert np.array_equal(sc.sensor_noise.head(300), make_scenario(smoke_suite, "ss3", 2).noise[:300])
+
+
+def test_facts_made_together_are_the_facts_made_alone(offshore_suite, smoke_suite):
+    """The harness makes the store's facts of a batch of scenarios together: a stored row
+    must not depend on whether its scenario was built in a batch or alone (a crashed
+    worker's episode gets its facts from the driver, one at a time)."""
+    from dockbench.scenarios import make_scenarios, scenario_facts
+    from dockbench.waves import decks_on_grid
+
+    scs = make_scenarios(offshore_suite, scenario_keys(offshore_suite, episodes=25))
+    scs += make_scenarios(smoke_suite, scenario_keys(smoke_suite, episodes=5))  # another grid
+    assert scenario_facts(scs) == [sc.facts() for sc in scs]
+    assert scenario_facts([]) == []
+    grid = decks_on_grid([sc.deck for sc in scs[:30]], 0.5, 0.02, 77)
+    for sc, g in zip(scs[:30], grid):
+        assert np.array_equal(np.array(sc.deck.on_grid(0.5, 0.02, 77)), g)
