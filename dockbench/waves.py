@@ -263,14 +263,13 @@ class DeckMotion:
     ) -> list[DeckMotion]:
         """``[from_spectrum(spectrum, rng=r, ...) for r in rngs]`` bit for bit, built together.
 
-        Each record draws from its own generator exactly as :meth:`from_spectrum` does (and
-        is done drawing before the next generator is taken from ``rngs``, so an iterator may
-        hand out one generator re-seeded each time); the
-        spectrum, the amplitudes and the RAO are then evaluated once on the stacked
-        frequencies (``spectrum`` must accept a 2-D array when there is more than one
-        generator). They are elementwise functions,
-        and numpy computes an element the same whatever the array's shape
-        (``tests/test_scenarios.py`` holds the records of a batch to the one-at-a-time ones).
+        Each record draws from its own generator exactly as :meth:`from_spectrum` does, and
+        is done drawing before the next generator is taken from ``rngs`` (so an iterator may
+        hand out one generator re-seeded each time). The spectrum, the amplitudes and the
+        RAO are then evaluated once on the stacked frequencies (``spectrum`` must accept a
+        2-D array when there is more than one generator): they are elementwise, and numpy
+        computes an element the same whatever the array's shape (``tests/test_scenarios.py``
+        holds the records of a batch to the one-at-a-time ones).
         """
         _require("duration_s", duration_s, duration_s > 0, "> 0", "s")
         _require("f_min_factor", f_min_factor, 0 <= f_min_factor < f_max_factor, f"in [0, {f_max_factor})")
@@ -389,17 +388,21 @@ class DeckMotion:
 def decks_on_grid(decks: list[DeckMotion], t0: float, dt: float, n: int) -> np.ndarray:
     """``[d.on_grid(t0, dt, n) for d in decks]`` bit for bit, as one (m, 3, n) array.
 
-    Records of one component count are stacked: :func:`_grid_powers` and :func:`_on_grid`
-    compute each record of a stack as they compute it alone.
+    Records of one component count are stacked, ``DeckBatch.CHUNK`` at a time to bound the
+    temporaries: :func:`_grid_powers` and :func:`_on_grid` compute each record of a stack as
+    they compute it alone.
     """
     out = np.empty((len(decks), 3, n))
     groups: dict[int, list[int]] = {}
     for i, d in enumerate(decks):
         groups.setdefault(d.freqs_hz.size, []).append(i)
+    q = _grid_split(n)[1]
     for rows in groups.values():
-        w = np.array([decks[i]._w for i in rows])
-        right_t, qr, qi = _grid_powers(w, np.array([decks[i]._grid_weights() for i in rows]), dt, _grid_split(n)[1])
-        out[rows] = _on_grid(w, np.array([decks[i].phases_rad for i in rows]), t0, n, right_t, qr, qi)
+        for c0 in range(0, len(rows), DeckBatch.CHUNK):
+            chunk = rows[c0:c0 + DeckBatch.CHUNK]
+            w = np.array([decks[i]._w for i in chunk])
+            right_t, qr, qi = _grid_powers(w, np.array([decks[i]._grid_weights() for i in chunk]), dt, q)
+            out[chunk] = _on_grid(w, np.array([decks[i].phases_rad for i in chunk]), t0, n, right_t, qr, qi)
     return out
 
 

@@ -263,6 +263,6 @@ def test_facts_made_together_are_the_facts_made_alone(offshore_suite, smoke_suit
     scs += make_scenarios(smoke_suite, scenario_keys(smoke_suite, episodes=5))  # another grid
     assert scenario_facts(scs) == [sc.facts() for sc in scs]
     assert scenario_facts([]) == []
-    grid = decks_on_grid([sc.deck for sc in scs[:30]], 0.5, 0.02, 77)
-    for sc, g in zip(scs[:30], grid):
+    grid = decks_on_grid([sc.deck for sc in scs[:40]], 0.5, 0.02, 77)  # more than a chunk
+    for sc, g in zip(scs[:40], grid):
         assert np.array_equal(np.array(sc.deck.on_grid(0.5, 0.02, 77)), g)
