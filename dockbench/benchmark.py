@@ -396,8 +396,8 @@ def _run_in(out: Path, opts: RunOptions, suite: Suite, specs: list[ControllerSpe
 
 
 def _scenario_rows(suite: Suite) -> list[dict[str, Any]]:
-    """The store's scenario facts of every evaluation scenario, building each one:
-    make_scenario refuses a start below the deck. Built ``_FACTS_CHUNK`` at a time, so a
+    """The store's scenario facts of every evaluation scenario, building each one (building
+    refuses a start below the deck). Built ``_FACTS_CHUNK`` at a time (make_scenarios), so a
     suite of many episodes never holds all its deck records."""
     keys = scenario_keys(suite)
     return [f for i in range(0, len(keys), _FACTS_CHUNK)

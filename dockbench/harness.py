@@ -107,12 +107,16 @@ class _Runner:
 
     def scenarios(self, keys: list[ScenarioKey]) -> list:
         """The scenarios of ``keys``, the missing ones built together (:func:`make_scenarios`)."""
-        missing = list(dict.fromkeys(k for k in keys if k not in self._scenarios))
-        made = dict(zip(missing, make_scenarios(self.suite, missing))) if missing else {}
-        facts = scenario_facts(list(made.values())) if self._facts is not None else [None] * len(made)
-        for (key, sc), f in zip(made.items(), facts):
-            self._keep(key, sc, f)
-        return [made[k] if k in made else self._scenarios[k] for k in keys]
+        # the cached ones are taken first: keeping the new ones can evict them from the cache
+        have = {k: self._scenarios[k] for k in keys if k in self._scenarios}
+        missing = list(dict.fromkeys(k for k in keys if k not in have))
+        if missing:
+            made = make_scenarios(self.suite, missing)
+            facts = scenario_facts(made) if self._facts is not None else [None] * len(made)
+            for key, sc, f in zip(missing, made, facts):
+                self._keep(key, sc, f)
+                have[key] = sc
+        return [have[k] for k in keys]
 
     def _keep(self, key: ScenarioKey, sc, facts: dict | None = None) -> None:
         if len(self._scenarios) >= self._SCENARIO_CACHE:

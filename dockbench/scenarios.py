@@ -78,8 +78,9 @@ _M32 = np.uint64(0xFFFFFFFF)
 
 
 def _pcg64_states(entropy: np.ndarray) -> list[dict]:
-    """``PCG64(SeedSequence(row)).state`` for every row of ``entropy`` ((m, L) uint32, L >= 4),
-    at ~1 us a row where numpy takes ~9 (its SeedSequence and seeding run per generator).
+    """``PCG64(SeedSequence(row)).state`` for every row of ``entropy`` ((m, L) unsigned
+    integers, each a 32-bit word, L >= 4), at ~1 us a row where numpy takes ~9 (its
+    SeedSequence and seeding run per generator).
 
     The 32-bit arithmetic runs in uint64 columns masked to 32 bits (the products of two
     32-bit words fit), so nothing overflows and no error state is touched.
@@ -173,32 +174,30 @@ class SensorNoise:
         self._rng, self._state = (None, rng) if isinstance(rng, dict) else (rng, None)
         self._drawn = np.empty((0, 3))
 
-    def _standard_normal(self, m: int) -> np.ndarray:
-        """The stream's next m rows; an interrupted draw (e.g. the episode's wall-clock alarm)
-        leaves the stream where it was, or the cached scenario's next rows would shift."""
-        if self._rng is None:
-            g = _at(self._state)
-            more = g.standard_normal((m, 3))
-            self._state = g.bit_generator.state  # only once the draw is complete
-            return more
-        state = self._rng.bit_generator.state
-        try:
-            return self._rng.standard_normal((m, 3))
-        except BaseException:
-            self._rng.bit_generator.state = state
-            raise
-
     def head(self, n: int) -> np.ndarray:
         """Rows 0 .. min(n, rows) - 1 (read-only)."""
         n = min(int(n), self.rows)
         have = self._drawn.shape[0]
         if n > have:
             m = min(self.rows, max(n, 2 * have, 128)) - have
-            more = self._standard_normal(m)
-            more *= self._sigma
-            drawn = np.concatenate([self._drawn, more]) if have else more
-            drawn.setflags(write=False)
+            # an interrupted draw (e.g. the episode's wall-clock alarm) leaves the stream where
+            # it was, or the cached scenario's next rows would shift; the rows and the stream's
+            # new state are stored together, with no call between the two stores
+            g = _at(self._state) if self._rng is None else self._rng
+            state = self._state if self._rng is None else g.bit_generator.state
+            try:
+                more = g.standard_normal((m, 3))
+                more *= self._sigma
+                drawn = np.concatenate([self._drawn, more]) if have else more
+                drawn.setflags(write=False)
+                after = g.bit_generator.state if self._rng is None else None
+            except BaseException:
+                if self._rng is not None:
+                    g.bit_generator.state = state
+                raise
             self._drawn = drawn
+            if after is not None:
+                self._state = after
         return self._drawn[:n]
 
     def block(self, start: int, n: int) -> np.ndarray:
@@ -213,7 +212,7 @@ class SensorNoise:
 
 @dataclass(frozen=True)
 class Scenario:
-    """One landing problem. Build with :func:`make_scenario`."""
+    """One landing problem. Build with :func:`make_scenario` (or many with :func:`make_scenarios`)."""
 
     suite: Suite
     key: ScenarioKey
@@ -334,7 +333,7 @@ def make_scenarios(suite: Suite, keys: Sequence[ScenarioKey]) -> list[Scenario]:
                for n in names]
     states: list[dict | None] = [None] * len(entropy)
     by_length: dict[int, list[int]] = {}
-    for i, e in enumerate(entropy):  # indices past 2^32 (or seeds past 2^128) add words
+    for i, e in enumerate(entropy):  # an index past 2^32 adds a word
         by_length.setdefault(len(e), []).append(i)
     for rows in by_length.values():
         for i, st in zip(rows, _pcg64_states(np.array([entropy[i] for i in rows], dtype=np.uint64))):

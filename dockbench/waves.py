@@ -291,7 +291,10 @@ class DeckMotion:
             return []
         freqs, phases = np.array([f for f, _, _ in draws]), np.array([p for _, p, _ in draws])
         # one record's spectrum gets the 1-D frequencies, so a 1-D spectrum function still works
-        s = np.asarray(spectrum(freqs[0] if m == 1 else freqs), dtype=float).reshape(m, n)
+        s = np.asarray(spectrum(freqs[0] if m == 1 else freqs), dtype=float)
+        if s.size != m * n:
+            raise ConfigError(f"spectrum must return one value per frequency ({n}), got shape {s.shape}")
+        s = s.reshape(m, n)
         amp = np.sqrt(2.0 * s * df)
         if amplitudes == "rayleigh":
             chi = np.array([c for _, _, c in draws])

@@ -594,3 +594,33 @@ def test_an_interrupted_run_stores_facts_with_every_episode(tmp_path, monkeypatc
         episodes = {(r["condition"], r["scenario"]): r["failure_reason"] for r in s.episodes()}
         facts = {(r["condition"], r["scenario"]) for r in s.scenarios()}
     assert "worker_crash" in episodes.values() and set(episodes) <= facts
+
+
+def test_batches_that_mix_cached_and_new_scenarios_survive_cache_eviction(smoke_suite, monkeypatch):
+    """A batch's new scenarios go into the process's scenario cache and can evict others of
+    the same batch: those must still be returned (review finding: a KeyError killed the run
+    once a process had seen more scenarios than the cache holds)."""
+    from dockbench.harness import WorkItem, _Runner, run_items
+    from dockbench.registry import resolve_controller
+    from dockbench.scenarios import make_scenario, scenario_keys
+
+    monkeypatch.setattr(_Runner, "_SCENARIO_CACHE", 4)
+    runner = _Runner(smoke_suite, [], facts=True)
+    keys = scenario_keys(smoke_suite, episodes=4)  # 8 keys, cache of 4
+    runner.scenarios(keys[:4])
+    got = runner.scenarios(keys[::-1])  # four cached ones first, then four new ones evicting them
+    assert [sc.key for sc in got] == keys[::-1]
+    assert [sc.deck.phases_rad.tobytes() for sc in got] == \
+        [make_scenario(smoke_suite, k.condition, k.index).deck.phases_rad.tobytes() for k in keys[::-1]]
+
+    specs = [resolve_controller("lqr"), resolve_controller("pid")]
+    items = [WorkItem(c, k, False) for c in range(2) for k in keys]
+
+    def rows(batch_size):
+        out = []
+        run_items(smoke_suite, specs, items, out.append, workers=0, batchable={0, 1}, batch_size=batch_size)
+        return sorted((r.controller, r.condition, r.scenario, r.impact_velocity_mps, r.steps) for r in out)
+
+    small_cache = rows(3)
+    monkeypatch.setattr(_Runner, "_SCENARIO_CACHE", 1024)
+    assert small_cache == rows(3) and len(small_cache) == 16

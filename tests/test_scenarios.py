@@ -259,10 +259,40 @@ def test_facts_made_together_are_the_facts_made_alone(offshore_suite, smoke_suit
     from dockbench.scenarios import make_scenarios, scenario_facts
     from dockbench.waves import decks_on_grid
 
+    other = dataclasses.replace(  # another grid of the facts, another component count
+        smoke_suite, success=dataclasses.replace(smoke_suite.success, time_limit_s=17.0),
+        waves=dataclasses.replace(smoke_suite.waves, n_components=203))
     scs = make_scenarios(offshore_suite, scenario_keys(offshore_suite, episodes=25))
-    scs += make_scenarios(smoke_suite, scenario_keys(smoke_suite, episodes=5))  # another grid
+    scs += make_scenarios(other, scenario_keys(other, episodes=5))
+    scs = scs[::2] + scs[1::2]  # the groups interleaved
+    assert {sc.deck.freqs_hz.size for sc in scs} == {200, 203}
     assert scenario_facts(scs) == [sc.facts() for sc in scs]
     assert scenario_facts([]) == []
     grid = decks_on_grid([sc.deck for sc in scs[:40]], 0.5, 0.02, 77)  # more than a chunk
     for sc, g in zip(scs[:40], grid):
         assert np.array_equal(np.array(sc.deck.on_grid(0.5, 0.02, 77)), g)
+
+
+PINNED = {("ss2", 0): (521485956, "0x1.4719fcd9b073ap+1"), ("ss5", 49): (291237792, "0x1.2a32621be25c1p+0"),
+          ("ss4", 3): (434698115, "0x1.6eccd6a989611p+2")}  # made at b41eb53, before make_scenarios
+
+
+def test_scenario_draws_are_pinned(offshore_suite):
+    """Both builders share the drawing code, so they could drift together: pin a few draws
+    that are exact on any machine (integers, and uniform phases times 2 pi)."""
+    from dockbench.scenarios import ScenarioKey, make_scenarios
+
+    keys = [ScenarioKey("ss2", 0), ScenarioKey("ss5", 49), ScenarioKey("ss4", 3, "train")]
+    for sc in [make_scenario(offshore_suite, k.condition, k.index, k.split) for k in keys] + \
+            make_scenarios(offshore_suite, keys):
+        assert (sc.controller_seed, sc.deck.phases_rad[0].hex()) == PINNED[(sc.key.condition, sc.key.index)]
+
+
+def test_a_spectrum_of_the_wrong_shape_is_refused():
+    from dockbench.waves import DeckMotion
+
+    rng = np.random.default_rng(0)
+    with pytest.raises(ConfigError, match="one value per frequency"):
+        DeckMotion.from_spectrum(lambda f: 1.0, fp_hz=0.1, duration_s=10.0, rng=rng)
+    with pytest.raises(ConfigError, match="one value per frequency"):
+        DeckMotion.many_from_spectrum(lambda f: f[0], fp_hz=0.1, duration_s=10.0, rngs=[rng, rng])
