@@ -19,7 +19,7 @@ error bound), so a step whose ends are both higher than that bound (x2 for safet
 on |h''| comes from the command, the actuator state and the deck's acceleration and jerk)
 cannot cross. A searched step samples h at ``TOUCHDOWN_SUBSAMPLES`` instants (between samples the
 same bound is below a millimetre) and the first sign change is refined with Brent's method
-to 1e-9 s (the contract is 1 ms).
+to 1e-9 s (the contract is 1 ms), compiled (``dockbench.kernels``).
 """
 
 from __future__ import annotations
@@ -30,7 +30,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 from scipy.integrate import solve_ivp
-from scipy.optimize import brentq
 
 from dockbench.waves import DeckMotion
 
@@ -215,7 +214,7 @@ class ExactPlant:
         self.phi, self.gamma = e[:n, :n].copy(), e[:n, n:].copy()
         self._phi_rows = self.phi.tolist()
         self._gam_rows = self.gamma.tolist()
-        self._sub_z = self._powers[1:, 0, :]  # rows giving z(tau_j) from [x, u, 1]: (k, n + 2)
+        self._sub_z = np.ascontiguousarray(self._powers[1:, 0, :])  # rows giving z(tau_j) from [x, u, 1]: (k, n + 2)
 
     def contact_guard(self, x, u: float, aw0: float, aw1: float) -> float:
         """2 x max|h''| dt^2/8 over the coming step from state ``x``, command ``u`` and the
@@ -246,12 +245,16 @@ class ExactPlant:
         """
         return zoh_step(self._phi_rows, self._gam_rows, [float(v) for v in x], float(u))
 
-    def _taylor(self, y: np.ndarray) -> np.ndarray:
-        """Coefficients c_k = M^k y / k!, shape (terms, n + 2)."""
+    def _taylor_matrices(self) -> np.ndarray:
+        """M^k / k!, shape (terms, n + 2, n + 2)."""
         t = getattr(self, "_taylor_mats", None)
         if t is None:  # built on first use (most plants never search for contact)
             t = self._taylor_mats = _taylor_matrices(self._m, self._TAYLOR_TERMS)
-        return t @ y
+        return t
+
+    def _taylor(self, y: np.ndarray) -> np.ndarray:
+        """Coefficients c_k = M^k y / k!, shape (terms, n + 2)."""
+        return self._taylor_matrices() @ y
 
     def _split(self, tau: float) -> tuple[int, float]:
         j = min(int(tau / self._h), self.sub_taus.size - 1)
@@ -282,29 +285,19 @@ class ExactPlant:
         return x_next, self.locate(x, u, t0, deck, h0)
 
     def locate(self, x, u, t0, deck, h0) -> float | None:
-        """First tau in (0, dt] with z(tau) <= z_w(t0 + tau), or None."""
-        y = np.concatenate([np.asarray(x, dtype=float), [float(u), 1.0]])
-        h = self._sub_z @ y - deck.position(t0 + self.sub_taus)
-        below = np.flatnonzero(h <= 0.0)
-        if below.size == 0:
-            return None
-        j = int(below[0])
-        lo = 0.0 if j == 0 else float(self.sub_taus[j - 1])
-        hi = float(self.sub_taus[j])
-        h_lo = h0 if j == 0 else float(h[j - 1])
-        if h_lo <= 0.0:
-            return lo
-        if h[j] == 0.0:
-            return hi
-        zc = self._taylor(self._powers[j] @ y)[:, 0][::-1].tolist()  # z(lo + s), highest power first
+        """First tau in (0, dt] with z(tau) <= z_w(t0 + tau), or None.
 
-        def rel_height(tau: float) -> float:
-            s, z = tau - lo, 0.0
-            for c in zc:  # Horner
-                z = z * s + c
-            return z - deck.position(t0 + tau)
+        h is sampled at the sub-steps; inside the first sub-interval where it is <= 0, z is
+        the Taylor series of the exact in-step state and the crossing is refined with
+        scipy's Brent algorithm to 1e-9 s -- compiled with the deck sum
+        (:func:`dockbench.kernels.locate_touchdown`).
+        """
+        from dockbench.kernels import locate_touchdown
 
-        return float(brentq(rel_height, lo, hi, xtol=1e-9, rtol=1e-12))
+        y = np.array([*(float(v) for v in x), float(u), 1.0])
+        tau = locate_touchdown(y, self._sub_z, self._powers, self._taylor_matrices(), self.sub_taus,
+                               float(h0), float(t0), deck._w, deck.phases_rad, deck.amplitudes_m)
+        return None if math.isnan(tau) else float(tau)
 
 
 class LsodaPlant:

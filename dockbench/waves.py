@@ -365,15 +365,12 @@ class DeckMotion:
     def on_grid(self, t0: float, dt: float, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(position, velocity, acceleration) at t0 + k dt, k = 0..n-1, by phasor rotation.
 
-        See :func:`_on_grid`: a few rotations and one matrix product instead of n x K cosines;
-        the start is exact, the rotations add ~(sqrt(n) + 2) x 1e-16 relative error.
+        See :func:`dockbench.kernels.deck_grid`: two cosines and sines per component and
+        ~2 sqrt(n) rotations instead of n x K cosines; the start is exact, the rotations add
+        ~(2 sqrt(n) + 2) x 1e-16 relative error.
         """
         z, v, a = decks_on_grid([self], t0, dt, n)[0]
         return z, v, a
-
-    def _grid_weights(self) -> np.ndarray:
-        """The weights of position, velocity and acceleration in :func:`_on_grid`: (3, K)."""
-        return np.array([self.amplitudes_m, -self._aw, -self._aw2])
 
     def jerk_bound(self) -> float:
         """An upper bound on |d3 z_w / dt3| at any time: sum a_k (2 pi f_k)^3, m/s^3."""
@@ -388,107 +385,47 @@ class DeckMotion:
         return float(0.5 * np.sum(self.amplitudes_m**2))
 
 
-def decks_on_grid(decks: list[DeckMotion], t0: float, dt: float, n: int) -> np.ndarray:
-    """``[d.on_grid(t0, dt, n) for d in decks]`` bit for bit, as one (m, 3, n) array.
+def decks_on_grid(decks: list[DeckMotion], t0: float, dt: float, n: int, *,
+                  velocity: bool = True) -> np.ndarray:
+    """``[d.on_grid(t0, dt, n) for d in decks]`` bit for bit, as one (m, 3, n) array (row 1,
+    the velocity, left unset without ``velocity``).
 
-    Records of one component count are stacked, ``DeckBatch.CHUNK`` at a time to bound the
-    temporaries: :func:`_grid_powers` and :func:`_on_grid` compute each record of a stack as
-    they compute it alone.
+    Records of one component count are stacked into one call of the compiled
+    :func:`dockbench.kernels.deck_grid`, which computes each record as it computes it alone.
     """
+    from dockbench.kernels import deck_grid
+
+    if n < 1:
+        raise ValueError(f"a grid needs n >= 1 points, got {n}")
     out = np.empty((len(decks), 3, n))
     groups: dict[int, list[int]] = {}
     for i, d in enumerate(decks):
         groups.setdefault(d.freqs_hz.size, []).append(i)
-    q = _grid_split(n)[1]
+    q = _grid_inner(n)
     for rows in groups.values():
-        for c0 in range(0, len(rows), DeckBatch.CHUNK):
-            chunk = rows[c0:c0 + DeckBatch.CHUNK]
-            w = np.array([decks[i]._w for i in chunk])
-            right_t, qr, qi = _grid_powers(w, np.array([decks[i]._grid_weights() for i in chunk]), dt, q)
-            out[chunk] = _on_grid(w, np.array([decks[i].phases_rad for i in chunk]), t0, n, right_t, qr, qi)
+        w = np.array([decks[i]._w for i in rows])
+        ph = np.array([decks[i].phases_rad for i in rows])
+        amp = np.array([decks[i].amplitudes_m for i in rows])
+        if len(rows) == len(decks):
+            deck_grid(w, ph, amp, float(t0), float(dt), int(n), q, velocity, out)
+        else:
+            out[rows] = deck_grid(w, ph, amp, float(t0), float(dt), int(n), q, velocity, np.empty((len(rows), 3, n)))
     return out
 
 
-def _rotate(ar, ai, br, bi):
-    """(ar + i ai)(br + i bi) in real arithmetic, exactly rounded elementwise whatever the shape."""
-    return ar * br - ai * bi, ar * bi + ai * br
-
-
-def _grid_powers(w: np.ndarray, weights: np.ndarray, dt: float, q: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The inner factor of :func:`_on_grid`, constant for a record and a step, as its transpose
-    (m, 3Q, 2K), and the rotation over Q steps, r^Q = exp(i w Q dt), as (real, imaginary)
-    parts (m, K)."""
-    m, k = w.shape
-    rot = np.exp(1j * w * dt)
-    rr, ri = np.ascontiguousarray(rot.real), np.ascontiguousarray(rot.imag)
-    wz, wv, wa = weights[:, 0], weights[:, 1], weights[:, 2]
-    right_t = np.empty((m, 3 * q, 2 * k))
-    cr, ci = np.ones((m, k)), np.zeros((m, k))
-    for j in range(q):
-        if j:
-            cr, ci = _rotate(cr, ci, rr, ri)
-        # Re(S R) = Sr Rr - Si Ri (position, acceleration), Im(S R) = Sr Ri + Si Rr (velocity)
-        np.multiply(wz, cr, out=right_t[:, j, :k])
-        np.multiply(wz, ci, out=right_t[:, j, k:])
-        np.negative(right_t[:, j, k:], out=right_t[:, j, k:])
-        np.multiply(wv, ci, out=right_t[:, q + j, :k])
-        np.multiply(wv, cr, out=right_t[:, q + j, k:])
-        np.multiply(wa, cr, out=right_t[:, 2 * q + j, :k])
-        np.multiply(wa, ci, out=right_t[:, 2 * q + j, k:])
-        np.negative(right_t[:, 2 * q + j, k:], out=right_t[:, 2 * q + j, k:])
-    qr, qi = _rotate(cr, ci, rr, ri)
-    return right_t, qr, qi
-
-
-def _grid_split(n: int) -> tuple[int, int]:
-    """(P, Q) with Q = ceil(sqrt(n)) and P Q >= n."""
-    q = math.isqrt(n - 1) + 1 if n > 1 else 1
-    return -(-n // q), q
-
-
-def _on_grid(w: np.ndarray, ph: np.ndarray, t0: float, n: int, right_t, qr: np.ndarray, qi: np.ndarray) -> np.ndarray:
-    """sum_k c_k Re / Im (exp(i (w_k t_j + ph_k))) at t_j = t0 + j dt for records stacked on axis 0.
-
-    ``w``, ``ph``: (m, K); ``right_t`` (one (3Q, 2K) array per record), ``qr``, ``qi``:
-    :func:`_grid_powers` of these records with their weights (amplitudes, -a w, -a w^2) and
-    dt. Returns (m, 3, n): position, velocity and acceleration of each record.
-
-    With j = p Q + q (Q = ceil(sqrt(n))), exp(i w t_j) = s r^(pQ) r^q, where s is the start
-    phasor and r = exp(i w dt): P - 1 rotations give the outer phasors s r^(pQ), the inner
-    powers r^q (times the weights) are fixed for a record, and one matrix product per record
-    sums the components, (P x 2K) @ (2K x 3Q). That is ~sqrt(n) rotations and one complex
-    exponential per block instead of n rotations, and a power carries at most ~(P + Q)
-    roundings. Every record is computed with the same elementwise operations and its own BLAS
-    call of one shape, whatever the other records of the stack, so a record's rows are the
-    same bit for bit alone (:meth:`DeckMotion.on_grid`) or in a batch (:class:`DeckBatch`).
-    """
-    m, k = w.shape
-    p, q = _grid_split(n)
-    start = np.exp(1j * (w * t0 + ph))
-    left = np.empty((m, p, 2 * k))  # rows s r^(pQ): real parts, then imaginary parts
-    left[:, 0, :k], left[:, 0, k:] = start.real, start.imag
-    for j in range(1, p):
-        left[:, j, :k], left[:, j, k:] = _rotate(left[:, j - 1, :k], left[:, j - 1, k:], qr, qi)
-    out = np.empty((m, p, 3 * q))
-    for i in range(m):
-        np.matmul(left[i], right_t[i].T, out=out[i])
-    return out.reshape(m, p, 3, q).transpose(0, 2, 1, 3).reshape(m, 3, p * q)[:, :, :n]
+def _grid_inner(n: int) -> int:
+    """Q = ceil(sqrt(n)): the inner powers of the grid's rotations (and n/Q outer ones)."""
+    return math.isqrt(n - 1) + 1 if n > 1 else 1
 
 
 class DeckBatch:
     """Records of one component count evaluated together on a grid, for the batched core.
 
     :meth:`on_grid` gives, row by row and bit for bit, the position and acceleration of
-    :meth:`DeckMotion.on_grid`: both are :func:`_on_grid`, whose arithmetic per record does
-    not depend on the other records of the stack (``tests/test_batch.py`` holds the two paths
-    to identical rows). Records are evaluated ``CHUNK`` at a time to bound the temporaries;
-    the inner factor, fixed per record, is kept while the batch's factors fit in
-    ``CACHE_BYTES`` (~77 kB per record with 200 components and 64-step blocks: up to ~870
-    records) and recomputed, to the same bits, for larger batches.
+    :meth:`DeckMotion.on_grid`: both are the compiled :func:`dockbench.kernels.deck_grid`,
+    whose arithmetic per record does not depend on the other records of the call
+    (``tests/test_batch.py`` holds the two paths to identical rows).
     """
-
-    CHUNK = 32
-    CACHE_BYTES = 64 << 20
 
     def __init__(self, decks: list[DeckMotion], dt: float):
         sizes = {d.freqs_hz.size for d in decks}
@@ -497,29 +434,12 @@ class DeckBatch:
         self.dt = float(dt)
         self._w = np.array([d._w for d in decks])
         self._ph = np.array([d.phases_rad for d in decks])
-        self._weights = np.array([d._grid_weights() for d in decks])
-        self._cache: dict[int, dict[int, tuple]] = {}  # n -> record -> (right_t, qr, qi)
-
-    def _powers(self, r: np.ndarray, n: int):
-        """:func:`_grid_powers` of records ``r``, kept while the batch's fit in CACHE_BYTES."""
-        q = _grid_split(n)[1]
-        m, k = self._w.shape
-        if m * (3 * q) * (2 * k) * 8 > self.CACHE_BYTES:
-            return _grid_powers(self._w[r], self._weights[r], self.dt, q)
-        cache = self._cache.setdefault(n, {})
-        new = [int(i) for i in r if int(i) not in cache]
-        if new:
-            right_t, qr, qi = _grid_powers(self._w[new], self._weights[new], self.dt, q)
-            for j, i in enumerate(new):
-                cache[i] = (right_t[j], qr[j], qi[j])
-        got = [cache[int(i)] for i in r]
-        return [g[0] for g in got], np.array([g[1] for g in got]), np.array([g[2] for g in got])
+        self._amp = np.array([d.amplitudes_m for d in decks])
 
     def on_grid(self, rows: np.ndarray, t0: float, n: int) -> tuple[np.ndarray, np.ndarray]:
         """(position, acceleration) of records ``rows`` at t0 + k dt, k = 0..n-1: (rows, n) each."""
-        z, acc = np.empty((rows.size, n)), np.empty((rows.size, n))
-        for c0 in range(0, rows.size, self.CHUNK):
-            r = rows[c0:c0 + self.CHUNK]
-            g = _on_grid(self._w[r], self._ph[r], t0, n, *self._powers(r, n))
-            z[c0:c0 + r.size], acc[c0:c0 + r.size] = g[:, 0], g[:, 2]
-        return z, acc
+        from dockbench.kernels import deck_grid
+
+        g = deck_grid(self._w[rows], self._ph[rows], self._amp[rows], float(t0), self.dt, int(n),
+                      _grid_inner(n), False, np.empty((len(rows), 3, n)))
+        return g[:, 0], g[:, 2]

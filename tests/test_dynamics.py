@@ -134,3 +134,47 @@ def test_plants_built_together_equal_plants_built_one_by_one():
         assert np.array_equal(one._taylor(y[:one._n + 2]), many._taylor(y[:one._n + 2]))
     with pytest.raises(ValueError, match="one value per plant"):
         ExactPlant.many(params, 0.02, deck_jerk_max=jerks[:2])
+
+
+def test_the_compiled_touchdown_search_is_scipys_brent_on_the_exact_state():
+    """ExactPlant.locate runs a compiled port of scipy's brentq on the Taylor series of the
+    in-step state; it must find the crossing the numpy + scipy formulation finds (to the
+    shared 1e-9 s tolerance), and None where there is none, on many grazing and steep steps."""
+    import math
+
+    from scipy.optimize import brentq
+
+    from dockbench.dynamics import ExactPlant, PlantParams
+    from dockbench.waves import DeckMotion
+
+    def reference(plant, x, u, t0, deck, h0):  # the formulation before dockbench.kernels
+        y = np.concatenate([np.asarray(x, dtype=float), [float(u), 1.0]])
+        h = plant._sub_z @ y - deck.position(t0 + plant.sub_taus)
+        below = np.flatnonzero(h <= 0.0)
+        if below.size == 0:
+            return None
+        j = int(below[0])
+        lo = 0.0 if j == 0 else float(plant.sub_taus[j - 1])
+        if (h0 if j == 0 else h[j - 1]) <= 0.0:
+            return lo
+        zc = plant._taylor(plant._powers[j] @ y)[:, 0][::-1]
+        return brentq(lambda tau: np.polyval(zc, tau - lo) - deck.position(t0 + tau), lo,
+                      float(plant.sub_taus[j]), xtol=1e-9, rtol=1e-12)
+
+    rng = np.random.default_rng(3)
+    found = 0
+    for i in range(300):
+        deck = DeckMotion.from_jonswap(rng.uniform(0.3, 4.0), rng.uniform(5.0, 11.0), duration_s=40, seed=i)
+        tau = rng.uniform(0.05, 0.2) if i % 2 else 0.0
+        plant = ExactPlant(PlantParams(mass_kg=1.5, drag_coeff=0.3, actuator_tau_s=tau), 0.05)
+        t0 = rng.uniform(0.0, 30.0)
+        zw, vw = deck.state(t0)
+        h0 = rng.choice([rng.uniform(0.0, 0.05), rng.uniform(0.0, 0.002), 1e-12])
+        x = [zw + h0, vw + rng.uniform(-2.0, 0.5)] + ([rng.uniform(7.0, 12.0)] if tau else [])
+        u = rng.uniform(5.0, 15.0)
+        want, got = reference(plant, x, u, t0, deck, h0), plant.locate(x, u, t0, deck, h0)
+        assert (want is None) == (got is None), (i, want, got)
+        if want is not None:
+            found += 1
+            assert math.isclose(got, want, abs_tol=2e-9), (i, want, got)
+    assert found > 100

@@ -171,25 +171,20 @@ def test_grid_sampling_by_rotation_matches_the_analytic_record():
     assert jerk.max() <= deck.jerk_bound()
 
 
-@pytest.mark.parametrize("cache_bytes", [None, 0], ids=["cached", "recomputed"])
-def test_deck_batch_equals_each_records_grid_bit_for_bit(cache_bytes):
-    """The batched core's deck values are on_grid's, whatever rows, order, chunking, revisits
-    after the inner factors were kept, or a batch too big to keep them."""
+def test_deck_batch_equals_each_records_grid_bit_for_bit():
+    """The batched core's deck values are on_grid's, whatever rows, order, or revisits."""
     decks = [DeckMotion.from_jonswap(hs, tp, duration_s=30, seed=i)
              for i, (hs, tp) in enumerate([(1.0, 6.0), (2.5, 8.0), (3.25, 9.5), (4.0, 11.0)] * 10)]
     dt, n = 0.05, 64
     bank = DeckBatch(decks, dt)
-    if cache_bytes is not None:
-        bank.CACHE_BYTES = cache_bytes
     rng = np.random.default_rng(0)
-    rows = np.concatenate([[35, 0, 7, 7], rng.permutation(40)[:33]])  # > one chunk, a row twice
+    rows = np.concatenate([[35, 0, 7, 7], rng.permutation(40)[:33]])  # a row twice
     for t0, sub in ((0.0, rows), (64 * dt, rows[5:]), (3 * 64 * dt, rows[::-1])):
         z, a = bank.on_grid(sub, t0, n)
         for i, r in enumerate(sub):
             zr, _, ar = decks[r].on_grid(t0, dt, n)
             np.testing.assert_array_equal(z[i], zr)
             np.testing.assert_array_equal(a[i], ar)
-    assert bool(bank._cache) == (cache_bytes is None)
     z1, _ = bank.on_grid(np.array([9]), 0.0, 5)
     np.testing.assert_array_equal(z1[0], decks[9].on_grid(0.0, dt, 5)[0])
     with pytest.raises(ValueError, match="one component count"):

@@ -1,0 +1,179 @@
+"""Compiled inner loops (numba): the deck on a time grid and the touchdown search.
+
+Owns: the two loops every episode runs that numpy cannot make cheap -- the sum of ~200
+deck components at every control step, and locating a touchdown inside a step (a sub-grid
+of the step, then Brent's method on the exact in-step state). In numpy they were ~220 of an
+offshore episode's ~520 us (``benchmarks/episode_costs.py``), spent on temporaries and
+call overhead rather than arithmetic. Does not own: what is summed (``dockbench.waves``) or
+the plant matrices (``dockbench.dynamics``), which call these.
+
+Both the one-episode and the batched core call the same kernels, and a record's result
+never depends on the other records of a call, so the two paths stay bit-identical by
+construction. The kernels are plain IEEE arithmetic in a fixed order (numba's default: no
+fast-math, no contraction into FMA) plus libm's ``cos``/``sin``, so the same machine and
+library versions give the same bits in any process. Compiled on first use and cached next
+to this file (``cache=True``), so a process after the first loads them in milliseconds.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["deck_grid", "locate_touchdown"]
+
+
+@numba.njit(cache=True)
+def deck_grid(w, ph, amp, t0, dt, n, q, velocity, out):  # pragma: no cover - compiled
+    """Heave, its rate (if ``velocity``) and acceleration of each record at t0 + j dt.
+
+    ``w``, ``ph``, ``amp``: (m, K) angular frequencies, phases and amplitudes; ``out``
+    (m, 3, n) receives sum_k a_k cos(th), -a_k w_k sin(th), -a_k w_k^2 cos(th) with
+    th = w_k t + ph_k (row 1 untouched without ``velocity``). Each component's phasor at
+    j = p q + i is the exact start phasor times the outer rotation r^(p q) (p - 1 products)
+    times the inner power r^i (i products), r = exp(i w dt): at most ~(n/q + q) roundings,
+    ~(2 sqrt(n) + 2) x 1e-16 relative for q = ceil(sqrt(n)). Components are added in order.
+    """
+    m, k = w.shape
+    inner_r = np.empty(q)
+    inner_i = np.empty(q)
+    for r in range(m):
+        for c in range(3):
+            if c == 1 and not velocity:
+                continue
+            for j in range(n):
+                out[r, c, j] = 0.0
+        for kk in range(k):
+            wk = w[r, kk]
+            a = amp[r, kk]
+            aw = a * wk
+            aw2 = aw * wk
+            rr = math.cos(wk * dt)
+            ri = math.sin(wk * dt)
+            cr, ci = 1.0, 0.0
+            for i in range(q):
+                inner_r[i] = cr
+                inner_i[i] = ci
+                cr, ci = cr * rr - ci * ri, cr * ri + ci * rr
+            qr, qi = cr, ci  # r^q
+            arg = wk * t0 + ph[r, kk]
+            orr, ori = math.cos(arg), math.sin(arg)
+            base = 0
+            while base < n:
+                top = min(q, n - base)
+                for i in range(top):
+                    re = orr * inner_r[i] - ori * inner_i[i]
+                    out[r, 0, base + i] += a * re
+                    out[r, 2, base + i] -= aw2 * re
+                    if velocity:
+                        out[r, 1, base + i] -= aw * (orr * inner_i[i] + ori * inner_r[i])
+                orr, ori = orr * qr - ori * qi, orr * qi + ori * qr
+                base += q
+    return out
+
+
+@numba.njit(cache=True)
+def _deck_at(t, w, ph, amp):  # pragma: no cover - compiled
+    z = 0.0
+    for kk in range(w.size):
+        z += amp[kk] * math.cos(w[kk] * t + ph[kk])
+    return z
+
+
+@numba.njit(cache=True)
+def _rel_height(tau, lo, zc, t0, w, ph, amp):  # pragma: no cover - compiled
+    s = tau - lo
+    z = 0.0
+    for i in range(zc.size - 1, -1, -1):  # Horner, highest power first
+        z = z * s + zc[i]
+    return z - _deck_at(t0 + tau, w, ph, amp)
+
+
+@numba.njit(cache=True)
+def _brent(lo, hi, zc, t0, w, ph, amp, xtol, rtol, maxiter):  # pragma: no cover - compiled
+    """scipy's ``brentq`` (scipy/optimize/Zeros/brentq.c), on :func:`_rel_height`."""
+    xpre, xcur = lo, hi
+    xblk, fblk, spre, scur = 0.0, 0.0, 0.0, 0.0
+    fpre = _rel_height(xpre, lo, zc, t0, w, ph, amp)
+    fcur = _rel_height(xcur, lo, zc, t0, w, ph, amp)
+    if fpre == 0.0:
+        return xpre
+    if fcur == 0.0:
+        return xcur
+    if fpre * fcur > 0.0:  # the sub-grid said otherwise: rounding at a grazing contact
+        return hi
+    for _ in range(maxiter):
+        if fpre != 0.0 and fcur != 0.0 and (fpre < 0.0) != (fcur < 0.0):
+            xblk, fblk = xpre, fpre
+            spre = scur = xcur - xpre
+        if abs(fblk) < abs(fcur):
+            xpre, xcur, xblk = xcur, xblk, xcur
+            fpre, fcur, fblk = fcur, fblk, fcur
+        delta = (xtol + rtol * abs(xcur)) / 2.0
+        sbis = (xblk - xcur) / 2.0
+        if fcur == 0.0 or abs(sbis) < delta:
+            return xcur
+        if abs(spre) > delta and abs(fcur) < abs(fpre):
+            if xpre == xblk:  # interpolate
+                stry = -fcur * (xcur - xpre) / (fcur - fpre)
+            else:  # extrapolate
+                dpre = (fpre - fcur) / (xpre - xcur)
+                dblk = (fblk - fcur) / (xblk - xcur)
+                stry = -fcur * (fblk * dblk - fpre * dpre) / (dblk * dpre * (fblk - fpre))
+            if 2.0 * abs(stry) < min(abs(spre), 3.0 * abs(sbis) - delta):  # good short step
+                spre, scur = scur, stry
+            else:  # bisect
+                spre, scur = sbis, sbis
+        else:  # bisect
+            spre, scur = sbis, sbis
+        xpre, fpre = xcur, fcur
+        if abs(scur) > delta:
+            xcur += scur
+        else:
+            xcur += delta if sbis > 0.0 else -delta
+        fcur = _rel_height(xcur, lo, zc, t0, w, ph, amp)
+    return xcur
+
+
+@numba.njit(cache=True)
+def locate_touchdown(y, sub_z, powers, taylor, sub_taus, h0, t0, w, ph, amp):  # pragma: no cover - compiled
+    """First tau in (0, dt] with z(tau) <= z_w(t0 + tau), or NaN: see ``ExactPlant.locate``.
+
+    ``y`` = [x, U, 1]; ``sub_z`` (k, n + 2) gives z at the sub-grid instants ``sub_taus``
+    (k,); ``powers`` (k + 1, n + 2, n + 2) are E^j; ``taylor`` (terms, n + 2, n + 2) the
+    M^i / i!; ``h0`` the relative height at the step's start; the deck is (w, ph, amp).
+    """
+    k = sub_taus.size
+    nn = y.size
+    j = -1
+    h_prev = h0
+    h_j = 0.0
+    for jj in range(k):
+        z = 0.0
+        for c in range(nn):
+            z += sub_z[jj, c] * y[c]
+        h = z - _deck_at(t0 + sub_taus[jj], w, ph, amp)
+        if h <= 0.0:
+            j, h_j = jj, h
+            break
+        h_prev = h
+    if j < 0:
+        return math.nan
+    lo = 0.0 if j == 0 else sub_taus[j - 1]
+    hi = sub_taus[j]
+    if h_prev <= 0.0:  # only at j = 0: the step started on the deck
+        return lo
+    if h_j == 0.0:
+        return hi
+    ys = np.zeros(nn)  # E^j y: the state at lo
+    for a in range(nn):
+        for b in range(nn):
+            ys[a] += powers[j, a, b] * y[b]
+    terms = taylor.shape[0]
+    zc = np.zeros(terms)  # z(lo + s) = sum_i zc[i] s^i, zc[i] = (M^i / i! E^j y)[0]
+    for i in range(terms):
+        for b in range(nn):
+            zc[i] += taylor[i, 0, b] * ys[b]
+    return _brent(lo, hi, zc, t0, w, ph, amp, 1e-9, 1e-12, 100)
