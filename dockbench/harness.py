@@ -91,6 +91,9 @@ class _Runner:
     _SCENARIO_CACHE = 1024  # ~25 kB each: scenarios are shared by every controller of a run
 
     def __init__(self, suite: Suite, specs: list[ControllerSpec], *, facts: bool = False):
+        from dockbench.kernels import warm
+
+        warm()  # compiled before the first episode's wall-clock alarm is armed
         self.suite, self.specs = suite, specs
         self._controllers: dict[int, Any] = {}
         self._scenarios: dict[ScenarioKey, Any] = {}

@@ -22,7 +22,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["deck_grid", "locate_touchdown"]
+__all__ = ["deck_grid", "locate_touchdown", "warm"]
 
 
 @numba.njit(cache=True)
@@ -74,7 +74,7 @@ def deck_grid(w, ph, amp, t0, dt, n, q, velocity, out):  # pragma: no cover - co
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _deck_at(t, w, ph, amp):  # pragma: no cover - compiled
     z = 0.0
     for kk in range(w.size):
@@ -82,7 +82,7 @@ def _deck_at(t, w, ph, amp):  # pragma: no cover - compiled
     return z
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _rel_height(tau, lo, zc, t0, w, ph, amp):  # pragma: no cover - compiled
     s = tau - lo
     z = 0.0
@@ -91,7 +91,7 @@ def _rel_height(tau, lo, zc, t0, w, ph, amp):  # pragma: no cover - compiled
     return z - _deck_at(t0 + tau, w, ph, amp)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _brent(lo, hi, zc, t0, w, ph, amp, xtol, rtol, maxiter):  # pragma: no cover - compiled
     """scipy's ``brentq`` (scipy/optimize/Zeros/brentq.c), on :func:`_rel_height`."""
     xpre, xcur = lo, hi
@@ -177,3 +177,14 @@ def locate_touchdown(y, sub_z, powers, taylor, sub_taus, h0, t0, w, ph, amp):  #
         for b in range(nn):
             zc[i] += taylor[i, 0, b] * ys[b]
     return _brent(lo, hi, zc, t0, w, ph, amp, 1e-9, 1e-12, 100)
+
+
+def warm() -> None:
+    """Compile (or load from the cache) both kernels for the argument types the cores pass,
+    so that no episode's wall-clock budget pays for it (the harness calls this once per
+    process before its first episode; ~3 s the first time after an install, ms after)."""
+    w, ph, amp = np.ones((1, 2)), np.zeros((1, 2)), np.full((1, 2), 0.1)
+    deck_grid(w, ph, amp, 0.0, 0.05, 3, 2, True, np.empty((1, 3, 3)))
+    eye = np.stack([np.eye(4)] * 3)
+    locate_touchdown(np.array([1.0, -1.0, 0.0, 1.0]), np.ascontiguousarray(eye[1:, 0, :]), eye, eye,
+                     np.array([0.025, 0.05]), 1.0, 0.0, w[0], ph[0], amp[0])
