@@ -25,7 +25,18 @@ import numpy as np
 __all__ = ["deck_grid", "locate_touchdown", "warm"]
 
 
-@numba.njit(cache=True)
+def _jit(**options):
+    """``numba.njit(cache=True, ...)``, or uncached where numba finds no writable cache
+    directory (a read-only install without NUMBA_CACHE_DIR): compiled per process then."""
+    def decorate(fn):
+        try:
+            return numba.njit(cache=True, **options)(fn)
+        except RuntimeError:  # "cannot cache function ...: no locator available"
+            return numba.njit(**options)(fn)
+    return decorate
+
+
+@_jit()
 def deck_grid(w, ph, amp, t0, dt, n, q, velocity, out):  # pragma: no cover - compiled
     """Heave, its rate (if ``velocity``) and acceleration of each record at t0 + j dt.
 
@@ -33,8 +44,10 @@ def deck_grid(w, ph, amp, t0, dt, n, q, velocity, out):  # pragma: no cover - co
     (m, 3, n) receives sum_k a_k cos(th), -a_k w_k sin(th), -a_k w_k^2 cos(th) with
     th = w_k t + ph_k (row 1 untouched without ``velocity``). Each component's phasor at
     j = p q + i is the exact start phasor times the outer rotation r^(p q) (p - 1 products)
-    times the inner power r^i (i products), r = exp(i w dt): at most ~(n/q + q) roundings,
-    ~(2 sqrt(n) + 2) x 1e-16 relative for q = ceil(sqrt(n)). Components are added in order.
+    times the inner power r^i (i products), r = exp(i w dt), so it carries ~(n/q + q)
+    roundings; but the rounding of r itself (~1e-16 in phase) repeats at every step, so the
+    error grows like n x 1e-16 relative (~4e-15 m at n = 64, ~3e-14 at 700 on the offshore
+    deck; a direct sum of cosines ~1e-15). Components are added in order.
     """
     m, k = w.shape
     inner_r = np.empty(q)
@@ -74,7 +87,7 @@ def deck_grid(w, ph, amp, t0, dt, n, q, velocity, out):  # pragma: no cover - co
     return out
 
 
-@numba.njit(cache=True, inline="always")
+@_jit(inline="always")
 def _deck_at(t, w, ph, amp):  # pragma: no cover - compiled
     z = 0.0
     for kk in range(w.size):
@@ -82,7 +95,7 @@ def _deck_at(t, w, ph, amp):  # pragma: no cover - compiled
     return z
 
 
-@numba.njit(cache=True, inline="always")
+@_jit(inline="always")
 def _rel_height(tau, lo, zc, t0, w, ph, amp):  # pragma: no cover - compiled
     s = tau - lo
     z = 0.0
@@ -91,7 +104,7 @@ def _rel_height(tau, lo, zc, t0, w, ph, amp):  # pragma: no cover - compiled
     return z - _deck_at(t0 + tau, w, ph, amp)
 
 
-@numba.njit(cache=True, inline="always")
+@_jit(inline="always")
 def _brent(lo, hi, zc, t0, w, ph, amp, xtol, rtol, maxiter):  # pragma: no cover - compiled
     """scipy's ``brentq`` (scipy/optimize/Zeros/brentq.c), on :func:`_rel_height`."""
     xpre, xcur = lo, hi
@@ -102,8 +115,8 @@ def _brent(lo, hi, zc, t0, w, ph, amp, xtol, rtol, maxiter):  # pragma: no cover
         return xpre
     if fcur == 0.0:
         return xcur
-    if fpre * fcur > 0.0:  # the sub-grid said otherwise: rounding at a grazing contact
-        return hi
+    if (fpre < 0.0) == (fcur < 0.0):  # the sub-grid said otherwise: a contact within rounding
+        return lo if fpre < 0.0 else hi  # of the step's start (below already) or of hi
     for _ in range(maxiter):
         if fpre != 0.0 and fcur != 0.0 and (fpre < 0.0) != (fcur < 0.0):
             xblk, fblk = xpre, fpre
@@ -137,7 +150,7 @@ def _brent(lo, hi, zc, t0, w, ph, amp, xtol, rtol, maxiter):  # pragma: no cover
     return xcur
 
 
-@numba.njit(cache=True)
+@_jit()
 def locate_touchdown(y, sub_z, powers, taylor, sub_taus, h0, t0, w, ph, amp):  # pragma: no cover - compiled
     """First tau in (0, dt] with z(tau) <= z_w(t0 + tau), or NaN: see ``ExactPlant.locate``.
 
@@ -185,6 +198,9 @@ def warm() -> None:
     process before its first episode; ~3 s the first time after an install, ms after)."""
     w, ph, amp = np.ones((1, 2)), np.zeros((1, 2)), np.full((1, 2), 0.1)
     deck_grid(w, ph, amp, 0.0, 0.05, 3, 2, True, np.empty((1, 3, 3)))
+    deck = [a[0].copy() for a in (w, ph, amp)]
+    for a in deck:  # a DeckMotion's arrays are read-only, which numba types apart
+        a.setflags(write=False)
     eye = np.stack([np.eye(4)] * 3)
     locate_touchdown(np.array([1.0, -1.0, 0.0, 1.0]), np.ascontiguousarray(eye[1:, 0, :]), eye, eye,
-                     np.array([0.025, 0.05]), 1.0, 0.0, w[0], ph[0], amp[0])
+                     np.array([0.025, 0.05]), 1.0, 0.0, *deck)

@@ -367,7 +367,7 @@ class DeckMotion:
 
         See :func:`dockbench.kernels.deck_grid`: two cosines and sines per component and
         ~2 sqrt(n) rotations instead of n x K cosines; the start is exact, the rotations add
-        ~(2 sqrt(n) + 2) x 1e-16 relative error.
+        ~n x 1e-16 relative error.
         """
         z, v, a = decks_on_grid([self], t0, dt, n)[0]
         return z, v, a
@@ -395,9 +395,11 @@ def decks_on_grid(decks: list[DeckMotion], t0: float, dt: float, n: int, *,
     """
     from dockbench.kernels import deck_grid
 
-    if n < 1:
-        raise ValueError(f"a grid needs n >= 1 points, got {n}")
+    if n < 0:
+        raise ValueError(f"a grid needs n >= 0 points, got {n}")
     out = np.empty((len(decks), 3, n))
+    if n == 0:
+        return out
     groups: dict[int, list[int]] = {}
     for i, d in enumerate(decks):
         groups.setdefault(d.freqs_hz.size, []).append(i)
@@ -407,9 +409,10 @@ def decks_on_grid(decks: list[DeckMotion], t0: float, dt: float, n: int, *,
         ph = np.array([decks[i].phases_rad for i in rows])
         amp = np.array([decks[i].amplitudes_m for i in rows])
         if len(rows) == len(decks):
-            deck_grid(w, ph, amp, float(t0), float(dt), int(n), q, velocity, out)
+            deck_grid(w, ph, amp, float(t0), float(dt), int(n), q, bool(velocity), out)
         else:
-            out[rows] = deck_grid(w, ph, amp, float(t0), float(dt), int(n), q, velocity, np.empty((len(rows), 3, n)))
+            out[rows] = deck_grid(w, ph, amp, float(t0), float(dt), int(n), q, bool(velocity),
+                                  np.empty((len(rows), 3, n)))
     return out
 
 

@@ -178,3 +178,40 @@ def test_the_compiled_touchdown_search_is_scipys_brent_on_the_exact_state():
             found += 1
             assert math.isclose(got, want, abs_tol=2e-9), (i, want, got)
     assert found > 100
+
+
+def test_the_compiled_search_at_the_edges_of_its_bracket():
+    """A step that starts on the deck touches down at 0; and where the grid's h0 says
+    'above' but the search's own deck sum says 'below' at the start (a grazing start within
+    rounding), the touchdown is the step's start, not the end of the first sub-step (review
+    finding: 6.25 ms late)."""
+    from dockbench.dynamics import ExactPlant, PlantParams
+    from dockbench.kernels import locate_touchdown
+    from dockbench.waves import DeckMotion
+
+    deck = DeckMotion.from_jonswap(3.25, 9.5, duration_s=30, seed=1)
+    plant = ExactPlant(PlantParams(mass_kg=1.5, drag_coeff=0.3), 0.05)
+    t0 = 2.0
+    zw, vw = deck.state(t0)
+    falling = [zw, vw - 1.0]
+    assert plant.locate(falling, 9.81, t0, deck, 0.0) == 0.0  # h0 = 0: on the deck already
+    y = np.array([zw - 1e-12, vw - 1.0, 9.81, 1.0])  # below by a picometre, the grid said above
+    tau = locate_touchdown(y, plant._sub_z, plant._powers, plant._taylor_matrices(), plant.sub_taus,
+                           1e-15, t0, deck._w, deck.phases_rad, deck.amplitudes_m)
+    assert tau == 0.0
+
+
+def test_episodes_use_the_kernels_warm_compiled():
+    """warm() must compile the signatures the cores pass (read-only deck arrays included), or
+    the first touchdown of a process compiles inside its episode's wall-clock budget."""
+    from dockbench import kernels
+    from dockbench.episode import run_episode
+    from dockbench.registry import build_controller, resolve_controller
+    from dockbench.scenarios import make_scenario
+    from dockbench.suites import load_suite
+
+    kernels.warm()
+    before = (len(kernels.deck_grid.signatures), len(kernels.locate_touchdown.signatures))
+    res = run_episode(make_scenario(load_suite("offshore"), "ss4", 1), build_controller(resolve_controller("lqr")))
+    assert res.landed
+    assert (len(kernels.deck_grid.signatures), len(kernels.locate_touchdown.signatures)) == before

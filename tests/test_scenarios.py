@@ -268,7 +268,7 @@ def test_facts_made_together_are_the_facts_made_alone(offshore_suite, smoke_suit
     assert {sc.deck.freqs_hz.size for sc in scs} == {200, 203}
     assert scenario_facts(scs) == [sc.facts() for sc in scs]
     assert scenario_facts([]) == []
-    grid = decks_on_grid([sc.deck for sc in scs[:40]], 0.5, 0.02, 77)  # more than a chunk
+    grid = decks_on_grid([sc.deck for sc in scs[:40]], 0.5, 0.02, 77)  # 40 records in one call
     for sc, g in zip(scs[:40], grid):
         assert np.array_equal(np.array(sc.deck.on_grid(0.5, 0.02, 77)), g)
 

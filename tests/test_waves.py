@@ -223,3 +223,18 @@ def test_suites_and_waves_accept_the_same_gamma_range():
             check_sea_state(1.0, 8.0, g)
         with pytest.raises(ConfigError, match="gamma"):
             suite(g)
+
+
+@pytest.mark.parametrize("n", [0, 700, 3001])
+def test_long_grids_stay_within_the_rotation_error_bound(n):
+    """The grid's rotations err ~n x 1e-16 relative (the rounding of exp(i w dt) repeats at
+    every step): still far below anything physical on long grids, and n = 0 is empty."""
+    deck = DeckMotion.from_jonswap(3.25, 9.5, duration_s=400, seed=4)
+    z, v, a = deck.on_grid(1.0, 0.01, n)
+    t = 1.0 + 0.01 * np.arange(n)
+    scale = float(np.sum(np.abs(deck.amplitudes_m)))
+    for got, want, s in ((z, deck.position(t), scale), (v, deck.velocity(t), scale * deck._w.max()),
+                         (a, deck.acceleration(t), scale * deck._w.max() ** 2)):
+        assert got.shape == (n,)
+        if n:
+            assert np.max(np.abs(got - want)) <= 4 * n * 1e-16 * s
