@@ -11,8 +11,9 @@ Both the one-episode and the batched core call the same kernels, and a record's 
 never depends on the other records of a call, so the two paths stay bit-identical by
 construction. The kernels are plain IEEE arithmetic in a fixed order (numba's default: no
 fast-math, no contraction into FMA) plus libm's ``cos``/``sin``, so the same machine and
-library versions give the same bits in any process. Compiled on first use and cached next
-to this file (``cache=True``), so a process after the first loads them in milliseconds.
+library versions give the same bits in any process. Compiled on first use (~3 s) and
+cached next to this file (``cache=True``), so a later process loads them (~0.25 s, plus
+~0.3 s to import numba); numba's compiler and runtime add ~125 MB to a process's RSS.
 """
 
 from __future__ import annotations
