@@ -25,7 +25,6 @@ from dockbench.scenarios import scenario_keys
 from dockbench.suites import load_suite
 
 PIECES = [(harness, "make_scenarios", "scenarios (make_scenarios)"),
-          (harness, "make_scenario", "one-episode scenarios (make_scenario)"),
           (batch.BatchLandingSim, "__init__", "batch set-up (plants, deck bank)"),
           (waves.DeckBatch, "on_grid", "deck sampling (DeckBatch.on_grid)"),
           (dynamics.ExactPlant, "locate", "touchdown search (ExactPlant.locate)"),

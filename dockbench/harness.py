@@ -33,7 +33,6 @@ from dockbench.episode import CONTROLLER_FAULTS, EpisodeResult, run_episode
 from dockbench.registry import ControllerSpec, build_controller
 from dockbench.scenarios import (
     ScenarioKey,
-    make_scenario,
     make_scenarios,
     scenario_facts,
     scenario_keys,
@@ -102,14 +101,11 @@ class _Runner:
 
     def scenario(self, key: ScenarioKey):
         """The scenario of ``key`` (pure, so a process keeps the recent ones for the next controller)."""
-        sc = self._scenarios.get(key)
-        if sc is None:
-            sc = make_scenario(self.suite, key.condition, key.index, key.split)
-            self._keep(key, sc)
-        return sc
+        return self.scenarios([key])[0]
 
     def scenarios(self, keys: list[ScenarioKey]) -> list:
-        """The scenarios of ``keys``, the missing ones built together (:func:`make_scenarios`)."""
+        """The scenarios of ``keys``, the missing ones built together (:func:`make_scenarios`,
+        bit for bit ``make_scenario``'s)."""
         # the cached ones are taken first: keeping the new ones can evict them from the cache
         have = {k: self._scenarios[k] for k in keys if k in self._scenarios}
         missing = list(dict.fromkeys(k for k in keys if k not in have))
@@ -117,16 +113,12 @@ class _Runner:
             made = make_scenarios(self.suite, missing)
             facts = scenario_facts(made) if self._facts is not None else [None] * len(made)
             for key, sc, f in zip(missing, made, facts):
-                self._keep(key, sc, f)
-                have[key] = sc
+                if len(self._scenarios) >= self._SCENARIO_CACHE:
+                    self._scenarios.pop(next(iter(self._scenarios)))
+                self._scenarios[key] = have[key] = sc
+                if self._facts is not None:  # the store's facts, made where the scenario is built anyway
+                    self._facts[key] = f
         return [have[k] for k in keys]
-
-    def _keep(self, key: ScenarioKey, sc, facts: dict | None = None) -> None:
-        if len(self._scenarios) >= self._SCENARIO_CACHE:
-            self._scenarios.pop(next(iter(self._scenarios)))
-        self._scenarios[key] = sc
-        if self._facts is not None:  # the store's facts, made where the scenario is built anyway
-            self._facts[key] = sc.facts() if facts is None else facts
 
     def _with_facts(self, res: EpisodeResult, key: ScenarioKey) -> EpisodeResult:
         """Attach the facts of ``key``'s scenario to its first result from this process."""

@@ -184,7 +184,7 @@ class SensorNoise:
             # it was, or the cached scenario's next rows would shift; the rows and the stream's
             # new state are stored together, with no call between the two stores
             g = _at(self._state) if self._rng is None else self._rng
-            state = self._state if self._rng is None else g.bit_generator.state
+            before = None if self._rng is None else g.bit_generator.state  # a state kept needs no restore
             try:
                 more = g.standard_normal((m, 3))
                 more *= self._sigma
@@ -192,8 +192,8 @@ class SensorNoise:
                 drawn.setflags(write=False)
                 after = g.bit_generator.state if self._rng is None else None
             except BaseException:
-                if self._rng is not None:
-                    g.bit_generator.state = state
+                if before is not None:
+                    g.bit_generator.state = before
                 raise
             self._drawn = drawn
             if after is not None:

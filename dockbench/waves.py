@@ -200,9 +200,8 @@ class DeckMotion:
             raise ConfigError(
                 "DeckMotion: freqs_hz, amplitudes_m and phases_rad must be 1-D of one length, got "
                 f"{self.freqs_hz.shape}, {self.amplitudes_m.shape}, {self.phases_rad.shape}")
-        w = 2 * math.pi * self.freqs_hz
-        aw = self.amplitudes_m * w
-        self._own(self.freqs_hz, self.amplitudes_m, self.phases_rad, w, aw, aw * w, repeat_period_s)
+        self._own(self.freqs_hz, self.amplitudes_m, self.phases_rad,
+                  *_derived(self.freqs_hz, self.amplitudes_m), repeat_period_s)
 
     def _own(self, freqs, amplitudes, phases, w, aw, aw2, repeat_period_s: float) -> None:
         """Take arrays no one else holds: the record's, and its w = 2 pi f, a w and a w^2."""
@@ -305,9 +304,7 @@ class DeckMotion:
             amp = amp * np.abs(h)
             phases = np.mod(phases + np.angle(h), 2 * math.pi)
         period = math.inf if jitter else 1.0 / df
-        w = 2 * math.pi * freqs  # DeckMotion's derived arrays, elementwise as in __init__
-        aw = amp * w
-        aw2 = aw * w
+        w, aw, aw2 = _derived(freqs, amp)  # elementwise: each row as __init__ makes it
         out = []
         for i in range(m):
             deck = cls.__new__(cls)
@@ -385,6 +382,23 @@ class DeckMotion:
         return float(0.5 * np.sum(self.amplitudes_m**2))
 
 
+def _derived(freqs: np.ndarray, amplitudes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A record's w = 2 pi f, a w and a w^2 (elementwise, so rows of a stack alike)."""
+    w = 2 * math.pi * freqs
+    aw = amplitudes * w
+    return w, aw, aw * w
+
+
+def _deck_grid(w: np.ndarray, ph: np.ndarray, amp: np.ndarray, t0: float, dt: float, n: int,
+               velocity: bool) -> np.ndarray:
+    """:func:`dockbench.kernels.deck_grid` of stacked records, (m, 3, n): the one call both
+    :func:`decks_on_grid` and :class:`DeckBatch` make, with the same argument types."""
+    from dockbench.kernels import deck_grid
+
+    q = math.isqrt(n - 1) + 1 if n > 1 else 1  # inner powers of the rotations (and ~n/q outer)
+    return deck_grid(w, ph, amp, float(t0), float(dt), int(n), q, bool(velocity), np.empty((w.shape[0], 3, n)))
+
+
 def decks_on_grid(decks: list[DeckMotion], t0: float, dt: float, n: int, *,
                   velocity: bool = True) -> np.ndarray:
     """``[d.on_grid(t0, dt, n) for d in decks]`` bit for bit, as one (m, 3, n) array (row 1,
@@ -393,8 +407,6 @@ def decks_on_grid(decks: list[DeckMotion], t0: float, dt: float, n: int, *,
     Records of one component count are stacked into one call of the compiled
     :func:`dockbench.kernels.deck_grid`, which computes each record as it computes it alone.
     """
-    from dockbench.kernels import deck_grid
-
     if n < 0:
         raise ValueError(f"a grid needs n >= 0 points, got {n}")
     out = np.empty((len(decks), 3, n))
@@ -403,22 +415,10 @@ def decks_on_grid(decks: list[DeckMotion], t0: float, dt: float, n: int, *,
     groups: dict[int, list[int]] = {}
     for i, d in enumerate(decks):
         groups.setdefault(d.freqs_hz.size, []).append(i)
-    q = _grid_inner(n)
     for rows in groups.values():
-        w = np.array([decks[i]._w for i in rows])
-        ph = np.array([decks[i].phases_rad for i in rows])
-        amp = np.array([decks[i].amplitudes_m for i in rows])
-        if len(rows) == len(decks):
-            deck_grid(w, ph, amp, float(t0), float(dt), int(n), q, bool(velocity), out)
-        else:
-            out[rows] = deck_grid(w, ph, amp, float(t0), float(dt), int(n), q, bool(velocity),
-                                  np.empty((len(rows), 3, n)))
+        out[rows] = _deck_grid(np.array([decks[i]._w for i in rows]), np.array([decks[i].phases_rad for i in rows]),
+                               np.array([decks[i].amplitudes_m for i in rows]), t0, dt, n, velocity)
     return out
-
-
-def _grid_inner(n: int) -> int:
-    """Q = ceil(sqrt(n)): the inner powers of the grid's rotations (and n/Q outer ones)."""
-    return math.isqrt(n - 1) + 1 if n > 1 else 1
 
 
 class DeckBatch:
@@ -441,8 +441,5 @@ class DeckBatch:
 
     def on_grid(self, rows: np.ndarray, t0: float, n: int) -> tuple[np.ndarray, np.ndarray]:
         """(position, acceleration) of records ``rows`` at t0 + k dt, k = 0..n-1: (rows, n) each."""
-        from dockbench.kernels import deck_grid
-
-        g = deck_grid(self._w[rows], self._ph[rows], self._amp[rows], float(t0), self.dt, int(n),
-                      _grid_inner(n), False, np.empty((len(rows), 3, n)))
+        g = _deck_grid(self._w[rows], self._ph[rows], self._amp[rows], t0, self.dt, n, False)
         return g[:, 0], g[:, 2]
