@@ -325,7 +325,11 @@ def make_scenarios(suite: Suite, keys: Sequence[ScenarioKey]) -> list[Scenario]:
     """``[make_scenario(suite, k.condition, k.index, k.split) for k in keys]``, bit for bit,
     built together: the streams' seeding is vectorised over the keys (:func:`_pcg64_states`)
     and each sea state's spectrum is evaluated once for all its records. ~2x faster than one
-    at a time; the batched harness builds its scenarios this way."""
+    at a time from a few dozen keys on; below ``_TOGETHER_MIN`` keys, where the vectorised
+    seeding's fixed cost (~0.25 ms) dominates, they are built one at a time. The harness
+    builds its scenarios this way."""
+    if len(keys) < _TOGETHER_MIN:
+        return [make_scenario(suite, k.condition, k.index, k.split) for k in keys]
     checked = [_checked_key(suite, k.condition, k.index, k.split) for k in keys]
     keys = [ScenarioKey(c.name, i, k.split) for (c, i), k in zip(checked, keys)]
     names = list(STREAMS)
@@ -352,6 +356,11 @@ def make_scenarios(suite: Suite, keys: Sequence[ScenarioKey]) -> list[Scenario]:
             decks[j] = deck
     return [_assemble(suite, cond, k, lambda stream, j=j: _at(state(j, stream)), decks[j], state(j, "sensors"))
             for j, ((cond, _), k) in enumerate(zip(checked, keys))]
+
+
+_TOGETHER_MIN = 6
+"""Fewest keys :func:`make_scenarios` builds together (measured per offshore scenario: 1 key
+~330 us together vs ~115 alone, 8 keys ~85 vs ~115)."""
 
 
 def _decks(suite: Suite, cond: Condition, rngs) -> list[DeckMotion]:

@@ -208,7 +208,7 @@ def test_scenarios_built_together_refuse_what_make_scenario_refuses(offshore_sui
     for key, match in [(ScenarioKey("ss4", -1), "index"), (ScenarioKey("ss9", 0), "ss9"),
                        (ScenarioKey("ss4", 0, "test"), "split")]:
         with pytest.raises(ConfigError, match=match):
-            make_scenarios(offshore_suite, [ScenarioKey("ss4", 0), key])
+            make_scenarios(offshore_suite, [*scenario_keys(offshore_suite, episodes=2), key])  # built together
 
 
 def test_vectorised_seeding_is_numpys():
@@ -233,7 +233,8 @@ def test_an_interrupted_noise_draw_from_a_state_leaves_the_stream_where_it_was(s
     from dockbench import scenarios
     from dockbench.scenarios import ScenarioKey, make_scenarios
 
-    sc = make_scenarios(smoke_suite, [ScenarioKey("ss3", 2)])[0]
+    sc = make_scenarios(smoke_suite, [ScenarioKey("ss3", i) for i in range(8)])[2]  # together: state kept
+    assert sc.sensor_noise._rng is None
     real = scenarios._scratch_generator()
 
     class Interrupted:  # advances the scratch stream, then is interrupted
@@ -283,8 +284,8 @@ def test_scenario_draws_are_pinned(offshore_suite):
     from dockbench.scenarios import ScenarioKey, make_scenarios
 
     keys = [ScenarioKey("ss2", 0), ScenarioKey("ss5", 49), ScenarioKey("ss4", 3, "train")]
-    for sc in [make_scenario(offshore_suite, k.condition, k.index, k.split) for k in keys] + \
-            make_scenarios(offshore_suite, keys):
+    together = make_scenarios(offshore_suite, keys + scenario_keys(offshore_suite, episodes=2))[:3]
+    for sc in [make_scenario(offshore_suite, k.condition, k.index, k.split) for k in keys] + together:
         assert (sc.controller_seed, sc.deck.phases_rad[0].hex()) == PINNED[(sc.key.condition, sc.key.index)]
 
 
@@ -296,3 +297,14 @@ def test_a_spectrum_of_the_wrong_shape_is_refused():
         DeckMotion.from_spectrum(lambda f: 1.0, fp_hz=0.1, duration_s=10.0, rng=rng)
     with pytest.raises(ConfigError, match="one value per frequency"):
         DeckMotion.many_from_spectrum(lambda f: f[0], fp_hz=0.1, duration_s=10.0, rngs=[rng, rng])
+
+
+def test_a_few_keys_are_built_one_at_a_time_and_many_together(offshore_suite):
+    """Below _TOGETHER_MIN keys the vectorised seeding costs more than it saves: those are
+    make_scenario's own (a generator per stream); from it on, the sensors stream is a state."""
+    from dockbench.scenarios import _TOGETHER_MIN, make_scenarios
+
+    few = make_scenarios(offshore_suite, scenario_keys(offshore_suite, episodes=1)[:_TOGETHER_MIN - 1])
+    many = make_scenarios(offshore_suite, scenario_keys(offshore_suite, episodes=2)[:_TOGETHER_MIN])
+    assert all(sc.sensor_noise._rng is not None for sc in few)
+    assert all(sc.sensor_noise._rng is None for sc in many)
