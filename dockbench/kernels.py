@@ -96,22 +96,89 @@ def _deck_at(t, w, ph, amp):  # pragma: no cover - compiled
     return z
 
 
+DECK_TAYLOR_TOL = 1e-17
+"""Relative truncation bound of the deck's Taylor polynomial in a step (x sum |a_k|)."""
+DECK_TAYLOR_MAX_PHASE = 4.0
+"""Above this w_max x dt (rad) the search sums the components directly: the polynomial's
+largest term, (w_max dt)^4 / 4! ~ 11 x sum |a_k| at 4 rad, would start to cost digits."""
+
+
 @_jit(inline="always")
-def _rel_height(tau, lo, zc, t0, w, ph, amp):  # pragma: no cover - compiled
-    s = tau - lo
+def _deck_taylor(t0, span, w, ph, amp):  # pragma: no cover - compiled
+    """Coefficients d_i of the deck's heave z_w(t0 + s) = sum_i d_i s^i for 0 <= s <= span.
+
+    d_i = sum_k a_k w_k^i / i! cos^(i)(w_k t0 + ph_k) (cos, -sin, -cos, sin, ...) with as
+    many terms M as make the remainder, at most sum_k |a_k| (w_max s)^M / M!, below
+    DECK_TAYLOR_TOL x sum_k |a_k| (13-15 terms on the offshore decks at dt = 50 ms, ~30 at
+    w_max dt = 2.5). One cos and one sin per component, instead of a cos per component at
+    each of the search's ~15 instants. Empty above DECK_TAYLOR_MAX_PHASE: then the search
+    sums the components directly.
+    """
+    wmax = 0.0
+    for kk in range(w.size):
+        wmax = max(wmax, abs(w[kk]))
+    r = wmax * span
+    if not r <= DECK_TAYLOR_MAX_PHASE:
+        return np.empty(0)
+    m, bound = 1, r
+    while bound > DECK_TAYLOR_TOL:
+        m += 1
+        bound *= r / m
+    nk = w.size
+    c, sn, pw = np.empty(nk), np.empty(nk), np.empty(nk)
+    for kk in range(nk):
+        th = w[kk] * t0 + ph[kk]
+        c[kk], sn[kk], pw[kk] = math.cos(th), math.sin(th), amp[kk]
+    d = np.empty(m)
+    fact = 1.0
+    for i in range(m):  # pw = a_k w_k^i; four partial sums in a fixed order, then / i!
+        trig = c if i % 2 == 0 else sn
+        acc0 = acc1 = acc2 = acc3 = 0.0
+        top = nk - nk % 4
+        for kk in range(0, top, 4):
+            acc0 += pw[kk] * trig[kk]
+            acc1 += pw[kk + 1] * trig[kk + 1]
+            acc2 += pw[kk + 2] * trig[kk + 2]
+            acc3 += pw[kk + 3] * trig[kk + 3]
+        for kk in range(top, nk):
+            acc0 += pw[kk] * trig[kk]
+        total = (acc0 + acc1) + (acc2 + acc3)
+        if i > 0:
+            fact *= i
+        d[i] = (total if i % 4 == 0 or i % 4 == 3 else -total) / fact
+        for kk in range(nk):
+            pw[kk] *= w[kk]
+    return d
+
+
+@_jit(inline="always")
+def _horner(c, s):  # pragma: no cover - compiled
     z = 0.0
-    for i in range(zc.size - 1, -1, -1):  # Horner, highest power first
-        z = z * s + zc[i]
-    return z - _deck_at(t0 + tau, w, ph, amp)
+    for i in range(c.size - 1, -1, -1):  # highest power first
+        z = z * s + c[i]
+    return z
 
 
 @_jit(inline="always")
-def _brent(lo, hi, zc, t0, w, ph, amp, xtol, rtol, maxiter):  # pragma: no cover - compiled
+def _deck_in_step(tau, dc, t0, w, ph, amp):  # pragma: no cover - compiled
+    """The deck's heave tau into the step: its Taylor polynomial ``dc``, or the direct sum."""
+    if dc.size:
+        return _horner(dc, tau)
+    return _deck_at(t0 + tau, w, ph, amp)
+
+
+@_jit(inline="always")
+def _rel_height(tau, lo, zc, dc, t0, w, ph, amp):  # pragma: no cover - compiled
+    return _horner(zc, tau - lo) - _deck_in_step(tau, dc, t0, w, ph, amp)
+
+
+@_jit(inline="always")
+def _brent(lo, hi, zc, dc, t0, w, ph, amp, xtol, rtol, maxiter):  # pragma: no cover - compiled
     """scipy's ``brentq`` (scipy/optimize/Zeros/brentq.c), on :func:`_rel_height`."""
     xpre, xcur = lo, hi
     xblk, fblk, spre, scur = 0.0, 0.0, 0.0, 0.0
-    fpre = _rel_height(xpre, lo, zc, t0, w, ph, amp)
-    fcur = _rel_height(xcur, lo, zc, t0, w, ph, amp)
+    fpre = _rel_height(xpre, lo, zc, dc, t0, w, ph, amp)
+    fcur = _rel_height(xcur, lo, zc, dc, t0, w, ph, amp)
     if fpre == 0.0:
         return xpre
     if fcur == 0.0:
@@ -147,7 +214,7 @@ def _brent(lo, hi, zc, t0, w, ph, amp, xtol, rtol, maxiter):  # pragma: no cover
             xcur += scur
         else:
             xcur += delta if sbis > 0.0 else -delta
-        fcur = _rel_height(xcur, lo, zc, t0, w, ph, amp)
+        fcur = _rel_height(xcur, lo, zc, dc, t0, w, ph, amp)
     return xcur
 
 
@@ -161,6 +228,7 @@ def locate_touchdown(y, sub_z, powers, taylor, sub_taus, h0, t0, w, ph, amp):  #
     """
     k = sub_taus.size
     nn = y.size
+    dc = _deck_taylor(t0, sub_taus[k - 1], w, ph, amp)
     j = -1
     h_prev = h0
     h_j = 0.0
@@ -168,7 +236,7 @@ def locate_touchdown(y, sub_z, powers, taylor, sub_taus, h0, t0, w, ph, amp):  #
         z = 0.0
         for c in range(nn):
             z += sub_z[jj, c] * y[c]
-        h = z - _deck_at(t0 + sub_taus[jj], w, ph, amp)
+        h = z - _deck_in_step(sub_taus[jj], dc, t0, w, ph, amp)
         if h <= 0.0:
             j, h_j = jj, h
             break
@@ -190,7 +258,7 @@ def locate_touchdown(y, sub_z, powers, taylor, sub_taus, h0, t0, w, ph, amp):  #
     for i in range(terms):
         for b in range(nn):
             zc[i] += taylor[i, 0, b] * ys[b]
-    return _brent(lo, hi, zc, t0, w, ph, amp, 1e-9, 1e-12, 100)
+    return _brent(lo, hi, zc, dc, t0, w, ph, amp, 1e-9, 1e-12, 100)
 
 
 def warm() -> None:

@@ -136,10 +136,15 @@ def test_plants_built_together_equal_plants_built_one_by_one():
         ExactPlant.many(params, 0.02, deck_jerk_max=jerks[:2])
 
 
-def test_the_compiled_touchdown_search_is_scipys_brent_on_the_exact_state():
+@pytest.mark.parametrize("hs, tp, dt", [((0.3, 4.0), (5.0, 11.0), 0.05),  # offshore sea states
+                                        ((0.01, 0.1), (0.6, 1.0), 0.05),  # w_max dt 1.2-2.1: ~25 terms
+                                        ((0.01, 0.05), (0.3, 0.5), 0.1)],  # w_max dt > 4: summed directly
+                         ids=["offshore", "short-waves", "direct-sum"])
+def test_the_compiled_touchdown_search_is_scipys_brent_on_the_exact_state(hs, tp, dt):
     """ExactPlant.locate runs a compiled port of scipy's brentq on the Taylor series of the
-    in-step state; it must find the crossing the numpy + scipy formulation finds (to the
-    shared 1e-9 s tolerance), and None where there is none, on many grazing and steep steps."""
+    in-step state (and of the deck, where its waves allow); it must find the crossing the
+    numpy + scipy formulation with the deck summed directly finds (to the shared 1e-9 s
+    tolerance), and None where there is none, on many grazing and steep steps."""
     import math
 
     from scipy.optimize import brentq
@@ -164,9 +169,9 @@ def test_the_compiled_touchdown_search_is_scipys_brent_on_the_exact_state():
     rng = np.random.default_rng(3)
     found = 0
     for i in range(300):
-        deck = DeckMotion.from_jonswap(rng.uniform(0.3, 4.0), rng.uniform(5.0, 11.0), duration_s=40, seed=i)
+        deck = DeckMotion.from_jonswap(rng.uniform(*hs), rng.uniform(*tp), duration_s=40, seed=i)
         tau = rng.uniform(0.05, 0.2) if i % 2 else 0.0
-        plant = ExactPlant(PlantParams(mass_kg=1.5, drag_coeff=0.3, actuator_tau_s=tau), 0.05)
+        plant = ExactPlant(PlantParams(mass_kg=1.5, drag_coeff=0.3, actuator_tau_s=tau), dt)
         t0 = rng.uniform(0.0, 30.0)
         zw, vw = deck.state(t0)
         h0 = rng.choice([rng.uniform(0.0, 0.05), rng.uniform(0.0, 0.002), 1e-12])
@@ -178,6 +183,29 @@ def test_the_compiled_touchdown_search_is_scipys_brent_on_the_exact_state():
             found += 1
             assert math.isclose(got, want, abs_tol=2e-9), (i, want, got)
     assert found > 100
+
+
+@pytest.mark.parametrize("tp, dt, path", [(5.0, 0.05, "polynomial"), (11.0, 0.05, "polynomial"),
+                                          (1.0, 0.05, "polynomial"), (0.6, 0.1, "direct")])
+def test_the_searchs_deck_polynomial_is_the_deck_sum_to_rounding(tp, dt, path):
+    """Inside a step the search evaluates the deck as its Taylor polynomial about the step's
+    start (kernels._deck_taylor): it must equal the direct sum of the components to rounding
+    over the whole step, with fewer terms for longer waves; for waves too short for that
+    (w_max dt > DECK_TAYLOR_MAX_PHASE) it is empty and the search sums directly."""
+    from dockbench import kernels
+
+    deck = DeckMotion.from_jonswap(2.0, tp, duration_s=60, seed=4)
+    scale = float(np.abs(deck.amplitudes_m).sum())
+    for t0 in np.linspace(0.0, 55.0, 23):
+        d = kernels._deck_taylor(t0, dt, deck._w, deck.phases_rad, deck.amplitudes_m)
+        if path == "direct":
+            assert d.size == 0
+            continue
+        s = np.linspace(0.0, dt, 17)
+        assert np.abs(np.polyval(d[::-1], s) - deck.position(t0 + s)).max() <= 1e-14 * scale
+    if path == "polynomial":
+        r = deck._w.max() * dt
+        assert d.size == next(m for m in range(1, 60) if r**m / math.factorial(m) <= kernels.DECK_TAYLOR_TOL)
 
 
 def test_the_compiled_search_at_the_edges_of_its_bracket():
