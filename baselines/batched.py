@@ -74,6 +74,31 @@ class OrderedMatrix:
         """(R, n_out) from x of shape (R, n_in)."""
         return tree_sum(x[:, self.cols] * self.coef)
 
+    def affine(self, x: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Rows x (R, n) carried through the commands u (R, S), x <- A x + b0 u + b1 per step
+        (b = [b0, b1], (n, 2)): ``self(x) + b[:, 0] * u[:, s, None] + b[:, 1]`` S times, bit
+        for bit, as one compiled loop (``dockbench.kernels.ordered_affine``)."""
+        from dockbench.kernels import ordered_affine
+
+        x = _kernel_array(x)
+        return ordered_affine(x, self.cols, self.coef, _kernel_array(b), _kernel_array(u), np.empty_like(x))
+
+    def correct(self, x: np.ndarray, y: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """x + K (y - A x) for rows x (R, n) and measurements y (R, n_out), K (n, n_out):
+        ``x + dense_apply(k, y - self(x))`` bit for bit, compiled
+        (``dockbench.kernels.ordered_correct``)."""
+        from dockbench.kernels import ordered_correct
+
+        x = _kernel_array(x)
+        return ordered_correct(x, _kernel_array(y), self.cols, self.coef, _kernel_array(k), np.empty_like(x))
+
+
+def _kernel_array(a) -> np.ndarray:
+    """``a`` as the compiled kernels are warmed for (``dockbench.kernels.warm``): float64,
+    C-contiguous, writable (numba types a read-only array apart and would compile again)."""
+    a = np.ascontiguousarray(a, dtype=float)
+    return a if a.flags.writeable else a.copy()
+
 
 def dense_apply(a: np.ndarray, x: np.ndarray) -> np.ndarray:
     """y = A x for every row of x (R, n_in) with a dense small A (n_out, n_in): the terms
@@ -223,11 +248,15 @@ class BatchCommands:
         for k in [k for k in self.u if k < step]:
             del self.u[k]
 
+    def since(self, start: int, stop: int) -> np.ndarray:
+        """Every episode's commands at steps [start, stop): (stop - start, episodes)."""
+        if stop <= start:
+            return np.empty((0, self.n))
+        return np.stack([self.u[k] for k in range(start, stop)])
+
     def replay(self, x: np.ndarray, f: OrderedMatrix, b: np.ndarray, start: int, e: np.ndarray) -> np.ndarray:
         """Rows x (episodes ``e``) carried from ``start`` to now: x = F x + b0 u + b1 per step."""
-        for k in range(start, self.steps):
-            x = f(x) + b[:, 0] * self.u[k][e][:, None] + b[:, 1]
-        return x
+        return f.affine(x, b, self.since(start, self.steps)[:, e].T)
 
 
 # -- the steady-state observer -------------------------------------------------------------------
@@ -238,7 +267,9 @@ class BatchSteadyStateObserver:
     each distinct spec key, so it is the one-episode path's, cached alike. Per row:
     predict x = F x + b0 u + b1 for the instants the sensors moved on, update
     x = x + K (y - H x), then carry to now with the commands since (latency bridge). The
-    products are :class:`OrderedMatrix` / :func:`dense_apply` (row-independent).
+    products are :class:`OrderedMatrix` / :func:`dense_apply` (row-independent), all three
+    steps compiled row by row in one call (``dockbench.kernels.fixed_gain_filter``, the
+    numpy forms to the bit: ``tests/test_baselines_batch.py``).
     """
 
     def __init__(self, template, specs: Sequence[EpisodeSpec]):
@@ -254,7 +285,7 @@ class BatchSteadyStateObserver:
                 scalar = SteadyStateObserver(deck_accel_noise=deck_q, own_accel_noise=own_q, bias_noise=bias_q)
                 scalar.reset(spec)
                 m = scalar.model
-                designs[key] = (m, OrderedMatrix(m.f), np.array(m.b), OrderedMatrix(m.h), np.array(scalar.k))
+                designs[key] = (m, OrderedMatrix(m.f), _kernel_array(m.b), OrderedMatrix(m.h), _kernel_array(scalar.k))
             keys.append(key)
         self.groups = Groups(keys)
         self.designs = [designs[k] for k in self.groups.keys]
@@ -272,28 +303,26 @@ class BatchSteadyStateObserver:
 
     def update(self, step: int, index: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Fold in the measurements y (rows, 3) of episodes ``index``; the estimates now."""
-        x = self.x[index]
+        from dockbench.kernels import fixed_gain_filter
+
         if self.m < 0:
-            x[:] = 0.0
+            x = np.zeros((index.size, self.n))
             x[:, 0], x[:, 1] = y[:, 1], y[:, 2]
             if self.n_own == 4:
                 x[:, 2] = self.u0[index]
             x[:, self.i_zw] = y[:, 1] - y[:, 0]
+            self.x[index] = x
             self.m = 0
         m = max(step - self.latency, 0)
-        now = np.empty_like(x)
-        m_start = self.m
+        uh = self.history.since(self.m, self.history.steps)  # predict through [self.m, m), bridge the rest
+        now = np.empty((index.size, self.n))
         for g, rows, _ in self.groups.rows(index):
             _, f, b, h, k = self.designs[g]
-            xg, e = x[rows], index[rows]
-            for j in range(m_start, m):
-                xg = f(xg) + b[:, 0] * self.history.u[j][e][:, None] + b[:, 1]
-            xg = xg + dense_apply(k, y[rows] - h(xg))
-            x[rows] = xg
-            now[rows] = self.history.replay(xg, f, b, m, e)
+            e = np.ascontiguousarray(index[rows])
+            now[rows] = fixed_gain_filter(self.x, e, _kernel_array(y[rows]), uh, m - self.m, f.cols, f.coef, b,
+                                          h.cols, h.coef, k, np.empty((e.size, self.n)))
         self.m = m
         self.history.forget_before(m)
-        self.x[index] = x
         return now
 
     def record(self, index: np.ndarray, u: np.ndarray) -> None:

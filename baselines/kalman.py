@@ -331,12 +331,9 @@ class BatchKalmanFilter:
 
     def update(self, y: np.ndarray, rows=None) -> None:
         """x = x + K (y - H x) for the rows (y: (rows, measurements))."""
-        from .batched import dense_apply
-
         rows = slice(None) if rows is None else rows
         self.K = k = self._call("update")
-        x = self.x[rows]
-        self.x[rows] = x + dense_apply(k, np.asarray(y, dtype=float) - self._h(x))
+        self.x[rows] = self._h.correct(self.x[rows], y, k)  # x + dense_apply(k, y - H x), compiled
 
 
 class BatchKalmanDeckPredictor:

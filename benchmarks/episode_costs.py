@@ -57,7 +57,12 @@ def main() -> None:
     kw = {"workers": 0, "batch_size": args.batch_size, "batchable": batchable}
     run_items(suite, specs, items[:8], lambda r: None, **kw)  # imports and first-use caches
     acc: collections.Counter = collections.Counter()
-    for owner, name, label in PIECES:
+    cls = type(build_controller(specs[0]))
+    pieces = PIECES + ([(cls, "reset_batch", "controller reset_batch"), (cls, "act_batch", "controller act_batch"),
+                        (cls, "act", "shadow act (latency samples)")] if batchable else
+                       [(cls, "reset", "controller reset"), (cls, "act", "controller act")])
+    pieces.append((batch, "finish_result", "episode rows (finish_result)"))
+    for owner, name, label in pieces:
         setattr(owner, name, _timed(getattr(owner, name), label, acc))
     best = None
     for _ in range(args.repeat):
@@ -68,11 +73,11 @@ def main() -> None:
         total = time.perf_counter() - t0
         if best is None or total < best[0]:
             best = (total, dict(acc), len(out), sum(r.steps for r in out))
-    total, pieces, episodes, steps = best
+    total, timed, episodes, steps = best
     print(f"{args.controller}: {episodes} episodes, {steps} steps ({steps / episodes:.0f} per episode); "
           f"fastest of {args.repeat}: {1e6 * total / episodes:.0f} us per episode, {1e6 * total / steps:.2f} us per step")
-    for _, _, label in PIECES:
-        v = pieces.get(label, 0.0)
+    for _, _, label in pieces:
+        v = timed.get(label, 0.0)
         print(f"  {label:40s} {1e6 * v / episodes:7.0f} us/episode {1e6 * v / steps:6.2f} us/step")
 
 

@@ -23,7 +23,7 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["deck_grid", "locate_touchdown", "warm"]
+__all__ = ["deck_grid", "locate_touchdown", "ordered_affine", "ordered_correct", "fixed_gain_filter", "warm"]
 
 
 def _jit(**options):
@@ -261,10 +261,118 @@ def locate_touchdown(y, sub_z, powers, taylor, sub_taus, h0, t0, w, ph, amp):  #
     return _brent(lo, hi, zc, dc, t0, w, ph, amp, 1e-9, 1e-12, 100)
 
 
+@_jit(inline="always")
+def _ordered_row(cols, coef, x, i, p):  # pragma: no cover - compiled
+    """(A x)_i of ``baselines.batched.OrderedMatrix``: the products of row i's padded
+    columns, then the fixed pairwise tree of ``rowwise.tree_sum`` (width a power of two):
+    level by level, element j gets element j + width/2 added. Written out for the widths
+    the baselines have (1, 2, 4, 8; a loop of levels is ~10x slower), else that loop."""
+    width = cols.shape[1]
+    if width == 4:
+        return ((x[cols[i, 0]] * coef[i, 0]) + (x[cols[i, 2]] * coef[i, 2])) + (
+            (x[cols[i, 1]] * coef[i, 1]) + (x[cols[i, 3]] * coef[i, 3]))
+    if width == 2:
+        return (x[cols[i, 0]] * coef[i, 0]) + (x[cols[i, 1]] * coef[i, 1])
+    if width == 1:
+        return x[cols[i, 0]] * coef[i, 0]
+    if width == 8:
+        q0 = (x[cols[i, 0]] * coef[i, 0]) + (x[cols[i, 4]] * coef[i, 4])
+        q1 = (x[cols[i, 1]] * coef[i, 1]) + (x[cols[i, 5]] * coef[i, 5])
+        q2 = (x[cols[i, 2]] * coef[i, 2]) + (x[cols[i, 6]] * coef[i, 6])
+        q3 = (x[cols[i, 3]] * coef[i, 3]) + (x[cols[i, 7]] * coef[i, 7])
+        return (q0 + q2) + (q1 + q3)
+    for j in range(width):
+        p[j] = x[cols[i, j]] * coef[i, j]
+    while width > 1:
+        width //= 2
+        for j in range(width):
+            p[j] = p[j] + p[j + width]
+    return p[0]
+
+
+@_jit(inline="always")
+def _affine_row(f_cols, f_coef, b, us, xr, yr, p):  # pragma: no cover - compiled
+    """xr <- (F xr + b0 us) + b1 (yr scratch): ``f(x) + b[:, 0] * u[:, None] + b[:, 1]``."""
+    n = xr.size
+    for i in range(n):
+        yr[i] = (_ordered_row(f_cols, f_coef, xr, i, p) + b[i, 0] * us) + b[i, 1]
+    for i in range(n):
+        xr[i] = yr[i]
+
+
+@_jit(inline="always")
+def _correct_row(h_cols, h_coef, k, y, r, xr, res, p):  # pragma: no cover - compiled
+    """xr <- xr + K (y[r] - H xr): ``x + dense_apply(k, y - h(x))`` (K's terms left to right)."""
+    m = h_cols.shape[0]
+    for j in range(m):
+        res[j] = y[r, j] - _ordered_row(h_cols, h_coef, xr, j, p)
+    for i in range(xr.size):
+        acc = k[i, 0] * res[0]
+        for j in range(1, m):
+            acc = acc + k[i, j] * res[j]
+        xr[i] = xr[i] + acc
+
+
+@_jit()
+def ordered_affine(x, cols, coef, b, u, out):  # pragma: no cover - compiled
+    """Each row x[r] carried through the steps of u[r] (rows, S): x <- (F x + b0 u) + b1,
+    with F x as ``OrderedMatrix(F)(x)`` computes it (``cols``/``coef``) and b = [b0, b1]
+    (n, 2); the result in ``out`` (rows, n). Per row the operations of the numpy form
+    ``f(x) + b[:, 0] * u[:, None] + b[:, 1]``, in its order, so the bits are the same."""
+    rows, n = x.shape
+    xr, yr, p = np.empty(n), np.empty(n), np.empty(cols.shape[1])
+    for r in range(rows):
+        xr[:] = x[r]
+        for s in range(u.shape[1]):
+            _affine_row(cols, coef, b, u[r, s], xr, yr, p)
+        out[r] = xr
+    return out
+
+
+@_jit()
+def ordered_correct(x, y, cols, coef, k, out):  # pragma: no cover - compiled
+    """out[r] = x[r] + K (y[r] - H x[r]) for every row: H x as ``OrderedMatrix(H)(x)``
+    (``cols``/``coef``), K (n, m) applied as ``batched.dense_apply`` (terms left to right)."""
+    rows, n = x.shape
+    xr, res, p = np.empty(n), np.empty(cols.shape[0]), np.empty(cols.shape[1])
+    for r in range(rows):
+        xr[:] = x[r]
+        _correct_row(cols, coef, k, y, r, xr, res, p)
+        out[r] = xr
+    return out
+
+
+@_jit()
+def fixed_gain_filter(x_all, index, y, uh, n_pred, f_cols, f_coef, b, h_cols, h_coef, k, now):  # pragma: no cover
+    """One decision of a fixed-gain filter with a latency bridge, for the episodes ``index``.
+
+    Per row r (episode e = index[r], its state x_all[e], updated in place): predict through
+    the commands uh[0:n_pred, e], correct with y[r], then carry a copy through the commands
+    uh[n_pred:, e] into now[r] -- ``ordered_affine``, ``ordered_correct``, ``ordered_affine``
+    row by row, in one call per decision instead of five numpy passes over the batch."""
+    n = x_all.shape[1]
+    xr, yr, res = np.empty(n), np.empty(n), np.empty(h_cols.shape[0])
+    p = np.empty(max(f_cols.shape[1], h_cols.shape[1]))
+    for r in range(index.size):
+        e = index[r]
+        for i in range(n):  # element loops, not slices: a slice is a view, refcounted
+            xr[i] = x_all[e, i]
+        for s in range(n_pred):
+            _affine_row(f_cols, f_coef, b, uh[s, e], xr, yr, p)
+        _correct_row(h_cols, h_coef, k, y, r, xr, res, p)
+        for i in range(n):
+            x_all[e, i] = xr[i]
+        for s in range(n_pred, uh.shape[0]):
+            _affine_row(f_cols, f_coef, b, uh[s, e], xr, yr, p)
+        for i in range(n):
+            now[r, i] = xr[i]
+    return now
+
 def warm() -> None:
-    """Compile (or load from the cache) both kernels for the argument types the cores pass,
-    so that no episode's wall-clock budget pays for it (the harness calls this once per
-    process before its first episode; ~3 s the first time after an install, ms after)."""
+    """Compile (or load from the cache) the kernels for the argument types the cores and the
+    baselines' batched filters pass, so that no episode's wall-clock budget pays for it (the
+    harness calls this once per process before its first episode; ~3 s the first time after
+    an install, ms after)."""
     w, ph, amp = np.ones((1, 2)), np.zeros((1, 2)), np.full((1, 2), 0.1)
     deck_grid(w, ph, amp, 0.0, 0.05, 3, 2, True, np.empty((1, 3, 3)))
     deck = [a[0].copy() for a in (w, ph, amp)]
@@ -273,3 +381,8 @@ def warm() -> None:
     eye = np.stack([np.eye(4)] * 3)
     locate_touchdown(np.array([1.0, -1.0, 0.0, 1.0]), np.ascontiguousarray(eye[1:, 0, :]), eye, eye,
                      np.array([0.025, 0.05]), 1.0, 0.0, *deck)
+    x, cols = np.zeros((1, 2)), np.zeros((2, 2), dtype=np.intp)
+    ordered_affine(x, cols, np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((1, 1)), np.empty((1, 2)))
+    ordered_correct(x, np.zeros((1, 2)), cols, np.zeros((2, 2)), np.zeros((2, 2)), np.empty((1, 2)))
+    fixed_gain_filter(np.zeros((1, 2)), np.zeros(1, dtype=np.intp), np.zeros((1, 2)), np.zeros((1, 1)), 1, cols,
+                      np.zeros((2, 2)), np.zeros((2, 2)), cols, np.zeros((2, 2)), np.zeros((2, 2)), np.empty((1, 2)))

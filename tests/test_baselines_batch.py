@@ -200,6 +200,69 @@ def test_ordered_products_match_blas_and_ignore_the_batch_shape():
     np.testing.assert_array_equal(tree_sum(p[2:3])[0], tree_sum(p)[2])
 
 
+@pytest.mark.parametrize("steps", [0, 1, 3])
+def test_compiled_filter_steps_are_the_numpy_form_bit_for_bit(steps):
+    """OrderedMatrix.affine / .correct (dockbench.kernels) are the numpy formulas they
+    replace, x <- A x + b0 u + b1 per step and x + K (y - H x), to the bit, for every row
+    alone as in any batch: on the LQR observer's own F and H and on a random sparse A."""
+    from dockbench.baselines.batched import dense_apply
+    from dockbench.baselines.observers import SteadyStateObserver
+    from dockbench.suites import load_suite
+
+    rng = np.random.default_rng(steps)
+    obs = SteadyStateObserver(deck_accel_noise=1.0)
+    obs.reset(make_scenario(load_suite("offshore"), "ss4", 0).episode_spec())
+    m = obs.model
+    sparse = rng.standard_normal((5, 5)) * (rng.random((5, 5)) < 0.5)
+    cases = [(m.f, np.array(m.b), m.h, np.array(obs.k)),
+             (sparse, rng.standard_normal((5, 2)), rng.standard_normal((2, 5)), rng.standard_normal((5, 2)))]
+    for a, b, h, k in cases:
+        f, hm = OrderedMatrix(a), OrderedMatrix(h)
+        x = rng.standard_normal((41, a.shape[0])) * 10.0
+        u = rng.uniform(5.0, 15.0, (41, steps))
+        want = x
+        for s in range(steps):
+            want = f(want) + b[:, 0] * u[:, s][:, None] + b[:, 1]
+        got = f.affine(x, b, u)
+        np.testing.assert_array_equal(got, want)
+        y = rng.standard_normal((41, h.shape[0]))
+        np.testing.assert_array_equal(hm.correct(x, y, k), x + dense_apply(k, y - hm(x)))
+        for r in (0, 17, 40):
+            np.testing.assert_array_equal(f.affine(x[r:r + 1], b, u[r:r + 1])[0], got[r])
+            np.testing.assert_array_equal(hm.correct(x[r:r + 1], y[r:r + 1], k)[0], hm.correct(x, y, k)[r])
+
+
+@pytest.mark.parametrize("n_pred, bridge", [(0, 0), (1, 0), (1, 1), (2, 3), (0, 2)])
+def test_the_compiled_filter_decision_is_its_three_numpy_steps(n_pred, bridge):
+    """kernels.fixed_gain_filter (BatchSteadyStateObserver's decision): predict through
+    n_pred commands, correct, store, bridge through the rest -- the numpy forms composed,
+    bit for bit, for any subset and order of episodes, the others' states untouched."""
+    from dockbench.baselines.batched import dense_apply
+    from dockbench.kernels import fixed_gain_filter
+
+    rng = np.random.default_rng(10 * n_pred + bridge)
+    n, episodes = 6, 30
+    fm, hm = OrderedMatrix(rng.standard_normal((n, n)) * (rng.random((n, n)) < 0.5)), OrderedMatrix(
+        rng.standard_normal((3, n)) * (rng.random((3, n)) < 0.6))
+    b, k = rng.standard_normal((n, 2)), rng.standard_normal((n, 3))
+    x_all = rng.standard_normal((episodes, n))
+    uh = rng.uniform(5.0, 15.0, (n_pred + bridge, episodes))
+    index = rng.permutation(episodes)[:17]
+    y = rng.standard_normal((index.size, 3))
+    want_x = x_all.copy()
+    x = x_all[index]
+    for s in range(n_pred):
+        x = fm(x) + b[:, 0] * uh[s, index][:, None] + b[:, 1]
+    x = x + dense_apply(k, y - hm(x))
+    want_x[index] = x
+    for s in range(n_pred, n_pred + bridge):
+        x = fm(x) + b[:, 0] * uh[s, index][:, None] + b[:, 1]
+    got = fixed_gain_filter(x_all, index, y, uh, n_pred, fm.cols, fm.coef, b, hm.cols, hm.coef, k,
+                            np.empty((index.size, n)))
+    np.testing.assert_array_equal(got, x)
+    np.testing.assert_array_equal(x_all, want_x)
+
+
 @pytest.mark.parametrize("latency,tau,shape", [(0, 0.05, "exponential"), (2, 0.0, "exponential"),
                                                (3, 0.05, "braking")])
 def test_other_latencies_lags_and_references(write_suite, latency, tau, shape):

@@ -230,16 +230,27 @@ def test_the_compiled_search_at_the_edges_of_its_bracket():
 
 
 def test_episodes_use_the_kernels_warm_compiled():
-    """warm() must compile the signatures the cores pass (read-only deck arrays included), or
-    the first touchdown of a process compiles inside its episode's wall-clock budget."""
+    """warm() must compile the signatures the cores and the batched filters pass (read-only
+    deck arrays included), or the first touchdown or batched decision of a process compiles
+    inside its episode's wall-clock budget."""
     from dockbench import kernels
+    from dockbench.batch import run_batch
     from dockbench.episode import run_episode
     from dockbench.registry import build_controller, resolve_controller
-    from dockbench.scenarios import make_scenario
+    from dockbench.scenarios import make_scenarios, scenario_keys
     from dockbench.suites import load_suite
 
+    compiled = [kernels.deck_grid, kernels.locate_touchdown, kernels.ordered_affine, kernels.ordered_correct,
+                kernels.fixed_gain_filter]
     kernels.warm()
-    before = (len(kernels.deck_grid.signatures), len(kernels.locate_touchdown.signatures))
-    res = run_episode(make_scenario(load_suite("offshore"), "ss4", 1), build_controller(resolve_controller("lqr")))
+    before = [len(k.signatures) for k in compiled]
+    suite = load_suite("offshore")
+    scs = make_scenarios(suite, scenario_keys(suite, episodes=3))
+    res = run_episode(scs[1], build_controller(resolve_controller("lqr")))
     assert res.landed
-    assert (len(kernels.deck_grid.signatures), len(kernels.locate_touchdown.signatures)) == before
+    for cid in ("lqr", "kf-lqr"):  # the steady-state observer; the Kalman filter and its latency bridge
+        spec = resolve_controller(cid)
+        rows = run_batch(scs, build_controller(spec), controller_id=cid,
+                         controller_factory=lambda spec=spec: build_controller(spec))
+        assert sum(r.landed for r in rows) >= len(scs) - 2
+    assert [len(k.signatures) for k in compiled] == before
