@@ -289,8 +289,9 @@ class ExactPlant:
 
         h is sampled at the sub-steps; inside the first sub-interval where it is <= 0, z is
         the Taylor series of the exact in-step state and the crossing is refined with
-        scipy's Brent algorithm to 1e-9 s -- compiled with the deck sum
-        (:func:`dockbench.kernels.locate_touchdown`).
+        scipy's Brent algorithm to 1e-9 s -- compiled, with the deck as its Taylor
+        polynomial about the step's start (exact to ~1e-17 x sum |a_k|; summed directly for
+        waves too short for that) (:func:`dockbench.kernels.locate_touchdown`).
         """
         from dockbench.kernels import locate_touchdown
 

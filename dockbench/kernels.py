@@ -1,21 +1,27 @@
-"""Compiled inner loops (numba): the deck on a time grid and the touchdown search.
+"""Compiled inner loops (numba): the deck on a time grid, the touchdown search, and the
+row loops of the baselines' batched filters.
 
-Owns: the two loops every episode runs that numpy cannot make cheap -- the sum of ~200
-deck components at every control step, and locating a touchdown inside a step (a sub-grid
-of the step, then Brent's method on the exact in-step state). In numpy they were ~220 of an
-offshore episode's ~520 us (``benchmarks/episode_costs.py``), spent on temporaries and
-call overhead rather than arithmetic. Does not own: what is summed (``dockbench.waves``) or
-the plant matrices (``dockbench.dynamics``), which call these.
+Owns: the loops every episode runs that numpy cannot make cheap -- the sum of ~200 deck
+components at every control step (:func:`deck_grid`); locating a touchdown inside a step
+(:func:`locate_touchdown`: a sub-grid of the step, then Brent's method on the exact in-step
+state against the deck's Taylor polynomial about the step's start); and, for batched
+controllers, the fixed-order filter arithmetic of ``baselines/batched.py`` row by row
+(:func:`ordered_affine`, :func:`ordered_correct`, :func:`fixed_gain_filter`). In numpy they
+were spent on temporaries and call overhead rather than arithmetic (the deck and the search
+were ~220 of an offshore episode's ~520 us, the LQR observer ~60; ``benchmarks/episode_costs.py``).
+Does not own: what is summed (``dockbench.waves``), the plant matrices (``dockbench.dynamics``)
+or the filters' designs (``baselines``), which call these.
 
-Both the one-episode and the batched core call the same kernels, and a record's result
-never depends on the other records of a call, so the two paths stay bit-identical by
-construction. The kernels are plain IEEE arithmetic in a fixed order (numba's default: no
-fast-math, no contraction into FMA) plus libm's ``cos``/``sin``, so the same machine and
-library versions give the same bits in any process. Compiled on first use (~3 s) and
-cached next to this file (``cache=True``), so a later process loads them (~0.25 s, plus
-~0.3 s to import numba); numba's compiler and runtime add ~125 MB to a process's RSS.
+Both the one-episode and the batched core call the same kernels, and a record's (a row's)
+result never depends on the other records of a call, so the two paths stay bit-identical
+by construction. The kernels are plain IEEE arithmetic in a fixed order (numba's default:
+no fast-math, no contraction into FMA) plus libm's ``cos``/``sin``, so the same machine and
+library versions give the same bits in any process; the filter kernels perform exactly the
+numpy forms' operations in their order, so they equal them to the bit (tests). Compiled on
+first use (~10 s for all five) and cached next to this file (``cache=True``), so a later
+process loads them (~0.4 s, plus ~0.3 s to import numba); numba's compiler and runtime add
+~125 MB to a process's RSS.
 """
-
 from __future__ import annotations
 
 import math
@@ -371,8 +377,8 @@ def fixed_gain_filter(x_all, index, y, uh, n_pred, f_cols, f_coef, b, h_cols, h_
 def warm() -> None:
     """Compile (or load from the cache) the kernels for the argument types the cores and the
     baselines' batched filters pass, so that no episode's wall-clock budget pays for it (the
-    harness calls this once per process before its first episode; ~3 s the first time after
-    an install, ms after)."""
+    harness calls this once per process before its first episode; ~10 s the first time after
+    an install, ~0.4 s after)."""
     w, ph, amp = np.ones((1, 2)), np.zeros((1, 2)), np.full((1, 2), 0.1)
     deck_grid(w, ph, amp, 0.0, 0.05, 3, 2, True, np.empty((1, 3, 3)))
     deck = [a[0].copy() for a in (w, ph, amp)]
