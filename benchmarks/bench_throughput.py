@@ -17,7 +17,9 @@
 Both run the offshore suite's scenarios, at two sizes (episodes per condition); the marginal
 cost per step is (T_large - T_small) / (steps_large - steps_small), so start-up (imports,
 process start, scenario building that does not scale) cancels. Every timed run is repeated
-``--repeat`` times and the fastest taken, on both sides alike. Their ratio is printed, and
+``--repeat`` times, the repetitions interleaved (each round times every side at both sizes,
+so the VM's slow and fast spells fall on all sides alike), and the fastest taken, on all
+sides alike. Their ratio is printed, and
 the steps/s of the batched core alone (BatchLandingSim with a constant command).
 """
 
@@ -156,7 +158,7 @@ def main() -> None:
     ap.add_argument("--controllers", default="ppo,lqr", help="dockbench ids to time (learned policy, LQR)")
     ap.add_argument("--small", type=int, default=20, help="episodes per condition, small run")
     ap.add_argument("--large", type=int, default=200, help="episodes per condition, large run")
-    ap.add_argument("--repeat", type=int, default=2,
+    ap.add_argument("--repeat", type=int, default=3,
                     help="repetitions of every timed run, the paper-style loop's too (the fastest is taken)")
     args = ap.parse_args()
     suite = load_suite("offshore")
@@ -165,29 +167,25 @@ def main() -> None:
     print(f"{'':34}{'marginal us/step':>18}")
     for cid in [c.strip() for c in args.controllers.split(",") if c.strip()]:
         kind = "lqr" if "lqr" in cid else "mlp"
-
-        def best(fn, n, arg):
-            return min((fn(arg, n) for _ in range(args.repeat)), key=lambda r: r[0])
-
-        def paper(kind, n):
-            return paper_loop(suite, n, kind)
-
-        m_paper = marginal(best(paper, args.small, kind), best(paper, args.large, kind))
-
-        m_h = marginal(best(dockbench_harness, args.small, cid), best(dockbench_harness, args.large, cid))
-
-        def in_process(cid, n):
-            return dockbench_harness(cid, n, workers=0)
-
-        in_process(cid, 2)  # imports and first-use caches, which the worker runs pay every time
-        m_h0 = marginal(best(in_process, args.small, cid), best(in_process, args.large, cid))
-        m_db = marginal(best(dockbench_run, args.small, cid), best(dockbench_run, args.large, cid))
+        sides = {"paper": lambda n, kind=kind: paper_loop(suite, n, kind),
+                 "worker": lambda n, cid=cid: dockbench_harness(cid, n),
+                 "in-process": lambda n, cid=cid: dockbench_harness(cid, n, workers=0),
+                 "run": lambda n, cid=cid: dockbench_run(cid, n)}
+        sides["in-process"](2)  # imports and first-use caches, which the worker runs pay every time
+        # the repetitions are interleaved -- each round times every side at both sizes -- so that
+        # the VM's slow and fast spells (a factor of ~2 here) fall on all sides alike
+        runs: dict[tuple[str, int], list[tuple[float, int]]] = {}
+        for _ in range(args.repeat):
+            for side, fn in sides.items():
+                for n in (args.small, args.large):
+                    runs.setdefault((side, n), []).append(fn(n))
+        m = {side: marginal(min(runs[(side, args.small)]), min(runs[(side, args.large)])) for side in sides}
         label = "LSODA + torch MLP" if kind == "mlp" else "LSODA + numpy LQR"
-        print(f"paper-style loop ({label:17s}){1e6 * m_paper:18.1f}")
-        print(f"dockbench harness, {cid:14s}{1e6 * m_h:18.2f}   ratio {m_paper / m_h:6.0f}x")
-        print(f"  the same in this process       {1e6 * m_h0:18.2f}   ratio {m_paper / m_h0:6.0f}x"
+        print(f"paper-style loop ({label:17s}){1e6 * m['paper']:18.1f}")
+        print(f"dockbench harness, {cid:14s}{1e6 * m['worker']:18.2f}   ratio {m['paper'] / m['worker']:6.0f}x")
+        print(f"  the same in this process       {1e6 * m['in-process']:18.2f}   ratio {m['paper'] / m['in-process']:6.0f}x"
               "  (workers=0: no result pipe, no second process)")
-        print(f"dockbench run --controllers {cid:6s}{1e6 * m_db:18.2f}   ratio {m_paper / m_db:6.0f}x"
+        print(f"dockbench run --controllers {cid:6s}{1e6 * m['run']:18.2f}   ratio {m['paper'] / m['run']:6.0f}x"
               "  (with store and statistics)")
     rate = batched_core_rate(suite)
     print(f"batched core alone (2000 episodes, PD law inline): {rate / 1e6:.2f} M episode-steps/s")
