@@ -22,6 +22,7 @@ first use (~10 s for all five) and cached next to this file (``cache=True``), so
 process loads them (~0.4 s, plus ~0.3 s to import numba); numba's compiler and runtime add
 ~125 MB to a process's RSS.
 """
+
 from __future__ import annotations
 
 import math
@@ -361,18 +362,16 @@ def fixed_gain_filter(x_all, index, y, uh, n_pred, f_cols, f_coef, b, h_cols, h_
     p = np.empty(max(f_cols.shape[1], h_cols.shape[1]))
     for r in range(index.size):
         e = index[r]
-        for i in range(n):  # element loops, not slices: a slice is a view, refcounted
-            xr[i] = x_all[e, i]
+        xr[:] = x_all[e]
         for s in range(n_pred):
             _affine_row(f_cols, f_coef, b, uh[s, e], xr, yr, p)
         _correct_row(h_cols, h_coef, k, y, r, xr, res, p)
-        for i in range(n):
-            x_all[e, i] = xr[i]
+        x_all[e] = xr
         for s in range(n_pred, uh.shape[0]):
             _affine_row(f_cols, f_coef, b, uh[s, e], xr, yr, p)
-        for i in range(n):
-            now[r, i] = xr[i]
+        now[r] = xr
     return now
+
 
 def warm() -> None:
     """Compile (or load from the cache) the kernels for the argument types the cores and the
