@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import gc
 import multiprocessing as mp
 import os
 import sys
@@ -227,6 +228,36 @@ def _stdout_to_stderr():
             os.close(saved)
 
 
+@contextlib.contextmanager
+def _collector_spared():
+    """While the block runs, the cyclic garbage collector leaves alone what exists at its start.
+
+    A full collection walks every tracked object, ~200 000 once numpy, scipy and numba are
+    imported, and costs ~130 ms on the 2-core VM; a 1600-episode LQR run (~0.6 s) triggered
+    one, whichever side of the benchmark's two sizes it fell on (``gc.callbacks`` timing,
+    ``benchmarks/bench_gc.py``). ``gc.freeze()`` moves those objects to a generation no
+    collection visits; they are still freed by reference counting, only cycles among them
+    wait for ``gc.unfreeze()`` at the end. Objects made during the block are collected as
+    usual. Does nothing if the caller froze objects itself: that freeze is its to manage.
+    """
+    if gc.get_freeze_count():
+        yield
+        return
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+
+
+def _spare_from_collector() -> None:
+    """In a worker process, between tasks: collect the cycles the task left, then freeze what
+    survives (modules, controllers, the scenario cache) so later collections skip it (see
+    :func:`_collector_spared`; the worker owns its process and never unfreezes)."""
+    gc.collect()
+    gc.freeze()
+
+
 def _worker_main(conn, suite: Suite, specs: list[ControllerSpec], facts: bool = False) -> None:
     """Worker process: receive batches, send ("start", [i...]) / ("result", i, record) / ("idle",)."""
     import signal
@@ -246,6 +277,7 @@ def _serve(conn, suite: Suite, specs: list[ControllerSpec], facts: bool) -> None
 
     pin_blas_threads()
     runner = _Runner(suite, specs, facts=facts)
+    _spare_from_collector()  # the imports and the kernels
     while True:
         try:
             batch = conn.recv()
@@ -267,6 +299,7 @@ def _serve(conn, suite: Suite, specs: list[ControllerSpec], facts: bool) -> None
                 conn.send(("result", i, runner.run(item)))
         _flush_c_stdout()  # a controller's C-level output, now rather than at the worker's end
         conn.send(("idle",))
+        _spare_from_collector()  # while the driver sends the next task
 
 
 def _context():
@@ -364,9 +397,19 @@ def run_items(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem], 
 
     ``workers = 0`` runs in this process (no crash isolation; the in-episode alarm still
     guards hangs). Otherwise ``workers`` processes share the items in tasks
-    (:func:`make_tasks`; ``batchable`` names the controllers with ``act_batch``).
+    (:func:`make_tasks`; ``batchable`` names the controllers with ``act_batch``). The
+    objects that exist when it is called are spared the cyclic collector while it runs
+    (:func:`_collector_spared`), in the workers those of their imports and earlier tasks.
     """
     tasks = make_tasks(items, workers=workers, batchable=batchable, batch_size=batch_size)
+    with _collector_spared():
+        _run_tasks(suite, specs, items, tasks, sink, workers, scenario_facts)
+
+
+def _run_tasks(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem],
+               tasks: list[list[tuple[int, WorkItem]]], sink: ResultSink, workers: int,
+               scenario_facts: bool) -> None:
+    """:func:`run_items`' work: in this process (``workers <= 0``) or in a pool."""
     if workers <= 0:
         with _stdout_to_stderr():  # as in the workers
             runner = _Runner(suite, specs, facts=scenario_facts)

@@ -624,3 +624,43 @@ def test_batches_that_mix_cached_and_new_scenarios_survive_cache_eviction(smoke_
     small_cache = rows(3)
     monkeypatch.setattr(_Runner, "_SCENARIO_CACHE", 1024)
     assert small_cache == rows(3) and len(small_cache) == 16
+
+
+def test_a_run_spares_the_objects_it_started_with_from_the_collector(smoke_suite):
+    """A full collection walks every tracked object (~200 000 after the imports; ~130 ms on
+    the 2-core VM, a fifth of a 1600-episode LQR run): run_items freezes what exists when it
+    starts and unfreezes it at the end, and leaves a caller's own freeze alone."""
+    import gc
+
+    from dockbench.harness import WorkItem, run_items
+    from dockbench.registry import resolve_controller
+    from dockbench.scenarios import scenario_keys
+
+    specs = [resolve_controller(f"{UC}:SimplePD")]
+    items = [WorkItem(0, k) for k in scenario_keys(smoke_suite, episodes=2)]
+    assert gc.get_freeze_count() == 0
+    seen: list[int] = []
+    run_items(smoke_suite, specs, items, lambda r: seen.append(gc.get_freeze_count()), workers=0)
+    assert len(seen) == len(items) and min(seen) > 10_000  # the interpreter's and the imports' objects
+    assert gc.get_freeze_count() == 0
+    gc.freeze()
+    try:
+        mine = gc.get_freeze_count()
+        run_items(smoke_suite, specs, items, lambda r: None, workers=0)
+        # not unfrozen, nothing added (frozen objects that reference counting frees leave it)
+        assert mine - 100 <= gc.get_freeze_count() <= mine
+    finally:
+        gc.unfreeze()
+
+
+def test_a_worker_spares_its_imports_from_the_collector(smoke_suite):
+    from dockbench.harness import WorkItem, run_items
+    from dockbench.registry import resolve_controller
+    from dockbench.scenarios import scenario_keys
+
+    specs = [resolve_controller(f"{UC}:ReportsFrozenObjects")]
+    items = [WorkItem(0, k) for k in scenario_keys(smoke_suite, episodes=1)]
+    out = []
+    run_items(smoke_suite, specs, items, out.append, workers=1)
+    counts = [int(r.error.rsplit("frozen=", 1)[1]) for r in out]
+    assert len(counts) == len(items) and min(counts) > 10_000, [r.error for r in out]
