@@ -8,7 +8,8 @@ timers around the pieces: building the scenarios, setting up the batch (plants, 
 bank), sampling the deck, the touchdown search, and the batch's steps (which contain the
 deck blocks after the first and the searches). The fastest of ``--repeat`` runs is printed
 as us per episode and per step; what the pieces leave is the controller, the shadow
-latency measurement and the results. (cProfile, ``profile_harness.py``, names the
+latency measurement and the results. The cyclic garbage collector's time (``gc.callbacks``)
+is a piece too, wherever it falls. (cProfile, ``profile_harness.py``, names the
 functions, but its overhead distorts a loop of small numpy calls.)
 """
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import gc
 import time
 
 from dockbench import batch, dynamics, harness, waves
@@ -64,6 +66,17 @@ def main() -> None:
     pieces.append((batch, "finish_result", "episode rows (finish_result)"))
     for owner, name, label in pieces:
         setattr(owner, name, _timed(getattr(owner, name), label, acc))
+    gc_label = "garbage collection (gc.callbacks)"
+    gc_start = [0.0]
+
+    def gc_timer(phase, info):
+        if phase == "start":
+            gc_start[0] = time.perf_counter()
+        else:
+            acc[gc_label] += time.perf_counter() - gc_start[0]
+
+    gc.callbacks.append(gc_timer)
+    pieces.append((None, None, gc_label))
     best = None
     for _ in range(args.repeat):
         acc.clear()
