@@ -30,6 +30,7 @@ from dockbench.errors import ConfigError
 from dockbench.harness import (
     WORKER_CRASH_ERROR,
     WorkItem,
+    _collector_spared,
     _failure,
     _groups,
     _Runner,
@@ -53,10 +54,11 @@ def _run_batch(run_token: int, suite: Suite, specs: list[ControllerSpec], batch:
         _RUNNERS.clear()
         runner = _RUNNERS[run_token] = _Runner(suite, specs, facts=facts)
     out = []
-    for group in _groups(list(enumerate(batch))):
-        chunk = [item for _, item in group]
-        results = runner.try_batch(chunk)
-        out += results if results is not None else [runner.run(item) for item in chunk]
+    with _collector_spared():  # as in the local workers; the process is Ray's, so unfrozen after
+        for group in _groups(list(enumerate(batch))):
+            chunk = [item for _, item in group]
+            results = runner.try_batch(chunk)
+            out += results if results is not None else [runner.run(item) for item in chunk]
     return out
 
 
