@@ -10,7 +10,8 @@ and nothing else), which runs the controller's offshore episodes in-process once
 collector left as it is (``harness._run_tasks``, which ``run_items`` wraps). ``gc.callbacks``
 times every collection by generation. The repetitions alternate the two ways; printed are
 the medians of the marginal cost per step, (T_large - T_small) / (steps_large - steps_small),
-and of the time spent in full (generation 2) collections during the two timed runs.
+of the time spent in full (generation 2) collections during the two timed runs, and of the
+number of objects the collector tracks when they start.
 """
 
 from __future__ import annotations
@@ -54,9 +55,10 @@ def run(n):
     return time.perf_counter() - t0, sum(r.steps for r in rows)
 
 run(2)
+tracked = len(gc.get_objects())
 gc.callbacks.append(timer)
 (ts, ss), (tl, sl) = run(small), run(large)
-print(json.dumps({"marginal_us": 1e6 * (tl - ts) / (sl - ss), "full_gc_ms": 1e3 * spent[2],
+print(json.dumps({"marginal_us": 1e6 * (tl - ts) / (sl - ss), "full_gc_ms": 1e3 * spent[2], "tracked": tracked,
                   "young_gc_ms": 1e3 * (spent[0] + spent[1])}))
 """
 
@@ -85,6 +87,7 @@ def main() -> None:
         r = runs[spared]
         med = {k: statistics.median(x[k] for x in r) for k in r[0]}
         print(f"{label:28}{med['marginal_us']:18.2f}{med['full_gc_ms']:22.1f}{med['young_gc_ms']:10.1f}")
+    print(f"objects the collector tracks after the warm-up run: {statistics.median(x['tracked'] for x in runs[False]):.0f}")
 
 
 if __name__ == "__main__":

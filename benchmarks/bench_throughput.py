@@ -19,8 +19,10 @@ cost per step is (T_large - T_small) / (steps_large - steps_small), so start-up 
 process start, scenario building that does not scale) cancels. Every timed run is repeated
 ``--repeat`` times, the repetitions interleaved (each round times every side at both sizes,
 so the VM's slow and fast spells fall on all sides alike), and the fastest taken, on all
-sides alike. Their ratio is printed, and
-the steps/s of the batched core alone (BatchLandingSim with a constant command).
+sides alike. Their ratio is printed, what does not scale (the small run's time less its steps
+at the marginal cost) with the spread of the small run's time over the repetitions -- on a
+noisy machine a start-up that moves by as much as the large run's marginal part makes the
+ratio noisy -- and the steps/s of the batched core alone (BatchLandingSim with a constant command).
 """
 
 from __future__ import annotations
@@ -180,6 +182,11 @@ def main() -> None:
                 for n in (args.small, args.large):
                     runs.setdefault((side, n), []).append(fn(n))
         m = {side: marginal(min(runs[(side, args.small)]), min(runs[(side, args.large)])) for side in sides}
+        # what does not scale: the small run's time less its steps at the marginal cost, and
+        # how much the small run's time moved between repetitions (the start-up's noise)
+        fixed = {side: (min(runs[(side, args.small)])[0] - m[side] * min(runs[(side, args.small)])[1],
+                        max(t for t, _ in runs[(side, args.small)]) - min(t for t, _ in runs[(side, args.small)]))
+                 for side in sides}
         label = "LSODA + torch MLP" if kind == "mlp" else "LSODA + numpy LQR"
         print(f"paper-style loop ({label:17s}){1e6 * m['paper']:18.1f}")
         print(f"dockbench harness, {cid:14s}{1e6 * m['worker']:18.2f}   ratio {m['paper'] / m['worker']:6.0f}x")
@@ -187,6 +194,8 @@ def main() -> None:
               "  (workers=0: no result pipe, no second process)")
         print(f"dockbench run --controllers {cid:6s}{1e6 * m['run']:18.2f}   ratio {m['paper'] / m['run']:6.0f}x"
               "  (with store and statistics)")
+        print("  what does not scale (small run less its steps at the marginal cost; spread of the small run's "
+              "time over the repetitions): " + ", ".join(f"{side} {f:.2f} s (+-{s / 2:.2f})" for side, (f, s) in fixed.items()))
     rate = batched_core_rate(suite)
     print(f"batched core alone (2000 episodes, PD law inline): {rate / 1e6:.2f} M episode-steps/s")
 
