@@ -654,13 +654,7 @@ def test_a_run_spares_the_objects_it_started_with_from_the_collector(smoke_suite
 
 
 def test_a_worker_spares_its_imports_from_the_collector(smoke_suite):
-    from dockbench.harness import WorkItem, run_items
-    from dockbench.registry import resolve_controller
-    from dockbench.scenarios import scenario_keys
+    from dockbench.harness import run_items
+    from tests.fixtures.user_controllers import frozen_counts
 
-    specs = [resolve_controller(f"{UC}:ReportsFrozenObjects")]
-    items = [WorkItem(0, k) for k in scenario_keys(smoke_suite, episodes=1)]
-    out = []
-    run_items(smoke_suite, specs, items, out.append, workers=1)
-    counts = [int(r.error.rsplit("frozen=", 1)[1]) for r in out]
-    assert len(counts) == len(items) and min(counts) > 10_000, [r.error for r in out]
+    assert min(frozen_counts(run_items, smoke_suite)) > 10_000

@@ -109,14 +109,7 @@ def test_a_bad_ray_address_is_bad_input(tmp_path, capsys, extra, message):
 def test_a_ray_task_spares_its_processs_objects_from_the_collector(smoke_suite):
     """As the local workers (tests/test_harness.py): a full collection over the imports'
     objects was ~130 ms per 1600-episode run; a Ray task freezes them while it runs."""
-    from dockbench.harness import WorkItem
     from dockbench.raybackend import run_items_ray
-    from dockbench.registry import resolve_controller
-    from dockbench.scenarios import scenario_keys
+    from tests.fixtures.user_controllers import frozen_counts
 
-    specs = [resolve_controller(f"{UC}:ReportsFrozenObjects")]
-    items = [WorkItem(0, k) for k in scenario_keys(smoke_suite, episodes=1)]
-    out = []
-    run_items_ray(smoke_suite, specs, items, out.append, workers=1)
-    counts = [int(r.error.rsplit("frozen=", 1)[1]) for r in out]
-    assert len(counts) == len(items) and min(counts) > 10_000, [r.error for r in out]
+    assert min(frozen_counts(run_items_ray, smoke_suite)) > 10_000
