@@ -524,6 +524,10 @@ def _paired_between(run_a: Path, run_b: Path) -> dict[str, dict[str, Any]]:
     return out
 
 
+TAIL_FLOOR_US = 1000.0
+"""Least p99 bound :func:`suggest_thresholds` writes, in us: 2 % of the default 50 ms control period."""
+
+
 def suggest_thresholds(run_dir: str | Path, *, margin: str = "5%", inference_factor: float = 10.0) -> str:
     """A threshold file that the run itself passes, with ``margin`` of slack on landing quality
     and ``inference_factor`` x on inference time (timing is the noisy part of a CI machine).
@@ -531,6 +535,14 @@ def suggest_thresholds(run_dir: str | Path, *, margin: str = "5%", inference_fac
     Pooled per controller: success rate (min), impact velocity median and p95 and time to land
     median (max), inference p99 (max); per sea state: success rate (min). Meant to be
     reviewed and committed as a regression gate: a later run that lands worse fails it.
+
+    The p99 gets ``inference_factor`` x but at least :data:`TAIL_FLOOR_US`: a batched
+    controller's pooled p99 rests on one or two timed episodes (~100-200 decisions: their
+    second-largest), so a couple of scheduler or page-fault stalls move it ~20x on a loaded
+    VM (a 16 us p99 measured 276 in a CI run), and the floor keeps the gate on stalls that
+    matter at a 20 Hz control rate rather than on noise. A median bound
+    (``"inference_us.p50"``, robust to stalls) is left to the user to add: naming it in the
+    file also makes ``--baseline`` compare it, a relative latency comparison.
     """
     tol = parse_tolerance(margin, "--margin")
     summary = _load_summary(Path(run_dir))
@@ -553,7 +565,7 @@ def suggest_thresholds(run_dir: str | Path, *, margin: str = "5%", inference_fac
                 lines.append(f'"{metric}" = {{ max = {upper(v * (1 + tol) + 1e-3)} }}')
         p99 = g["inference_us"].get("p99")
         if p99 is not None:
-            lines.append(f'"inference_us.p99" = {{ max = {upper(max(p99 * inference_factor, 100.0))} }}')
+            lines.append(f'"inference_us.p99" = {{ max = {upper(max(p99 * inference_factor, TAIL_FLOOR_US))} }}')
         for cond, groups in summary["conditions"].items():
             if cid in groups:
                 key = cid if _bare(cid) else f'"{cid}"'

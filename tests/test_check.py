@@ -402,3 +402,22 @@ def test_a_summary_of_an_earlier_statistics_version_is_rebuilt_not_judged(runs, 
     run = load_run(old)
     assert "earlier version of the statistics" in run.summary_source
     assert run.summary["controllers"]["simple-pd"]["impact_velocity"]["median_ci95"] != [0.0, 0.0]
+
+
+def test_written_latency_bounds_have_a_floor_under_the_tail(runs, tmp_path):
+    """The pooled p99, which a couple of stalls move ~20x on a loaded VM, is gated at 10x but
+    never below 1 ms; no median bound is written (it would opt into --baseline's comparison)."""
+    import shutil
+
+    from dockbench.check import suggest_thresholds
+
+    good, _ = runs
+    run = tmp_path / "latency"
+    shutil.copytree(good, run)
+    doc = json.loads((run / "summary.json").read_text())
+    (cid,) = doc["controllers"]
+    for p99, bound in ((250.0, "2500"), (16.2, "1000")):
+        doc["controllers"][cid]["inference_us"]["p99"] = p99
+        (run / "summary.json").write_text(json.dumps(doc))
+        text = suggest_thresholds(run)
+        assert f'"inference_us.p99" = {{ max = {bound} }}' in text and "inference_us.p50" not in text
