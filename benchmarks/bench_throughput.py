@@ -181,12 +181,15 @@ def main() -> None:
             for side, fn in sides.items():
                 for n in (args.small, args.large):
                     runs.setdefault((side, n), []).append(fn(n))
-        m = {side: marginal(min(runs[(side, args.small)]), min(runs[(side, args.large)])) for side in sides}
+        best = {key: min(r) for key, r in runs.items()}
+        m = {side: marginal(best[(side, args.small)], best[(side, args.large)]) for side in sides}
         # what does not scale: the small run's time less its steps at the marginal cost, and
         # how much the small run's time moved between repetitions (the start-up's noise)
-        fixed = {side: (min(runs[(side, args.small)])[0] - m[side] * min(runs[(side, args.small)])[1],
-                        max(t for t, _ in runs[(side, args.small)]) - min(t for t, _ in runs[(side, args.small)]))
-                 for side in sides}
+        fixed = {}
+        for side in sides:
+            t_small, steps_small = best[(side, args.small)]
+            spread = max(t for t, _ in runs[(side, args.small)]) - t_small
+            fixed[side] = (t_small - m[side] * steps_small, spread)
         label = "LSODA + torch MLP" if kind == "mlp" else "LSODA + numpy LQR"
         print(f"paper-style loop ({label:17s}){1e6 * m['paper']:18.1f}")
         print(f"dockbench harness, {cid:14s}{1e6 * m['worker']:18.2f}   ratio {m['paper'] / m['worker']:6.0f}x")
