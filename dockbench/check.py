@@ -540,9 +540,11 @@ def suggest_thresholds(run_dir: str | Path, *, margin: str = "5%", inference_fac
     controller's pooled p99 rests on one or two timed episodes (~100-200 decisions: their
     second-largest), so a couple of scheduler or page-fault stalls move it ~20x on a loaded
     VM (a 16 us p99 measured 276 in a CI run), and the floor keeps the gate on stalls that
-    matter at a 20 Hz control rate rather than on noise. A median bound
-    (``"inference_us.p50"``, robust to stalls) is left to the user to add: naming it in the
-    file also makes ``--baseline`` compare it, a relative latency comparison.
+    matter at a 20 Hz control rate rather than on noise -- though on a 2-core machine running
+    two workers and the driver, stalls of ~3 ms reach it too (``thresholds/smoke.toml`` gates
+    the median there). A median bound (``"inference_us.p50"``, robust to stalls) is left to
+    the user to add: naming it in the file also makes ``--baseline`` compare it, a relative
+    latency comparison.
     """
     tol = parse_tolerance(margin, "--margin")
     summary = _load_summary(Path(run_dir))
