@@ -658,3 +658,16 @@ def test_a_worker_spares_its_imports_from_the_collector(smoke_suite):
     from tests.fixtures.user_controllers import frozen_counts
 
     assert min(frozen_counts(run_items, smoke_suite)) > 10_000
+
+
+def test_workers_are_forked_from_a_server_that_loaded_the_kernels(smoke_suite):
+    """The fork server imports dockbench.workerinit (the harness and the compiled kernels),
+    so a worker does not load numba and the kernels itself (~0.45 s per worker)."""
+    import multiprocessing as mp
+
+    from dockbench.harness import run_items
+    from tests.fixtures.user_controllers import worker_reports
+
+    if "forkserver" not in mp.get_all_start_methods():
+        pytest.skip("no forkserver start method here (workers are spawned)")
+    assert worker_reports(run_items, smoke_suite, "ReportsPreloaded") == [1] * len(smoke_suite.conditions)
