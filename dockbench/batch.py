@@ -5,7 +5,8 @@ sensors with latency, in-step touchdown location, per-episode termination) and
 :func:`run_batch`, the episode runner for controllers that provide the optional batched
 interface ``reset_batch(specs)`` / ``act_batch(obs: BatchObservation) -> array``. Does not
 own the physics' definition: every number comes from the same functions as the one-episode
-path (``dynamics.zoh_step``, ``ExactPlant.locate/state_at``,
+path (``ExactPlant.locate/state_at``, ``dynamics.zoh_step`` and ``ExactPlant.contact_guard``
+whose arithmetic ``kernels.batch_step`` performs row by row in their order,
 ``simulation.deck_block``, or ``waves.DeckBatch`` which reproduces it for many decks at
 once), in the same order, so a test can demand identical tables.
 
@@ -27,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-from dockbench.dynamics import ExactPlant, zoh_step
+from dockbench.dynamics import ExactPlant
 from dockbench.episode import CONTROLLER_FAULTS, EpisodeResult, WallClock, finish_result, set_timing
 from dockbench.errors import EpisodeTimeoutError
 from dockbench.scenarios import Scenario
@@ -82,12 +83,15 @@ class BatchLandingSim:
     """N scenarios of one suite stepped together; finished episodes leave the active set."""
 
     def __init__(self, scenarios: list[Scenario]):
+        from dockbench.kernels import batch_step  # numba: imported where an episode runs
+
+        self._step_rows = batch_step
         self.scenarios = scenarios
         s = scenarios[0].suite
         self.n = len(scenarios)
-        self.dt = s.dynamics.dt_s
-        self.u_min, self.u_max = s.dynamics.u_min_mps2, s.dynamics.u_max_mps2
-        self.max_steps, self.max_height = s.max_steps, s.success.max_height_m
+        self.dt = float(s.dynamics.dt_s)  # floats: the step kernel is compiled for them
+        self.u_min, self.u_max = float(s.dynamics.u_min_mps2), float(s.dynamics.u_max_mps2)
+        self.max_steps, self.max_height = s.max_steps, float(s.success.max_height_m)
         self.latency = s.sensors.latency_steps
         bounds = [plant_bounds(sc) for sc in scenarios]  # built together, each as ExactPlant(...)
         self.plants = ExactPlant.many([sc.plant for sc in scenarios], self.dt,
@@ -112,7 +116,7 @@ class BatchLandingSim:
         self.k, self.t = 0, 0.0
         self.ids = np.arange(self.n)
         self._rc: dict | None = None
-        self.x = [np.array(col) for col in zip(*[initial_state(sc) for sc in self.scenarios])]
+        self.x = np.ascontiguousarray(np.array([initial_state(sc) for sc in self.scenarios], dtype=float).T)  # (n, N)
         self.touchdown: list[Touchdown | None] = [None] * self.n
         self.reason: list[str | None] = [None] * self.n
         self.steps = np.zeros(self.n, dtype=int)
@@ -135,7 +139,8 @@ class BatchLandingSim:
         """The deck and the sensor noise of the active episodes over steps [b, b + 1) x DECK_BLOCK."""
         self._nblk = np.stack([self.scenarios[i].sensor_noise.block(b * DECK_BLOCK, DECK_BLOCK) for i in self.ids])
         if self._decks is not None:  # deck_block's t0, evaluated the same way
-            self._zblk, self._ablk = self._decks.on_grid(self.ids, b * DECK_BLOCK * self.dt, DECK_BLOCK)
+            z, a = self._decks.on_grid(self.ids, b * DECK_BLOCK * self.dt, DECK_BLOCK)
+            self._zblk, self._ablk = np.ascontiguousarray(z), np.ascontiguousarray(a)  # one layout for the kernel
             return
         blocks = [deck_block(self.scenarios[i].deck, b, self.dt) for i in self.ids]
         self._zblk = np.array([z for z, _, _ in blocks]).reshape(len(blocks), DECK_BLOCK)
@@ -153,22 +158,26 @@ class BatchLandingSim:
     # -- stepping -------------------------------------------------------------------------
     def step(self, u_cmd: np.ndarray) -> BatchObservation | None:
         """Advance every active episode with its command (rows as in the last observation)."""
-        u = np.minimum(np.maximum(u_cmd, self.u_min), self.u_max)
-        sat = (u <= self.u_min) | (u >= self.u_max)  # as LandingSim.step: at a limit
         rc = self._rows_cache()
-        d = u - rc["u0"]
-        self.effort_sq[self.ids] += d * d
-        self.saturated[self.ids] += sat
         t0, k1 = self.t, self.k + 1
         t1 = k1 * self.dt
         if k1 % DECK_BLOCK == 0:
             self._load_deck_block(k1 // DECK_BLOCK)
-        zw1, aw1 = self._zblk[:, k1 % DECK_BLOCK], self._ablk[:, k1 % DECK_BLOCK]
-        xn = zoh_step(rc["phi"], rc["gam"], self.x, u)
-        h0 = self.x[0] - self.zw
-        search = np.minimum(h0, xn[0] - zw1) <= self._guard(rc, self.x, u, self.aw, aw1)
-        landed = np.zeros(self.ids.size, dtype=bool)
-        for r in np.flatnonzero(search):
+        m = self.ids.size
+        u = np.ascontiguousarray(u_cmd, dtype=float)
+        if u.shape != (m,):
+            raise ValueError(f"step needs one command per active episode, shape ({m},), got {u.shape}")
+        xn, zw1, aw1, h = np.empty_like(self.x), np.empty(m), np.empty(m), np.empty(m)
+        search, outside = np.empty(m, dtype=bool), np.empty(m, dtype=bool)
+        self._step_rows(self.x, u, self.u_min, self.u_max, rc["phi"], rc["gam"], rc["u0"], rc["b"], rc["g"], rc["cv"],
+                        rc["cz"], rc["jerk_dt2"], self.dt, self.zw, self.aw, self._zblk, self._ablk, k1 % DECK_BLOCK,
+                        self.max_height, self.ids, self.effort_sq, self.saturated, xn, zw1, aw1, h, search, outside)
+        landed = np.zeros(m, dtype=bool)
+        rows = np.flatnonzero(search)
+        if rows.size:  # the touchdown search needs the clipped command and the start's height
+            u = np.minimum(np.maximum(u, self.u_min), self.u_max)  # as batch_step clips
+            h0 = self.x[0] - self.zw
+        for r in rows:
             e = int(self.ids[r])
             xe = [float(c[r]) for c in self.x]
             tau = self.plants[e].locate(xe, float(u[r]), t0, self.scenarios[e].deck, float(h0[r]))
@@ -180,15 +189,14 @@ class BatchLandingSim:
                                               deck_position_m=zc)
                 landed[r] = True
         self.k, self.t = k1, t1
-        self.x, self.zw, self.aw = xn, zw1, aw1
-        self.h = xn[0] - zw1
+        self.x, self.zw, self.aw, self.h = xn, zw1, aw1, h
         self.steps[self.ids] = k1
-        oob = ~landed & ~(np.isfinite(self.h) & (self.h <= self.max_height))
+        oob = ~landed & outside
         timeout = ~landed & ~oob & (k1 >= self.max_steps)
         for mask, why in ((landed, "landed"), (oob, "out_of_bounds"), (timeout, "timeout")):
             for r in np.flatnonzero(mask):
                 self.reason[int(self.ids[r])] = why
-        self._hist.append((xn[0].copy(), xn[1].copy(), self.h.copy()))
+        self._hist.append((xn[0], xn[1], h))  # fresh arrays, never written in place
         self._hist = self._hist[-(self.latency + 1):]
         done = landed | oob | timeout
         self.last_done_ids = self.ids[done]
@@ -199,28 +207,14 @@ class BatchLandingSim:
         return self._observe() if self.ids.size else None
 
     def _rows_cache(self) -> dict:
-        """The active rows' constants (Phi and Gamma entries, guard terms), gathered once per
-        active set instead of every step."""
+        """The active rows' constants (Phi and Gamma, guard terms), gathered once per active
+        set instead of every step."""
         rc = self._rc
         if rc is None:
-            i, n = self.ids, self.ns
-            rc = self._rc = {
-                "phi": [[self._phi[i, r, c] for c in range(n)] for r in range(n)],
-                "gam": [[self._gam[i, r, c] for c in range(2)] for r in range(n)],
-                "u0": self._u0[i], "b": self._b[i], "g": self._g[i], "cv": self._cv[i], "cz": self._cz[i],
-                "jerk_dt2": self._jerk_dt2[i]}
+            i = self.ids
+            rc = self._rc = {"phi": self._phi[i], "gam": self._gam[i], "u0": self._u0[i], "b": self._b[i],
+                             "g": self._g[i], "cv": self._cv[i], "cz": self._cz[i], "jerk_dt2": self._jerk_dt2[i]}
         return rc
-
-    def _guard(self, rc: dict, x, u, aw0, aw1) -> np.ndarray:
-        """ExactPlant.contact_guard per episode, elementwise."""
-        dt = self.dt
-        b, g, cv = rc["b"], rc["g"], rc["cv"]
-        ua = x[2] if len(x) == 3 else u
-        a_thrust = np.maximum(np.abs(b * u - g), np.abs(b * ua - g))
-        a_pos = rc["cz"] * (np.abs(x[0]) + np.abs(x[1]) * dt + 1.0)
-        v_max = np.abs(x[1]) + 2.0 * (a_thrust + a_pos + cv * np.abs(x[1])) * dt
-        a_deck = np.maximum(np.abs(aw0), np.abs(aw1)) + rc["jerk_dt2"]
-        return 2.0 * (a_thrust + a_pos + cv * v_max + a_deck) * dt * dt / 8.0
 
     def drop(self, rows: np.ndarray) -> None:
         """Remove rows (positions in the current active order) from the active set."""
@@ -233,7 +227,7 @@ class BatchLandingSim:
     def _keep(self, keep: np.ndarray) -> None:
         self.ids = self.ids[keep]
         self._rc = None
-        self.x = [c[keep] for c in self.x]
+        self.x = np.ascontiguousarray(self.x[:, keep])
         self.zw, self.aw, self.h = self.zw[keep], self.aw[keep], self.h[keep]
         self._zblk, self._ablk, self._nblk = self._zblk[keep], self._ablk[keep], self._nblk[keep]
         self._hist = [tuple(a[keep] for a in entry) for entry in self._hist]

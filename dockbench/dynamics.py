@@ -222,7 +222,7 @@ class ExactPlant:
 
         |z''| <= |b U - g| (U between the actuator's state and the command) + drag terms;
         |z_w''| <= max(|z_w''| at the ends) + jerk_max dt/2 (mean value theorem). The batched
-        core evaluates the same bound elementwise (``BatchLandingSim._guard``)."""
+        core evaluates the same bound row by row (``kernels.batch_step``)."""
         dt, cv = self.dt_s, self._cv
         b, g = self._b, self._g
         a_thrust = abs(b * u - g)

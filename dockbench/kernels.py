@@ -4,7 +4,9 @@ row loops of the baselines' batched filters.
 Owns: the loops every episode runs that numpy cannot make cheap -- the sum of ~200 deck
 components at every control step (:func:`deck_grid`); locating a touchdown inside a step
 (:func:`locate_touchdown`: a sub-grid of the step, then Brent's method on the exact in-step
-state against the deck's Taylor polynomial about the step's start); and, for batched
+state against the deck's Taylor polynomial about the step's start); the batched core's
+step arithmetic row by row (:func:`batch_step`: the ZOH step, the contact guard, the
+bounds, ~50 numpy passes over the batch before); and, for batched
 controllers, the fixed-order filter arithmetic of ``baselines/batched.py`` row by row
 (:func:`ordered_affine`, :func:`ordered_correct`, :func:`fixed_gain_filter`). In numpy they
 were spent on temporaries and call overhead rather than arithmetic (the deck and the search
@@ -18,7 +20,7 @@ by construction. The kernels are plain IEEE arithmetic in a fixed order (numba's
 no fast-math, no contraction into FMA) plus libm's ``cos``/``sin``, so the same machine and
 library versions give the same bits in any process; the filter kernels perform exactly the
 numpy forms' operations in their order, so they equal them to the bit (tests). Compiled on
-first use (~10 s for all five) and cached next to this file (``cache=True``), so a later
+first use (~10 s for all six) and cached next to this file (``cache=True``), so a later
 process loads them (~0.4 s, plus ~0.3 s to import numba); numba's compiler and runtime add
 ~125 MB to a process's RSS.
 """
@@ -30,7 +32,8 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["deck_grid", "locate_touchdown", "ordered_affine", "ordered_correct", "fixed_gain_filter", "warm"]
+__all__ = ["deck_grid", "locate_touchdown", "ordered_affine", "ordered_correct", "fixed_gain_filter", "batch_step",
+           "warm"]
 
 
 def _jit(**options):
@@ -373,6 +376,62 @@ def fixed_gain_filter(x_all, index, y, uh, n_pred, f_cols, f_coef, b, h_cols, h_
     return now
 
 
+@_jit(inline="always")
+def _np_max(a, b):  # pragma: no cover - compiled
+    """``np.maximum(a, b)`` of two floats: a NaN propagates."""
+    return a if (a >= b or a != a) else b
+
+
+@_jit(inline="always")
+def _np_min(a, b):  # pragma: no cover - compiled
+    """``np.minimum(a, b)`` of two floats: a NaN propagates."""
+    return a if (a <= b or a != a) else b
+
+
+@_jit()
+def batch_step(x, u_cmd, u_min, u_max, phi, gam, u0, b, g, cv, cz, jerk_dt2, dt, zw0, aw0, zblk, ablk, col,
+               max_height, ids, effort_sq, saturated, xn, zw1, aw1, h, search, outside):  # pragma: no cover
+    """The arithmetic of one step of the batched core, row by row (``BatchLandingSim.step``).
+
+    Per active row r (episode ids[r]; x (n, rows) the states, phi/gam (rows, n, n)/(rows, n, 2)
+    its ZOH matrices): the command clipped to [u_min, u_max] (numpy's NaN rules); the
+    episode's effort (U - U_hover)^2 and saturation count updated; xn = ``dynamics.zoh_step``
+    (its terms, left to right); the deck's heave and acceleration at the step's end read from
+    column ``col`` of the blocks (into zw1, aw1); h = z - z_w there; ``search`` where the
+    smaller of the step's end heights is within ``ExactPlant.contact_guard`` (the same bound,
+    term by term); ``outside`` where h is not finite or above max_height. The same IEEE
+    operations in the same order as the numpy form it replaces, so the same bits."""
+    n, rows = x.shape
+    for r in range(rows):
+        e = ids[r]
+        u = _np_min(_np_max(u_cmd[r], u_min), u_max)
+        if u <= u_min or u >= u_max:
+            saturated[e] += 1
+        d = u - u0[r]
+        effort_sq[e] += d * d
+        for i in range(n):
+            acc = phi[r, i, 0] * x[0, r]
+            for j in range(1, n):
+                acc = acc + phi[r, i, j] * x[j, r]
+            acc = acc + gam[r, i, 0] * u
+            xn[i, r] = acc + gam[r, i, 1]
+        z1 = zblk[r, col]
+        a1 = ablk[r, col]
+        zw1[r] = z1
+        aw1[r] = a1
+        ua = x[2, r] if n == 3 else u
+        a_thrust = _np_max(abs(b[r] * u - g[r]), abs(b[r] * ua - g[r]))
+        v = abs(x[1, r])
+        a_pos = cz[r] * (abs(x[0, r]) + v * dt + 1.0)
+        v_max = v + 2.0 * (a_thrust + a_pos + cv[r] * v) * dt
+        a_deck = _np_max(abs(aw0[r]), abs(a1)) + jerk_dt2[r]
+        guard = 2.0 * (a_thrust + a_pos + cv[r] * v_max + a_deck) * dt * dt / 8.0
+        h1 = xn[0, r] - z1
+        search[r] = _np_min(x[0, r] - zw0[r], h1) <= guard
+        h[r] = h1
+        outside[r] = not (math.isfinite(h1) and h1 <= max_height)
+
+
 def warm() -> None:
     """Compile (or load from the cache) the kernels for the argument types the cores and the
     baselines' batched filters pass, so that no episode's wall-clock budget pays for it (the
@@ -391,3 +450,8 @@ def warm() -> None:
     ordered_correct(x, np.zeros((1, 2)), cols, np.zeros((2, 2)), np.zeros((2, 2)), np.empty((1, 2)))
     fixed_gain_filter(np.zeros((1, 2)), np.zeros(1, dtype=np.intp), np.zeros((1, 2)), np.zeros((1, 1)), 1, cols,
                       np.zeros((2, 2)), np.zeros((2, 2)), cols, np.zeros((2, 2)), np.zeros((2, 2)), np.empty((1, 2)))
+    one, i1 = np.zeros(1), np.zeros(1, dtype=np.intp)
+    batch_step(np.zeros((3, 1)), one, 0.0, 1.0, np.zeros((1, 3, 3)), np.zeros((1, 3, 2)), one, one, one, one, one,
+               one, 0.05, one, one, np.zeros((1, 2)), np.zeros((1, 2)), 1, 1.0, i1, np.zeros(1),
+               np.zeros(1, dtype=np.int64), np.empty((3, 1)), np.empty(1), np.empty(1), np.empty(1),
+               np.empty(1, dtype=np.bool_), np.empty(1, dtype=np.bool_))

@@ -197,3 +197,59 @@ def test_saturation_counts_steps_at_a_thrust_limit_even_when_the_controller_clip
         u = np.array(r.trajectory["u"][:-1])  # the applied commands (the last sample is the end)
         assert r.saturation_share == pytest.approx(np.count_nonzero((u <= lo) | (u >= hi)) / r.steps)
     assert max(r.saturation_share for r in single) > 0
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_the_step_kernel_is_the_numpy_step_it_replaced(n):
+    """kernels.batch_step against BatchLandingSim.step's numpy form before it (the clip, the
+    effort and saturation counts, dynamics.zoh_step on arrays, the contact guard, the
+    bounds test), bit for bit, on random rows with commands past both limits, NaN commands
+    and heights and a NaN state, over a subset of the episodes (ids)."""
+    from dockbench.dynamics import zoh_step
+    from dockbench.kernels import batch_step
+
+    rng = np.random.default_rng(7)
+    total, m, dt, lo, hi, top = 40, 25, 0.05, 0.0, 19.6, 30.0
+    ids = np.sort(rng.choice(total, m, replace=False))
+    x = rng.normal(0.0, 5.0, (n, m))
+    x[0] = rng.uniform(-1.0, 40.0, m)
+    x[:, 3] = np.nan
+    u = rng.uniform(-5.0, 25.0, m)
+    u[[1, 2]] = lo, hi
+    u[4] = np.nan
+    phi, gam = rng.normal(0.0, 1.0, (m, n, n)), rng.normal(0.0, 1.0, (m, n, 2))
+    u0, b, g = rng.uniform(9.0, 10.0, m), rng.uniform(0.8, 1.2, m), np.full(m, 9.81)
+    cv, cz, jerk = rng.uniform(0.0, 0.5, m), rng.uniform(0.0, 0.1, m), rng.uniform(0.0, 2.0, m)
+    zw0, aw0 = rng.normal(0.0, 1.0, m), rng.normal(0.0, 2.0, m)
+    zblk, ablk = rng.normal(0.0, 1.0, (m, 8)), rng.normal(0.0, 2.0, (m, 8))
+    zblk[5, 3] = np.nan
+    effort, sat = rng.uniform(0.0, 9.0, total), rng.integers(0, 9, total)
+
+    # the numpy form
+    uc = np.minimum(np.maximum(u, lo), hi)
+    e_ref, s_ref = effort.copy(), sat.copy()
+    d = uc - u0
+    e_ref[ids] += d * d
+    s_ref[ids] += (uc <= lo) | (uc >= hi)
+    xn_ref = np.array(zoh_step([[phi[:, r, c] for c in range(n)] for r in range(n)],
+                               [[gam[:, r, c] for c in range(2)] for r in range(n)], list(x), uc))
+    zw1, aw1 = zblk[:, 3], ablk[:, 3]
+    ua = x[2] if n == 3 else uc
+    a_thrust = np.maximum(np.abs(b * uc - g), np.abs(b * ua - g))
+    a_pos = cz * (np.abs(x[0]) + np.abs(x[1]) * dt + 1.0)
+    v_max = np.abs(x[1]) + 2.0 * (a_thrust + a_pos + cv * np.abs(x[1])) * dt
+    a_deck = np.maximum(np.abs(aw0), np.abs(aw1)) + jerk
+    guard = 2.0 * (a_thrust + a_pos + cv * v_max + a_deck) * dt * dt / 8.0
+    h_ref = xn_ref[0] - zw1
+    search_ref = np.minimum(x[0] - zw0, h_ref) <= guard
+    outside_ref = ~(np.isfinite(h_ref) & (h_ref <= top))
+
+    out = [np.empty((n, m)), np.empty(m), np.empty(m), np.empty(m), np.empty(m, dtype=bool), np.empty(m, dtype=bool)]
+    batch_step(x, u, lo, hi, phi, gam, u0, b, g, cv, cz, jerk, dt, zw0, aw0, zblk, ablk, 3, top, ids, effort, sat,
+               *out)
+    xn, z1, a1, h, search, outside = out
+    assert xn.tobytes() == xn_ref.tobytes() and h.tobytes() == h_ref.tobytes()
+    assert z1.tobytes() == zw1.tobytes() and a1.tobytes() == aw1.tobytes()
+    assert effort.tobytes() == e_ref.tobytes() and sat.tolist() == s_ref.tolist()
+    assert search.tolist() == search_ref.tolist() and outside.tolist() == outside_ref.tolist()
+    assert search.any() and not search.all() and outside.any() and not outside.all()
