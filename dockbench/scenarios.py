@@ -241,7 +241,7 @@ class Scenario:
     @cached_property
     def h0_m(self) -> float:
         """Relative height at t = 0."""
-        return self.z0_m - self.deck.position(0.0)
+        return self.z0_m - self.deck.start_position_m
 
     def episode_spec(self, *, privileged: bool = False) -> EpisodeSpec:
         """What a controller is told at reset (the deck only if ``privileged``)."""
@@ -393,9 +393,9 @@ def _assemble(suite: Suite, cond: Condition, key: ScenarioKey, rng: Callable[[st
     lo, hi = suite.initial.height_m
     h0 = float(rng("initial").uniform(lo, hi)) if hi > lo else float(lo)
     if suite.initial.reference == "deck":
-        z0 = h0 + deck.position(0.0)
+        z0 = h0 + deck.start_position_m
     else:  # above mean sea level: a high crest can be above the start, which is no landing problem
-        z0, deck0 = h0, deck.position(0.0)
+        z0, deck0 = h0, deck.start_position_m
         if z0 <= deck0:
             raise ConfigError(
                 f"scenario {cond.name}/{key.index}: initial.height_m = {h0:.3g} m above mean sea level is "

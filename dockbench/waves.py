@@ -189,7 +189,8 @@ class DeckMotion:
     Velocity and acceleration are the exact derivatives of position.
     """
 
-    __slots__ = ("freqs_hz", "amplitudes_m", "phases_rad", "repeat_period_s", "_w", "_aw", "_aw2")
+    __slots__ = ("freqs_hz", "amplitudes_m", "phases_rad", "repeat_period_s", "start_position_m", "_w", "_aw",
+                 "_aw2")
 
     def __init__(self, freqs_hz, amplitudes_m, phases_rad, *, repeat_period_s: float = math.inf):
         self.freqs_hz = np.array(freqs_hz, dtype=float)  # own copies, made read-only below
@@ -203,11 +204,14 @@ class DeckMotion:
         self._own(self.freqs_hz, self.amplitudes_m, self.phases_rad,
                   *_derived(self.freqs_hz, self.amplitudes_m), repeat_period_s)
 
-    def _own(self, freqs, amplitudes, phases, w, aw, aw2, repeat_period_s: float) -> None:
-        """Take arrays no one else holds: the record's, and its w = 2 pi f, a w and a w^2."""
+    def _own(self, freqs, amplitudes, phases, w, aw, aw2, repeat_period_s: float, cos_phases=None) -> None:
+        """Take arrays no one else holds: the record's, and its w = 2 pi f, a w and a w^2;
+        ``cos_phases``, cos(phases) if the caller has it."""
         self.freqs_hz, self.amplitudes_m, self.phases_rad = freqs, amplitudes, phases
         self._w, self._aw, self._aw2 = w, aw, aw2
         self.repeat_period_s = float(repeat_period_s)
+        # position(0.0), bit for bit (w 0 + phi = phi): every scenario needs it, some twice
+        self.start_position_m = float(np.dot(amplitudes, np.cos(phases) if cos_phases is None else cos_phases))
         # read-only: one record is shared by every controller of a run (and handed to the
         # privileged ones), so no controller can change the sea the next one lands on
         for a in (freqs, amplitudes, phases, w, aw, aw2):
@@ -305,11 +309,12 @@ class DeckMotion:
             phases = np.mod(phases + np.angle(h), 2 * math.pi)
         period = math.inf if jitter else 1.0 / df
         w, aw, aw2 = _derived(freqs, amp)  # elementwise: each row as __init__ makes it
+        cos_phases = np.cos(phases)  # for the start positions, elementwise as well
         out = []
         for i in range(m):
             deck = cls.__new__(cls)
             deck._own(freqs[i].copy(), amp[i].copy(), phases[i].copy(), w[i].copy(), aw[i].copy(), aw2[i].copy(),
-                      period)
+                      period, cos_phases[i])
             out.append(deck)
         return out
 

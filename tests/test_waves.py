@@ -238,3 +238,20 @@ def test_long_grids_stay_within_the_rotation_error_bound(n):
         assert got.shape == (n,)
         if n:
             assert np.max(np.abs(got - want)) <= 4 * n * 1e-16 * s
+
+
+@pytest.mark.parametrize("options", [{}, {"jitter": False}, {"amplitudes": "rayleigh"},
+                                     {"rao": HeaveRAO(8.0, 0.3)}])
+def test_the_start_position_is_the_position_at_zero_bit_for_bit(options):
+    """DeckMotion.start_position_m, made when a record is (for a stack of records at once by
+    many_from_spectrum), is position(0.0) to the bit: scenarios take their start heights from it."""
+    rngs = [np.random.default_rng(s) for s in range(40)]
+    spectrum = lambda f: jonswap_spectrum(f, 3.0, 9.0, 3.3)  # noqa: E731
+    decks = DeckMotion.many_from_spectrum(spectrum, fp_hz=1 / 9.0, duration_s=60.0, rngs=rngs, **options)
+    decks.append(DeckMotion.from_spectrum(spectrum, fp_hz=1 / 9.0, duration_s=60.0,
+                                          rng=np.random.default_rng(99), **options))
+    decks.append(DeckMotion(decks[0].freqs_hz, decks[0].amplitudes_m, decks[0].phases_rad))
+    for d in decks:
+        assert type(d.start_position_m) is float
+        assert d.start_position_m == d.position(0.0)
+        assert not d.freqs_hz.flags.writeable and not d._aw2.flags.writeable
