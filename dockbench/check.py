@@ -278,7 +278,7 @@ def compare_to_baseline(current: dict[str, Any], baseline: dict[str, Any], toler
     """Fail where ``current`` is worse than ``baseline`` by more than ``tolerance`` (relative).
 
     Every controller of both runs is compared on :data:`REGRESSION_METRICS`; ``metrics`` maps
-    controller -> further metric paths (e.g. ``inference_us.p50`` named in a threshold file).
+    controller -> further metric paths (``inference_us.p50`` with ``check_run(compare_latency=True)``).
     A controller of the baseline that this run lacks fails: a gate must not pass because a
     controller stopped being run. ``paired`` may carry a paired test per controller (noted only).
 
@@ -456,17 +456,27 @@ def _load_summary(run_dir: Path) -> dict[str, Any]:
 
 
 def check_run(run_dir: str | Path, *, thresholds: str | None = None, baseline: str | None = None,
-              tolerance: str = "10%", use_ci: bool = False) -> tuple[list[CheckResult], dict]:
-    """Judge a run directory; write ``DIR/check.json``; return (results, document)."""
+              tolerance: str = "10%", use_ci: bool = False,
+              compare_latency: bool = False) -> tuple[list[CheckResult], dict]:
+    """Judge a run directory; write ``DIR/check.json``; return (results, document).
+
+    Against a baseline the landing metrics are compared; ``compare_latency`` adds every
+    controller's median decision time (``inference_us.p50``), a relative comparison of two
+    timings that moves with the machine and its load. A threshold file's latency bounds are
+    absolute bounds only: they do not add a comparison with the baseline.
+    """
     from dockbench.rundir import suite_fingerprint, write_json
 
     if thresholds is None and baseline is None:
         raise ConfigError("dockbench check needs --thresholds FILE and/or --baseline DIR")
+    if compare_latency and baseline is None:
+        raise ConfigError("--compare-latency compares decision times with --baseline DIR_B; give a baseline "
+                          "or leave it out")
     run_dir = Path(run_dir)
     summary = _load_summary(run_dir)
     tol = parse_tolerance(tolerance)
     results: list[CheckResult] = []
-    metrics: dict[str, list[str]] | None = None
+    metrics: dict[str, list[str]] | None = None  # compared with the baseline beyond REGRESSION_METRICS
     if thresholds is not None:
         bounds = load_thresholds(thresholds, summary)
         if use_ci:  # every bound whose interval end this run has (one batch's timing has none)
@@ -474,10 +484,8 @@ def check_run(run_dir: str | Path, *, thresholds: str | None = None, baseline: s
                             b.use_ci or (_has_ci(b.metric) and _ci_in(summary, b)))
                       for b in bounds]
         results += evaluate(summary, bounds)
-        metrics = {}  # what the file gates beyond REGRESSION_METRICS is compared with the baseline too
-        for b in bounds:
-            if b.condition is None and b.metric == "inference_us.p50":
-                metrics.setdefault(b.controller, [b.metric])
+    if compare_latency:
+        metrics = {cid: ["inference_us.p50"] for cid in summary["controllers"]}
     if baseline is not None:
         base = _load_summary(Path(baseline))
         same = (suite_fingerprint(summary["_manifest"]["suite"]) == suite_fingerprint(base["_manifest"]["suite"]))
@@ -524,8 +532,11 @@ def _paired_between(run_a: Path, run_b: Path) -> dict[str, dict[str, Any]]:
     return out
 
 
+MEDIAN_FLOOR_US = 100.0
+"""Least median (p50) bound :func:`suggest_thresholds` writes, in us."""
 TAIL_FLOOR_US = 1000.0
-"""Least p99 bound :func:`suggest_thresholds` writes, in us: 2 % of the default 50 ms control period."""
+"""Least p99 bound :func:`suggest_thresholds` suggests (commented out), in us: 2 % of the
+default 50 ms control period."""
 
 
 def suggest_thresholds(run_dir: str | Path, *, margin: str = "5%", inference_factor: float = 10.0) -> str:
@@ -533,18 +544,16 @@ def suggest_thresholds(run_dir: str | Path, *, margin: str = "5%", inference_fac
     and ``inference_factor`` x on inference time (timing is the noisy part of a CI machine).
 
     Pooled per controller: success rate (min), impact velocity median and p95 and time to land
-    median (max), inference p99 (max); per sea state: success rate (min). Meant to be
-    reviewed and committed as a regression gate: a later run that lands worse fails it.
+    median (max), the median decision time p50 (max); per sea state: success rate (min).
+    Meant to be reviewed and committed as a regression gate: a later run that lands worse, or
+    decides ten times slower, fails it.
 
-    The p99 gets ``inference_factor`` x but at least :data:`TAIL_FLOOR_US`: a batched
-    controller's pooled p99 rests on one or two timed episodes (~100-200 decisions: their
-    second-largest), so a couple of scheduler or page-fault stalls move it ~20x on a loaded
-    VM (a 16 us p99 measured 276 in a CI run), and the floor keeps the gate on stalls that
-    matter at a 20 Hz control rate rather than on noise -- though on a 2-core machine running
-    two workers and the driver, stalls of ~3 ms reach it too (``thresholds/smoke.toml`` gates
-    the median there). A median bound (``"inference_us.p50"``, robust to stalls) is left to
-    the user to add: naming it in the file also makes ``--baseline`` compare it, a relative
-    latency comparison.
+    The p50 gets ``inference_factor`` x but at least :data:`MEDIAN_FLOOR_US`. The tail (p99)
+    is written as a commented-out line (x ``inference_factor``, at least
+    :data:`TAIL_FLOOR_US`) for the user to enable: a batched controller's pooled p99 rests on
+    one or two timed episodes (~100-200 decisions: their second-largest), so a couple of
+    scheduler or page-fault stalls move it ~20x on a loaded VM (a 16 us p99 measured 276 in a
+    CI run, a 28 us median's p99 ~3 ms with two workers and the driver on 2 cores).
     """
     tol = parse_tolerance(margin, "--margin")
     summary = _load_summary(Path(run_dir))
@@ -565,9 +574,12 @@ def suggest_thresholds(run_dir: str | Path, *, margin: str = "5%", inference_fac
             v, _ = _metric_value(g, metric)
             if v is not None:
                 lines.append(f'"{metric}" = {{ max = {upper(v * (1 + tol) + 1e-3)} }}')
-        p99 = g["inference_us"].get("p99")
+        p50, p99 = g["inference_us"].get("p50"), g["inference_us"].get("p99")
+        if p50 is not None:
+            lines.append(f'"inference_us.p50" = {{ max = {upper(max(p50 * inference_factor, MEDIAN_FLOOR_US))} }}')
         if p99 is not None:
-            lines.append(f'"inference_us.p99" = {{ max = {upper(max(p99 * inference_factor, TAIL_FLOOR_US))} }}')
+            lines.append(f'# "inference_us.p99" = {{ max = {upper(max(p99 * inference_factor, TAIL_FLOOR_US))} }}'
+                         "  # the tail: stalls on a busy machine move it several-fold")
         for cond, groups in summary["conditions"].items():
             if cid in groups:
                 key = cid if _bare(cid) else f'"{cid}"'

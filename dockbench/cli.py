@@ -129,7 +129,8 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
         unused = [name for name, given in (("--thresholds", args.thresholds), ("--baseline", args.baseline),
                                            ("--junit", args.junit), ("--use-ci", args.use_ci),
-                                           ("--format", args.format), ("--tolerance", args.tolerance))
+                                           ("--format", args.format), ("--tolerance", args.tolerance),
+                                           ("--compare-latency", args.compare_latency))
                   if given is not None and given is not False]
         if unused:
             raise ConfigError("--write-thresholds writes a threshold file instead of checking: leave out "
@@ -144,10 +145,14 @@ def _cmd_check(args: argparse.Namespace) -> int:
     if args.tolerance is not None and args.baseline is None:
         raise ConfigError("--tolerance is the allowed regression against --baseline DIR_B; give a baseline "
                           "or leave it out")
+    if args.compare_latency and args.baseline is None:
+        raise ConfigError("--compare-latency compares decision times with --baseline DIR_B; give a baseline "
+                          "or leave it out")
     if args.junit:  # before check.json is rewritten: a bad path must leave the run as it was
         _writable("--junit", args.junit)
     results, doc = check_run(args.run_dir, thresholds=args.thresholds, baseline=args.baseline,
-                             tolerance="10%" if args.tolerance is None else args.tolerance, use_ci=args.use_ci)
+                             tolerance="10%" if args.tolerance is None else args.tolerance, use_ci=args.use_ci,
+                             compare_latency=args.compare_latency)
     if args.junit:
         write_junit(results, args.junit)
     if args.format == "json":
@@ -167,6 +172,9 @@ def _add_check_parser(sub) -> None:
     p.add_argument("--thresholds", metavar="FILE", help="threshold file (TOML)")
     p.add_argument("--baseline", metavar="DIR_B", help="an earlier run of the same suite")
     p.add_argument("--tolerance", default=None, help="allowed relative regression vs --baseline (default 10%%)")
+    p.add_argument("--compare-latency", action="store_true",
+                   help="with --baseline: also compare each controller's median decision time (inference_us.p50) "
+                        "by --tolerance; timings move with the machine and its load")
     p.add_argument("--use-ci", action="store_true",
                    help="judge the pessimistic end of the 95%% CI for every bound whose interval has it in this run")
     p.add_argument("--junit", metavar="FILE", help="write JUnit XML (one testcase per check)")

@@ -368,6 +368,8 @@ def test_a_missing_latency_value_is_not_blamed_on_landings():
     (["--write-thresholds", "T", "--use-ci"], "leave out --use-ci"),
     (["--write-thresholds", "T", "--format", "json"], "leave out --format"),
     (["--write-thresholds", "T", "--tolerance", "5%"], "leave out --tolerance"),
+    (["--write-thresholds", "T", "--compare-latency"], "leave out --compare-latency"),
+    (["--thresholds", "T", "--compare-latency"], "--compare-latency compares decision times with --baseline"),
     (["--thresholds", "T", "--margin", "10%"], "--margin is the slack of --write-thresholds"),
     (["--thresholds", "T", "--tolerance", "5%"], "--tolerance is the allowed regression against --baseline"),
     (["--write-thresholds", "T", "--thresholds", ""], "leave out --thresholds"),
@@ -404,20 +406,57 @@ def test_a_summary_of_an_earlier_statistics_version_is_rebuilt_not_judged(runs, 
     assert run.summary["controllers"]["simple-pd"]["impact_velocity"]["median_ci95"] != [0.0, 0.0]
 
 
-def test_written_latency_bounds_have_a_floor_under_the_tail(runs, tmp_path):
-    """The pooled p99, which a couple of stalls move ~20x on a loaded VM, is gated at 10x but
-    never below 1 ms; no median bound is written (it would opt into --baseline's comparison)."""
+def test_written_latency_bounds_gate_the_median_and_suggest_the_tail(runs, tmp_path):
+    """The median decision is gated at 10x but never below 100 us; the pooled p99, which a
+    couple of stalls move ~20x on a loaded VM, is only suggested (commented out) at 10x but
+    never below 1 ms. The file the run passes still parses, and its p50 gate can fail."""
     import shutil
 
-    from dockbench.check import suggest_thresholds
+    from dockbench.check import check_run, suggest_thresholds
 
     good, _ = runs
     run = tmp_path / "latency"
     shutil.copytree(good, run)
     doc = json.loads((run / "summary.json").read_text())
     (cid,) = doc["controllers"]
-    for p99, bound in ((250.0, "2500"), (16.2, "1000")):
-        doc["controllers"][cid]["inference_us"]["p99"] = p99
+    for (p50, p99), (b50, b99) in (((40.0, 250.0), ("400", "2500")), ((6.1, 16.2), ("100", "1000"))):
+        doc["controllers"][cid]["inference_us"].update(p50=p50, p99=p99)
         (run / "summary.json").write_text(json.dumps(doc))
         text = suggest_thresholds(run)
-        assert f'"inference_us.p99" = {{ max = {bound} }}' in text and "inference_us.p50" not in text
+        assert f'"inference_us.p50" = {{ max = {b50} }}' in text
+        assert f'# "inference_us.p99" = {{ max = {b99} }}' in text
+        assert not any(line.startswith('"inference_us.p99"') for line in text.splitlines())
+        (tmp_path / "t.toml").write_text(text)
+        results, out = check_run(run, thresholds=str(tmp_path / "t.toml"))
+        assert out["passed"] and any(r.metric == "inference_us.p50" for r in results)
+    doc["controllers"][cid]["inference_us"]["p50"] = 101.0  # over the 100 us bound written above
+    (run / "summary.json").write_text(json.dumps(doc))
+    results, out = check_run(run, thresholds=str(tmp_path / "t.toml"))
+    assert not out["passed"] and [r.metric for r in results if r.verdict == "fail"] == ["inference_us.p50"]
+
+
+def test_a_threshold_files_median_bound_adds_no_baseline_comparison_unless_asked(runs, tmp_path):
+    """Naming inference_us.p50 in a threshold file is an absolute bound; comparing decision
+    times with the baseline (relative, noisy between runs) is --compare-latency's."""
+    import shutil
+
+    from dockbench.check import check_run
+
+    good, _ = runs
+    run = tmp_path / "slower"
+    shutil.copytree(good, run)
+    doc = json.loads((run / "summary.json").read_text())
+    (cid,) = doc["controllers"]
+    doc["controllers"][cid]["inference_us"]["p50"] *= 3.0  # 3x slower than the baseline, within 10x
+    (run / "summary.json").write_text(json.dumps(doc))
+    t = thresholds(tmp_path, f'[{cid}]\n"inference_us.p50" = {{ max = 1000000 }}\n')
+
+    def latency(**kw):
+        results, out = check_run(run, thresholds=str(t), baseline=str(good), **kw)
+        return [(r.source, r.verdict) for r in results if r.metric == "inference_us.p50"], out["passed"]
+
+    assert latency() == ([("thresholds", "pass")], True)
+    assert latency(compare_latency=True) == ([("thresholds", "pass"), ("baseline", "fail")], False)
+    r = cli("check", str(run), "--baseline", str(good), "--compare-latency")
+    assert r.returncode == 1 and "inference_us.p50" in r.stdout, r.stdout + r.stderr
+    assert cli("check", str(run), "--baseline", str(good)).returncode == 0
