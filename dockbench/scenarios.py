@@ -165,12 +165,15 @@ class SensorNoise:
     episode that lands after 100 steps draws ~128 rows, not 601.
     """
 
-    __slots__ = ("rows", "_rng", "_state", "_sigma", "_drawn")
+    __slots__ = ("rows", "_rng", "_state", "_sigma", "_flat_sigma", "_drawn")
 
-    def __init__(self, rng: np.random.Generator | dict, sigma: np.ndarray, rows: int):
+    def __init__(self, rng: np.random.Generator | dict, sigma: np.ndarray, rows: int,
+                 flat_sigma: np.ndarray | None = None):
         """``rng``: the sensors stream, as a generator or as its ``bit_generator.state`` (then
-        drawn through this thread's scratch generator, and the state kept between draws)."""
+        drawn through this thread's scratch generator, and the state kept between draws).
+        ``flat_sigma``: ``np.tile(sigma, rows)``, if the caller shares one among scenarios."""
         self.rows, self._sigma = int(rows), sigma
+        self._flat_sigma = np.tile(sigma, self.rows) if flat_sigma is None else flat_sigma
         self._rng, self._state = (None, rng) if isinstance(rng, dict) else (rng, None)
         self._drawn = np.empty((0, 3))
 
@@ -186,8 +189,9 @@ class SensorNoise:
             g = _at(self._state) if self._rng is None else self._rng
             before = None if self._rng is None else g.bit_generator.state  # a state kept needs no restore
             try:
-                more = g.standard_normal((m, 3))
-                more *= self._sigma
+                more = g.standard_normal(3 * m)  # the (m, 3) array's values, in its order
+                more *= self._flat_sigma[3 * have:3 * (have + m)]  # row by row times sigma, contiguously
+                more = more.reshape(m, 3)
                 drawn = np.concatenate([self._drawn, more]) if have else more
                 drawn.setflags(write=False)
                 after = g.bit_generator.state if self._rng is None else None
@@ -354,7 +358,9 @@ def make_scenarios(suite: Suite, keys: Sequence[ScenarioKey]) -> list[Scenario]:
         made = _decks(suite, checked[rows[0]][0], (_at(state(j, "waves")) for j in rows))
         for j, deck in zip(rows, made):
             decks[j] = deck
-    return [_assemble(suite, cond, k, lambda stream, j=j: _at(state(j, stream)), decks[j], state(j, "sensors"))
+    constants = _suite_constants(suite)
+    return [_assemble(suite, cond, k, lambda stream, j=j: _at(state(j, stream)), decks[j], state(j, "sensors"),
+                      constants)
             for j, ((cond, _), k) in enumerate(zip(checked, keys))]
 
 
@@ -375,16 +381,32 @@ def _decks(suite: Suite, cond: Condition, rngs) -> list[DeckMotion]:
         jitter=w.jitter, amplitudes=w.amplitudes, rao=rao)
 
 
-def _assemble(suite: Suite, cond: Condition, key: ScenarioKey, rng: Callable[[str], np.random.Generator],
-              deck: DeckMotion, sensors: np.random.Generator | dict) -> Scenario:
-    """The scenario of ``key`` from its deck, its sensors stream and ``rng(stream)``, the
-    generator of another stream (each is drawn from before the next is asked for)."""
+def _suite_constants(suite: Suite) -> tuple[PlantParams, np.ndarray, np.ndarray]:
+    """What every scenario of ``suite`` shares: the nominal plant, the sensor sigmas and
+    their tiling over the rows of a noise record (immutable or read-only)."""
     d = suite.dynamics
-    rng_dyn = rng("dynamics")
-    mass_factor = 1.0 + rng_dyn.uniform(-1.0, 1.0) * suite.randomization.mass_rel
-    drag_factor = 1.0 + rng_dyn.uniform(-1.0, 1.0) * suite.randomization.drag_rel
     nominal = PlantParams(mass_kg=d.mass_kg, drag_coeff=d.drag_coeff, drag_model=d.drag_model,
                           thrust_gain=1.0, actuator_tau_s=d.actuator_tau_s, g_mps2=d.g_mps2)
+    sigma = np.array([suite.sensors.height_noise_m, suite.sensors.altitude_noise_m,
+                      suite.sensors.velocity_noise_mps])
+    flat = np.tile(sigma, suite.max_steps + 1)
+    for a in (sigma, flat):
+        a.setflags(write=False)
+    return nominal, sigma, flat
+
+
+def _assemble(suite: Suite, cond: Condition, key: ScenarioKey, rng: Callable[[str], np.random.Generator],
+              deck: DeckMotion, sensors: np.random.Generator | dict,
+              constants: tuple[PlantParams, np.ndarray, np.ndarray] | None = None) -> Scenario:
+    """The scenario of ``key`` from its deck, its sensors stream and ``rng(stream)``, the
+    generator of another stream (each is drawn from before the next is asked for);
+    ``constants``: :func:`_suite_constants`, if the caller builds many."""
+    d = suite.dynamics
+    nominal, sigma, flat = _suite_constants(suite) if constants is None else constants
+    rng_dyn = rng("dynamics")
+    mass_u, drag_u = rng_dyn.uniform(-1.0, 1.0, 2).tolist()  # the two scalar draws' values, in order
+    mass_factor = 1.0 + mass_u * suite.randomization.mass_rel
+    drag_factor = 1.0 + drag_u * suite.randomization.drag_rel
     true_mass = d.mass_kg * mass_factor
     plant = PlantParams(mass_kg=true_mass, drag_coeff=d.drag_coeff * drag_factor,
                         drag_model=d.drag_model, thrust_gain=d.mass_kg / true_mass,
@@ -402,9 +424,7 @@ def _assemble(suite: Suite, cond: Condition, key: ScenarioKey, rng: Callable[[st
                 f"not above the deck, which is at {deck0:.3g} m at t = 0; raise initial.height_m "
                 f"(now [{lo:g}, {hi:g}]) or set initial.reference = \"deck\"")
 
-    sigma = np.array([suite.sensors.height_noise_m, suite.sensors.altitude_noise_m,
-                      suite.sensors.velocity_noise_mps])
-    noise = SensorNoise(sensors, sigma, suite.max_steps + 1)
+    noise = SensorNoise(sensors, sigma, suite.max_steps + 1, flat)
     ctrl_seed = int(rng("controller").integers(0, 2**31 - 1))
     return Scenario(suite=suite, key=key, condition=cond, plant=plant, nominal=nominal, z0_m=z0,
                     vz0_mps=suite.initial.velocity_mps, deck=deck, sensor_noise=noise,

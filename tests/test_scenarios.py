@@ -276,6 +276,9 @@ def test_facts_made_together_are_the_facts_made_alone(offshore_suite, smoke_suit
 
 PINNED = {("ss2", 0): (521485956, "0x1.4719fcd9b073ap+1"), ("ss5", 49): (291237792, "0x1.2a32621be25c1p+0"),
           ("ss4", 3): (434698115, "0x1.6eccd6a989611p+2")}  # made at b41eb53, before make_scenarios
+PINNED_PLANTS = {("ss2", 0): ("0x1.6e3abe627d64bp+0", "0x1.32b8f1685725cp-3"),
+                 ("ss5", 49): ("0x1.6f2393ef86591p+0", "0x1.500da94074f19p-3"),
+                 ("ss4", 3): ("0x1.74cffdd52b8f7p+0", "0x1.4fd3c055c3a66p-3")}  # mass, drag: made at 2dc4867
 
 
 def test_scenario_draws_are_pinned(offshore_suite):
@@ -287,6 +290,8 @@ def test_scenario_draws_are_pinned(offshore_suite):
     together = make_scenarios(offshore_suite, keys + scenario_keys(offshore_suite, episodes=2))[:3]
     for sc in [make_scenario(offshore_suite, k.condition, k.index, k.split) for k in keys] + together:
         assert (sc.controller_seed, sc.deck.phases_rad[0].hex()) == PINNED[(sc.key.condition, sc.key.index)]
+        # the dynamics stream's two uniforms, in order (IEEE arithmetic from there: exact anywhere)
+        assert (sc.plant.mass_kg.hex(), sc.plant.drag_coeff.hex()) == PINNED_PLANTS[(sc.key.condition, sc.key.index)]
 
 
 def test_a_spectrum_of_the_wrong_shape_is_refused():
