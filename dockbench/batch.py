@@ -101,11 +101,9 @@ class BatchLandingSim:
         self._g = np.array([sc.plant.g_mps2 for sc in scenarios])
         self._cz = np.array([sc.plant.c_z for sc in scenarios])
         self._cv = np.array([sc.plant.c_v for sc in scenarios])
-        ns = self.plants[0].phi.shape[0]
         self._phi = np.array([p.phi for p in self.plants])   # (N, n, n)
         self._gam = np.array([p.gamma for p in self.plants])  # (N, n, 2)
         self._u0 = np.array([sc.nominal.hover_thrust(0.0) for sc in scenarios])
-        self.ns = ns
         try:  # all decks at once (rows bit-identical to deck_block's); else one deck at a time
             self._decks: DeckBatch | None = DeckBatch([sc.deck for sc in scenarios], self.dt)
         except ValueError:

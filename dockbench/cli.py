@@ -145,9 +145,6 @@ def _cmd_check(args: argparse.Namespace) -> int:
     if args.tolerance is not None and args.baseline is None:
         raise ConfigError("--tolerance is the allowed regression against --baseline DIR_B; give a baseline "
                           "or leave it out")
-    if args.compare_latency and args.baseline is None:
-        raise ConfigError("--compare-latency compares decision times with --baseline DIR_B; give a baseline "
-                          "or leave it out")
     if args.junit:  # before check.json is rewritten: a bad path must leave the run as it was
         _writable("--junit", args.junit)
     results, doc = check_run(args.run_dir, thresholds=args.thresholds, baseline=args.baseline,
