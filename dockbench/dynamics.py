@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.linalg
@@ -68,15 +69,17 @@ class PlantParams:
 
     def continuous(self) -> tuple[np.ndarray, np.ndarray]:
         """(A, B) of x' = A x + B [U, 1]; x = [z, z'] or [z, z', U_a] with lag."""
+        a, bm = self._continuous_rows()
+        return np.array(a), np.array(bm)
+
+    def _continuous_rows(self) -> tuple[list[list[float]], list[list[float]]]:
+        """:meth:`continuous` as nested lists of floats (what plants built in bulk stack)."""
         b, g = self.thrust_gain, self.g_mps2
         if self.actuator_tau_s > 0:
             tau = self.actuator_tau_s
-            a = np.array([[0.0, 1.0, 0.0], [-self.c_z, -self.c_v, b], [0.0, 0.0, -1.0 / tau]])
-            bm = np.array([[0.0, 0.0], [0.0, -g], [1.0 / tau, 0.0]])
-        else:
-            a = np.array([[0.0, 1.0], [-self.c_z, -self.c_v]])
-            bm = np.array([[0.0, 0.0], [b, -g]])
-        return a, bm
+            return ([[0.0, 1.0, 0.0], [-self.c_z, -self.c_v, b], [0.0, 0.0, -1.0 / tau]],
+                    [[0.0, 0.0], [0.0, -g], [1.0 / tau, 0.0]])
+        return [[0.0, 1.0], [-self.c_z, -self.c_v]], [[0.0, 0.0], [b, -g]]
 
     def hover_thrust(self, z_m: float = 0.0) -> float:
         """U that holds the UAV still at height z: (g + c_z z) / b."""
@@ -132,6 +135,58 @@ def _powers(e1: np.ndarray, k: int) -> np.ndarray:
     return np.stack(p, axis=e1.ndim - 2)
 
 
+try:  # the two compiled steps of scipy.linalg.expm (scipy >= 1.9); see _expm
+    from scipy.linalg._matfuncs_expm import pade_UV_calc as _pade_uv
+    from scipy.linalg._matfuncs_expm import pick_pade_structure as _pick_pade
+except ImportError:  # pragma: no cover - a scipy that moved them: _expm falls back to expm
+    _pade_uv = _pick_pade = None
+
+
+def _expm(a: np.ndarray) -> np.ndarray:
+    """``scipy.linalg.expm`` of a stack of float matrices (N, n, n), bit for bit, without its
+    per-matrix Python cost.
+
+    scipy 1.17's ``expm`` loops over a stack in Python, and ``bandwidth``, which it calls
+    per matrix, is wrapped for batches in Python too: ~15-20 us per 5 x 5 matrix, ~10 % of an
+    offshore LQR episode in the batched core, which builds one plant per episode. Here the
+    structure test is one vectorised pass, and every matrix that needs no scaling and
+    squaring (s = 0: all of dockbench's plants at their sub-step) goes through expm's own two
+    compiled steps, ``pick_pade_structure`` and ``pade_UV_calc``, with expm's own scratch
+    layout and its triangular clean-up (``np.triu``/``np.tril``); any other matrix (diagonal,
+    s > 0, or a scipy without those functions) is handed to ``scipy.linalg.expm`` itself.
+    ``tests/test_dynamics.py`` holds the result to ``scipy.linalg.expm`` bit for bit; the
+    one-plant and the bulk constructors of :class:`ExactPlant` both come here, so they agree
+    whatever scipy does.
+    """
+    a = np.ascontiguousarray(a, dtype=float)
+    if _pick_pade is None or a.ndim != 3 or a.shape[-1] < 2:
+        return scipy.linalg.expm(a)
+    n = a.shape[-1]
+    lower = np.tril(a, -1).any(axis=(1, 2)).tolist()  # bandwidth(a[i]) != (0, .) / (., 0)
+    upper = np.triu(a, 1).any(axis=(1, 2)).tolist()
+    out = np.empty_like(a)
+    am = np.empty((5, n, n))  # expm's working memory, reused from matrix to matrix as there
+    clean: dict[object, list[int]] = {np.triu: [], np.tril: []}  # expm's zeroing of a triangular result
+    for i, (lo, up) in enumerate(zip(lower, upper)):
+        if lo or up:
+            am[0] = a[i]
+            try:
+                m, s = _pick_pade(am)
+                done = m >= 0 and s == 0 and _pade_uv(am, m) == 0
+            except (TypeError, ValueError):  # private functions whose interface changed
+                return scipy.linalg.expm(a)
+            if done:
+                out[i] = am[0]
+                if not (lo and up):
+                    clean[np.tril if lo else np.triu].append(i)
+                continue
+        out[i] = scipy.linalg.expm(a[i])  # diagonal, or scaling and squaring (or its error)
+    for fn, rows in clean.items():  # (zeros a finite triangular input's products keep anyway)
+        if rows:  # elementwise (np.where with the triangle's mask): each matrix as alone
+            out[rows] = fn(out[rows])
+    return out
+
+
 def discretize(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH of x' = A x + B u: Phi = e^(A dt), Gamma = integral_0^dt e^(A s) ds B."""
     n, m = a.shape[0], b.shape[1]
@@ -156,65 +211,77 @@ class ExactPlant:
     def __init__(self, params: PlantParams, dt_s: float, *, deck_jerk_max: float = 0.0):
         """``deck_jerk_max`` bounds the deck's |d3z/dt3| (``DeckMotion.jerk_bound``); it only
         sizes the contact-search guard (see the module docstring)."""
-        self._setup(params, dt_s, deck_jerk_max)
-        self._use_powers(_powers(scipy.linalg.expm(self._m * (self.dt_s / self._k)), self._k))
+        self._build([self], [params], dt_s, [deck_jerk_max], taylor=False)
 
     @classmethod
     def many(cls, params: list[PlantParams], dt_s: float, *,
              deck_jerk_max: list[float] | None = None) -> list[ExactPlant]:
         """``[ExactPlant(p, dt_s, deck_jerk_max=j) ...]`` bit for bit, built together.
 
-        The matrix exponentials, their powers and the Taylor matrices are stacked products:
-        scipy's ``expm`` and numpy's ``matmul`` treat each matrix of a stack as they treat a
-        single one (the same Pade order and scaling, the same BLAS call), so every plant
-        equals its one-at-a-time construction (``tests/test_dynamics.py``) at a fraction of
-        the cost -- the batched core builds hundreds at once.
+        The matrix exponentials (:func:`_expm`), their powers and the Taylor matrices are
+        stacked products: numpy's ``matmul`` treats each matrix of a stack as it treats a
+        single one (the same BLAS call), so every plant equals its one-at-a-time construction
+        (``tests/test_dynamics.py``) at a fraction of the cost -- the batched core builds
+        hundreds at once. The plants of a call share their stacks (rows of them).
         """
         jerks = [0.0] * len(params) if deck_jerk_max is None else list(deck_jerk_max)
         if len(jerks) != len(params):
             raise ValueError(f"deck_jerk_max needs one value per plant, got {len(jerks)} for {len(params)}")
-        plants = []
-        for p, j in zip(params, jerks):
-            plant = cls.__new__(cls)
-            plant._setup(p, dt_s, j)
-            plants.append(plant)
-        groups: dict[tuple[int, int], list[int]] = {}
-        for i, plant in enumerate(plants):
-            groups.setdefault((plant._k, plant._n), []).append(i)
-        for (k, _), rows in groups.items():
-            ms = np.array([plants[i]._m for i in rows])
-            stack = _powers(scipy.linalg.expm(ms * (float(dt_s) / k)), k)  # (plants, k + 1, n + 2, n + 2)
-            taylor = _taylor_matrices(ms, cls._TAYLOR_TERMS)
-            for r, i in enumerate(rows):
-                plants[i]._use_powers(stack[r])
-                plants[i]._taylor_mats = taylor[r]
+        plants = [cls.__new__(cls) for _ in params]
+        cls._build(plants, params, dt_s, jerks, taylor=True)
         return plants
 
-    def _setup(self, params: PlantParams, dt_s: float, deck_jerk_max: float) -> None:
-        self.params, self.dt_s = params, float(dt_s)
-        self._a, self._b = params.continuous()
-        n = self._a.shape[0]
-        m = np.zeros((n + 2, n + 2))
-        m[:n, :n], m[:n, n:] = self._a, self._b
-        self._m = m
-        norm = float(np.abs(m).sum(axis=0).max()) * self.dt_s
-        self._k = max(TOUCHDOWN_SUBSAMPLES, int(math.ceil(4.0 * norm)))
-        self._jerk_dt2 = deck_jerk_max * self.dt_s / 2.0
-        self._b, self._g = params.thrust_gain, params.g_mps2
-        self._cv, self._cz = params.c_v, params.c_z
-        self._n = n
+    @classmethod
+    def _build(cls, plants: list[ExactPlant], params: list[PlantParams], dt_s: float, jerks: list[float],
+               taylor: bool) -> None:
+        """Fill ``plants`` (new objects) with the exact step of ``params``; ``taylor``: make the
+        in-step Taylor matrices now (the batched core searches every episode's touchdown)
+        rather than on a plant's first search."""
+        dt = float(dt_s)
+        by_size: dict[int, list[int]] = {}
+        rows_of = []
+        for i, (plant, p, j) in enumerate(zip(plants, params, jerks)):
+            a, bm = p._continuous_rows()
+            n = len(a)
+            rows_of.append([ar + br for ar, br in zip(a, bm)] + [[0.0] * (n + 2)] * 2)  # M = [[A, B], [0, 0]]
+            by_size.setdefault(n, []).append(i)
+            plant.params, plant.dt_s, plant._n = p, dt, n
+            plant._jerk_dt2 = j * dt / 2.0
+            plant._b, plant._g, plant._cv, plant._cz = p.thrust_gain, p.g_mps2, p.c_v, p.c_z
+        stacks: dict[int, np.ndarray] = {}
+        groups: dict[tuple[int, int], list[tuple[int, int]]] = {}  # (k, n): (plant, row of stacks[n])
+        for n, idx in by_size.items():
+            ms = stacks[n] = np.array([rows_of[i] for i in idx])  # (plants, n + 2, n + 2)
+            norms = (np.abs(ms).sum(axis=1).max(axis=1) * dt).tolist()  # each matrix's 1-norm x dt
+            for r, (i, norm) in enumerate(zip(idx, norms)):
+                k = max(TOUCHDOWN_SUBSAMPLES, int(math.ceil(4.0 * norm)))
+                plants[i]._m, plants[i]._k = ms[r], k
+                groups.setdefault((k, n), []).append((i, r))
+        for (k, n), members in groups.items():
+            idx = [i for i, _ in members]
+            ms = stacks[n][[r for _, r in members]]
+            powers = _powers(_expm(ms * (dt / k)), k)  # (plants, k + 1, n + 2, n + 2)
+            e = powers[:, -1]
+            phi, gam = e[:, :n, :n].copy(), e[:, :n, n:].copy()
+            sub_z = np.ascontiguousarray(powers[:, 1:, 0, :])  # rows giving z(tau_j) from [x, u, 1]: (k, n + 2)
+            h = dt / k
+            sub_taus = h * np.arange(1, k + 1)  # the same for every plant of the group, never written
+            mats = _taylor_matrices(ms, cls._TAYLOR_TERMS) if taylor else None
+            for r, i in enumerate(idx):
+                plant = plants[i]
+                plant._powers, plant._h, plant.sub_taus = powers[r], h, sub_taus
+                plant.phi, plant.gamma, plant._sub_z = phi[r], gam[r], sub_z[r]
+                if mats is not None:
+                    plant._taylor_mats = mats[r]
 
-    def _use_powers(self, powers: np.ndarray) -> None:
-        """Take E^0 .. E^k, shape (k + 1, n + 2, n + 2)."""
-        n, k = self._n, self._k
-        self._powers = powers
-        self._h = self.dt_s / k
-        self.sub_taus = self._h * np.arange(1, k + 1)
-        e = powers[-1]
-        self.phi, self.gamma = e[:n, :n].copy(), e[:n, n:].copy()
-        self._phi_rows = self.phi.tolist()
-        self._gam_rows = self.gamma.tolist()
-        self._sub_z = np.ascontiguousarray(self._powers[1:, 0, :])  # rows giving z(tau_j) from [x, u, 1]: (k, n + 2)
+    @cached_property
+    def _phi_rows(self) -> list[list[float]]:
+        """``phi`` as nested lists, for the one-episode step (made on its first use)."""
+        return self.phi.tolist()
+
+    @cached_property
+    def _gam_rows(self) -> list[list[float]]:
+        return self.gamma.tolist()
 
     def contact_guard(self, x, u: float, aw0: float, aw1: float) -> float:
         """2 x max|h''| dt^2/8 over the coming step from state ``x``, command ``u`` and the

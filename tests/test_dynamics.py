@@ -7,8 +7,9 @@ import math
 
 import numpy as np
 import pytest
+import scipy.linalg
 
-from dockbench.dynamics import ExactPlant, LsodaPlant, PlantParams, free_fall_height
+from dockbench.dynamics import ExactPlant, LsodaPlant, PlantParams, _expm, free_fall_height
 from dockbench.scenarios import make_scenario
 from dockbench.simulation import LandingSim
 from dockbench.waves import DeckMotion
@@ -110,6 +111,32 @@ def test_contact_inside_a_step_is_not_missed():
     zw0, zw1 = deck.position(0.0), deck.position(0.1)
     _, tau = plant.advance(x, p.hover_thrust(), 0.0, deck, zw0, zw1)
     assert tau is not None and 0 < tau < 0.1
+
+
+def test_stacked_expm_is_scipys_bit_for_bit():
+    """dynamics._expm (expm's compiled steps without its per-matrix Python) must give every
+    matrix of a stack exactly what scipy.linalg.expm gives it, alone and stacked: upper
+    triangular plants (velocity drag, with and without lag), the paper's drag on position
+    (no triangle), a lower triangular matrix, a diagonal one and one that needs scaling and
+    squaring (the last two are scipy's own path), and a stack of one."""
+    rng = np.random.default_rng(7)
+    mats = []
+    for p in [PlantParams(mass_kg=1.3, drag_coeff=0.2, actuator_tau_s=0.05), PlantParams(mass_kg=1.6, drag_coeff=0.4),
+              PlantParams(mass_kg=1.5, drag_coeff=0.3, drag_model="paper", actuator_tau_s=0.03)]:
+        a, b = p.continuous()
+        n = a.shape[0]
+        m = np.zeros((5, 5))
+        m[:n, :n], m[:n, n:n + 2] = a, b
+        mats.append(m * 0.05 / 8)
+    mats += [np.triu(rng.normal(size=(5, 5))).T * 0.1, np.diag(rng.normal(size=5)), rng.normal(size=(5, 5)) * 3.0]
+    mats += [np.triu(rng.normal(size=(5, 5))) * 0.2 for _ in range(20)]
+    stack = np.array(mats)
+    got = _expm(stack)
+    assert np.array_equal(got, scipy.linalg.expm(stack))
+    for m, e in zip(mats, got):
+        assert np.array_equal(e, scipy.linalg.expm(m))
+        assert np.array_equal(_expm(m[None])[0], e)
+    assert np.array_equal(_expm(np.array(mats[:1])), scipy.linalg.expm(np.array(mats[:1])))
 
 
 def test_plants_built_together_equal_plants_built_one_by_one():
