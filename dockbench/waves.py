@@ -281,18 +281,26 @@ class DeckMotion:
         f_lo, f_hi = f_min_factor * fp_hz, f_max_factor * fp_hz
         n = max(int(n_components), math.ceil((f_hi - f_lo) * duration_s) + 1)
         df = (f_hi - f_lo) / n
-        if not jitter:
-            # integer multiples of df (as an inverse FFT): the record repeats exactly after 1/df
-            grid = (max(1, round(f_lo / df)) + np.arange(n)) * df
-        draws = []
-        for rng in rngs:  # each record's draws, in from_spectrum's order
-            f = f_lo + (np.arange(n) + rng.uniform(0.0, 1.0, n)) * df if jitter else grid
-            draws.append((f, rng.uniform(0.0, 2 * math.pi, n),
-                          rng.exponential(1.0, n) if amplitudes == "rayleigh" else None))
-        m = len(draws)
+        # Each record draws, in this order: the jitter inside each bin, uniform on [0, 1), and
+        # the phases, uniform on [0, 2 pi) (n each), then with "rayleigh" n exponentials.
+        # Generator.uniform(lo, hi) is lo + (hi - lo) x the generator's next double, one 64-bit
+        # output per value, so one random(2n) gives both, bit for bit (0 + 1 u = u, 0 + 2 pi u
+        # = 2 pi u for u >= 0) at a third of two uniform calls' cost; the arithmetic then runs
+        # on the stack of records (elementwise: each row as alone).
+        units, chis = [], []
+        for rng in rngs:
+            units.append(rng.random(2 * n if jitter else n))
+            if amplitudes == "rayleigh":
+                chis.append(rng.exponential(1.0, n))
+        m = len(units)
         if not m:
             return []
-        freqs, phases = np.array([f for f, _, _ in draws]), np.array([p for _, p, _ in draws])
+        u = np.array(units)
+        if jitter:
+            freqs = f_lo + (np.arange(n) + u[:, :n]) * df
+        else:  # integer multiples of df (as an inverse FFT): the record repeats exactly after 1/df
+            freqs = np.tile((max(1, round(f_lo / df)) + np.arange(n)) * df, (m, 1))
+        phases = (2 * math.pi) * u[:, n:] if jitter else (2 * math.pi) * u
         # one record's spectrum gets the 1-D frequencies, so a 1-D spectrum function still works
         s = np.asarray(spectrum(freqs[0] if m == 1 else freqs), dtype=float)
         if s.size != m * n:
@@ -300,7 +308,7 @@ class DeckMotion:
         s = s.reshape(m, n)
         amp = np.sqrt(2.0 * s * df)
         if amplitudes == "rayleigh":
-            chi = np.array([c for _, _, c in draws])
+            chi = np.array(chis)
             # |X| with X complex Gaussian, E[a^2] = 2 S df (Tucker, Challenor & Carter 1984)
             amp = amp * np.sqrt(chi)
         if rao is not None:
