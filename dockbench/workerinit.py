@@ -5,7 +5,16 @@ A worker forked from it starts with them in memory instead of importing numba an
 the kernels from numba's cache itself (~0.45 s per worker on the 2-core VM, every time a
 pool starts or a worker is replaced); a first run after an install compiles them once here
 rather than in every worker at once.
+
+What the server then holds is every worker's to share, so it is moved out of the cyclic
+collector's sight (``gc.freeze()`` before the forks, as Python's ``gc`` documentation advises):
+a worker's collections -- ``harness._spare_from_collector`` runs one as it starts -- neither
+walk the ~200 000 objects of these imports nor write to their headers, which would copy
+every page holding one. One PID worker's 80-episode task (offshore, 20 per sea state) took
+0.07-0.10 s instead of 0.17-0.22 s from the pool's start to its last result.
 """
+
+import gc
 
 import dockbench.harness  # noqa: F401 - loaded for the workers
 from dockbench.kernels import warm
@@ -14,3 +23,6 @@ try:
     warm()
 except Exception:  # noqa: BLE001 - a worker warms again and reports it there
     pass
+
+gc.collect()
+gc.freeze()

@@ -671,3 +671,13 @@ def test_workers_are_forked_from_a_server_that_loaded_the_kernels(smoke_suite):
     if "forkserver" not in mp.get_all_start_methods():
         pytest.skip("no forkserver start method here (workers are spawned)")
     assert worker_reports(run_items, smoke_suite, "ReportsPreloaded") == [1] * len(smoke_suite.conditions)
+
+
+def test_the_fork_server_freezes_what_it_loaded_before_it_forks():
+    """What dockbench.workerinit loads is frozen (gc.freeze) in the fork server, so a worker's
+    collections neither walk it nor copy its pages by writing to object headers."""
+    code = ("import gc; n = gc.get_freeze_count(); import dockbench.workerinit; "
+            "print(n, gc.get_freeze_count(), len(gc.get_objects()))")
+    before, frozen, left = map(int, subprocess.run([sys.executable, "-c", code], check=True, capture_output=True,
+                                                   text=True).stdout.split())
+    assert before == 0 and frozen > 50_000 and left < frozen / 10
