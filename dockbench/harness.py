@@ -259,7 +259,7 @@ def _spare_from_collector() -> None:
 
 
 def _worker_main(conn, suite: Suite, specs: list[ControllerSpec], facts: bool = False) -> None:
-    """Worker process: receive batches, send ("start", [i...]) / ("result", i, record) / ("idle",)."""
+    """Worker process: receive batches, send ("start", [i...]) / ("results", [(i, record), ...]) / ("idle",)."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C
@@ -290,13 +290,12 @@ def _serve(conn, suite: Suite, specs: list[ControllerSpec], facts: bool) -> None
             conn.send(("start", ids))  # building the controller and scenarios is under a deadline too
             results = runner.try_batch([item for _, item in group],
                                        on_start=lambda g, ids=ids: conn.send(("start", [ids[j] for j in g])))
-            if results is not None:
-                for i, res in zip(ids, results):
-                    conn.send(("result", i, res))
+            if results is not None:  # a batch's rows are ready together: one message (~5 us a row less)
+                conn.send(("results", list(zip(ids, results))))
                 continue
             for i, item in group:  # one at a time: the driver's deadline is one episode's
                 conn.send(("start", [i]))
-                conn.send(("result", i, runner.run(item)))
+                conn.send(("results", [(i, runner.run(item))]))
         _flush_c_stdout()  # a controller's C-level output, now rather than at the worker's end
         conn.send(("idle",))
         _spare_from_collector()  # while the driver sends the next task
@@ -320,7 +319,7 @@ class _Worker:
     proc: Any
     conn: Any
     batch: deque | None = None
-    current: list[int] | None = None
+    current: set[int] | None = None
     started: float = 0.0
 
 
@@ -469,15 +468,15 @@ def _drain(w: _Worker, items: list[WorkItem], sink: ResultSink) -> int:
             return finished  # a dead or corrupt channel: liveness check recovers it
         kind = msg[0]
         if kind == "start":
-            w.current, w.started = list(msg[1]), time.monotonic()
-        elif kind == "result":
-            _, i, res = msg
-            if w.batch and w.batch[0][0] == i:
-                w.batch.popleft()
-            if w.current and i in w.current:
-                w.current.remove(i)
-            sink(res)
-            finished += 1
+            w.current, w.started = set(msg[1]), time.monotonic()
+        elif kind == "results":
+            for i, res in msg[1]:
+                if w.batch and w.batch[0][0] == i:
+                    w.batch.popleft()
+                if w.current:
+                    w.current.discard(i)
+                sink(res)
+                finished += 1
         elif kind == "idle":
             w.batch, w.current = None, None
 

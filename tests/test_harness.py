@@ -320,10 +320,42 @@ def test_a_worker_announces_each_unbatched_episode_before_running_it(smoke_suite
     finally:
         if proc.is_alive():
             proc.kill()
-    kinds = [(m[0], m[1] if m[0] in ("start", "result") else None) for m in msgs]
-    expected = [x for i in range(len(keys)) for x in (("start", [i]), ("result", i))] + [("idle", None)]
+    kinds = [(m[0], m[1] if m[0] == "start" else [i for i, _ in m[1]] if m[0] == "results" else None)
+             for m in msgs]
+    expected = [x for i in range(len(keys)) for x in (("start", [i]), ("results", [i]))] + [("idle", None)]
     # the whole task is announced first (its set-up is under a deadline), then each episode
     assert kinds == [("start", list(range(len(keys))))] + expected
+
+
+def test_a_worker_sends_a_batchs_rows_in_one_message_in_order(smoke_suite):
+    """A batched task's rows are ready together: the worker announces the task and the batch,
+    then sends every (position, row) in one "results" message, in the task's order."""
+    from dockbench.harness import WorkItem, _context, _worker_main
+    from dockbench.registry import resolve_controller
+    from dockbench.scenarios import scenario_keys
+
+    specs = [resolve_controller(f"{UC}:BatchPD")]
+    keys = scenario_keys(smoke_suite, episodes=3)
+    ctx = _context()
+    parent, child = ctx.Pipe(duplex=True)
+    proc = ctx.Process(target=_worker_main, args=(child, smoke_suite, specs), daemon=True)
+    proc.start()
+    try:
+        parent.send([(i + 10, WorkItem(0, k)) for i, k in enumerate(keys)])
+        msgs = []
+        while not msgs or msgs[-1][0] != "idle":
+            assert parent.poll(60), msgs
+            msgs.append(parent.recv())
+        parent.send(None)
+        proc.join(timeout=10)
+    finally:
+        if proc.is_alive():
+            proc.kill()
+    ids = [i + 10 for i in range(len(keys))]
+    assert [m[0] for m in msgs] == ["start", "start", "results", "idle"]
+    assert msgs[0][1] == msgs[1][1] == ids
+    assert [i for i, _ in msgs[2][1]] == ids
+    assert [(r.condition, r.scenario) for _, r in msgs[2][1]] == [(k.condition, k.index) for k in keys]
 
 
 def test_a_worker_that_died_idle_is_replaced_not_a_crash(smoke_suite, monkeypatch):
