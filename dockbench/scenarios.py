@@ -79,8 +79,18 @@ _M32 = np.uint64(0xFFFFFFFF)
 
 def _pcg64_states(entropy: np.ndarray) -> list[dict]:
     """``PCG64(SeedSequence(row)).state`` for every row of ``entropy`` ((m, L) unsigned
-    integers, each a 32-bit word, L >= 4), at ~1 us a row where numpy takes ~9 (its
-    SeedSequence and seeding run per generator).
+    integers, each a 32-bit word, L >= 4): :func:`_pcg64_seeds` as numpy's state dicts."""
+    return [_state_dict(state, inc) for state, inc in _pcg64_seeds(entropy)]
+
+
+def _state_dict(state: int, inc: int) -> dict:
+    return {"bit_generator": "PCG64", "state": {"state": state, "inc": inc}, "has_uint32": 0, "uinteger": 0}
+
+
+def _pcg64_seeds(entropy: np.ndarray) -> list[tuple[int, int]]:
+    """The (state, increment) of ``PCG64(SeedSequence(row))`` for every row of ``entropy``
+    ((m, L) unsigned integers, each a 32-bit word, L >= 4), at ~1 us a row where numpy takes
+    ~9 (its SeedSequence and seeding run per generator).
 
     The 32-bit arithmetic runs in uint64 columns masked to 32 bits (the products of two
     32-bit words fit), so nothing overflows and no error state is touched.
@@ -119,10 +129,75 @@ def _pcg64_states(entropy: np.ndarray) -> list[dict]:
     out = []
     for a, b, c, d in zip(s0, s1, i0, i1):
         inc = ((((c << 64) | d) << 1) | 1) & _M128
-        state = ((inc + ((a << 64) | b)) * _PCG_MULT + inc) & _M128  # step from 0, add, step
-        out.append({"bit_generator": "PCG64", "state": {"state": state, "inc": inc},
-                    "has_uint32": 0, "uinteger": 0})
+        out.append((((inc + ((a << 64) | b)) * _PCG_MULT + inc) & _M128, inc))  # step from 0, add, step
     return out
+
+
+_M64, _2M53 = (1 << 64) - 1, 1.0 / 9007199254740992.0
+
+
+class _ScalarStream:
+    """The first few draws of a stream whose PCG64 state is (state, inc), the values
+    ``Generator.uniform`` and ``Generator.integers`` give, in Python integer arithmetic: a
+    scenario's dynamics, start and controller-seed draws are four numbers from three streams,
+    where handing each stream's state to a generator and calling it cost ~4-5 us a stream.
+
+    numpy's steps (``pcg64.h``, ``distributions.c``): an output steps the 128-bit LCG and
+    rotates the xor of its halves (XSL-RR); a double is ``(x >> 11) / 2^53``; a 32-bit word is
+    an output's low half, then its high half; ``uniform(lo, hi)`` is ``lo + (hi - lo) u``;
+    ``integers(0, high)`` (high <= 2^32) is Lemire's multiply-and-reject on 32-bit words.
+    Both scenario builders draw through this class, so they agree on any machine; held to
+    numpy's generator by ``tests/test_scenarios.py``.
+    """
+
+    __slots__ = ("_state", "_inc", "_half")
+
+    def __init__(self, state: int, inc: int):
+        self._state, self._inc, self._half = state, inc, None
+
+    @classmethod
+    def of(cls, rng: np.random.Generator) -> _ScalarStream:
+        """The stream of a (PCG64) generator from where it stands; the generator is not moved."""
+        st = rng.bit_generator.state
+        if st["bit_generator"] != "PCG64" or st["has_uint32"]:
+            raise ValueError("_ScalarStream follows a PCG64 generator with no buffered 32-bit word")
+        return cls(st["state"]["state"], st["state"]["inc"])
+
+    def _next64(self) -> int:
+        s = self._state = (self._state * _PCG_MULT + self._inc) & _M128
+        x = ((s >> 64) ^ s) & _M64
+        r = s >> 122
+        return ((x >> r) | (x << (-r & 63))) & _M64
+
+    def _next32(self) -> int:
+        if self._half is not None:
+            v, self._half = self._half, None
+            return v
+        x = self._next64()
+        self._half = x >> 32
+        return x & 0xFFFFFFFF
+
+    def uniform(self, lo: float, hi: float, n: int) -> list[float]:
+        """``Generator.uniform(lo, hi, n).tolist()``."""
+        lo, span = float(lo), float(hi) - float(lo)
+        return [lo + span * ((self._next64() >> 11) * _2M53) for _ in range(n)]
+
+    def integer(self, high: int) -> int:
+        """``int(Generator.integers(0, high))`` for 1 <= high <= 2^32."""
+        if not 1 <= high <= 1 << 32:
+            raise ValueError(f"integer needs 1 <= high <= 2^32, got {high}")
+        rng = high - 1
+        if rng == 0:
+            return 0
+        if rng == 0xFFFFFFFF:
+            return self._next32()
+        excl = rng + 1
+        m = self._next32() * excl
+        if (m & 0xFFFFFFFF) < excl:
+            threshold = (0xFFFFFFFF - rng) % excl
+            while (m & 0xFFFFFFFF) < threshold:
+                m = self._next32() * excl
+        return m >> 32
 
 
 _SCRATCH = threading.local()
@@ -322,7 +397,8 @@ def make_scenario(suite: Suite, condition: str, index: int, split: str = "eval")
         return _stream(suite, split, cond.name, index, stream, words)
 
     deck = _decks(suite, cond, [rng("waves")])[0]
-    return _assemble(suite, cond, ScenarioKey(cond.name, index, split), rng, deck, rng("sensors"))
+    return _assemble(suite, cond, ScenarioKey(cond.name, index, split), lambda stream: _ScalarStream.of(rng(stream)),
+                     deck, rng("sensors"))
 
 
 def make_scenarios(suite: Suite, keys: Sequence[ScenarioKey]) -> list[Scenario]:
@@ -339,16 +415,16 @@ def make_scenarios(suite: Suite, keys: Sequence[ScenarioKey]) -> list[Scenario]:
     names = list(STREAMS)
     entropy = [[*words, STREAMS[n]] for words in (_key_words(suite, k.split, k.condition, k.index) for k in keys)
                for n in names]
-    states: list[dict | None] = [None] * len(entropy)
+    seeds: list[tuple[int, int] | None] = [None] * len(entropy)
     by_length: dict[int, list[int]] = {}
     for i, e in enumerate(entropy):  # an index past 2^32 adds a word
         by_length.setdefault(len(e), []).append(i)
     for rows in by_length.values():
-        for i, st in zip(rows, _pcg64_states(np.array([entropy[i] for i in rows], dtype=np.uint64))):
-            states[i] = st
+        for i, seed in zip(rows, _pcg64_seeds(np.array([entropy[i] for i in rows], dtype=np.uint64))):
+            seeds[i] = seed
 
     def state(j: int, stream: str) -> dict:
-        return states[j * len(names) + STREAMS[stream]]
+        return _state_dict(*seeds[j * len(names) + STREAMS[stream]])
 
     decks: list[DeckMotion | None] = [None] * len(keys)
     by_condition: dict[str, list[int]] = {}
@@ -359,8 +435,8 @@ def make_scenarios(suite: Suite, keys: Sequence[ScenarioKey]) -> list[Scenario]:
         for j, deck in zip(rows, made):
             decks[j] = deck
     constants = _suite_constants(suite)
-    return [_assemble(suite, cond, k, lambda stream, j=j: _at(state(j, stream)), decks[j], state(j, "sensors"),
-                      constants)
+    return [_assemble(suite, cond, k, lambda stream, j=j: _ScalarStream(*seeds[j * len(names) + STREAMS[stream]]),
+                      decks[j], state(j, "sensors"), constants)
             for j, ((cond, _), k) in enumerate(zip(checked, keys))]
 
 
@@ -395,16 +471,15 @@ def _suite_constants(suite: Suite) -> tuple[PlantParams, np.ndarray, np.ndarray]
     return nominal, sigma, flat
 
 
-def _assemble(suite: Suite, cond: Condition, key: ScenarioKey, rng: Callable[[str], np.random.Generator],
+def _assemble(suite: Suite, cond: Condition, key: ScenarioKey, draws: Callable[[str], _ScalarStream],
               deck: DeckMotion, sensors: np.random.Generator | dict,
               constants: tuple[PlantParams, np.ndarray, np.ndarray] | None = None) -> Scenario:
-    """The scenario of ``key`` from its deck, its sensors stream and ``rng(stream)``, the
-    generator of another stream (each is drawn from before the next is asked for);
-    ``constants``: :func:`_suite_constants`, if the caller builds many."""
+    """The scenario of ``key`` from its deck, its sensors stream and ``draws(stream)``, the
+    first draws of another stream; ``constants``: :func:`_suite_constants`, if the caller
+    builds many."""
     d = suite.dynamics
     nominal, sigma, flat = _suite_constants(suite) if constants is None else constants
-    rng_dyn = rng("dynamics")
-    mass_u, drag_u = rng_dyn.uniform(-1.0, 1.0, 2).tolist()  # the two scalar draws' values, in order
+    mass_u, drag_u = draws("dynamics").uniform(-1.0, 1.0, 2)  # the two scalar draws' values, in order
     mass_factor = 1.0 + mass_u * suite.randomization.mass_rel
     drag_factor = 1.0 + drag_u * suite.randomization.drag_rel
     true_mass = d.mass_kg * mass_factor
@@ -413,7 +488,7 @@ def _assemble(suite: Suite, cond: Condition, key: ScenarioKey, rng: Callable[[st
                         actuator_tau_s=d.actuator_tau_s, g_mps2=d.g_mps2)
 
     lo, hi = suite.initial.height_m
-    h0 = float(rng("initial").uniform(lo, hi)) if hi > lo else float(lo)
+    h0 = draws("initial").uniform(lo, hi, 1)[0] if hi > lo else float(lo)
     if suite.initial.reference == "deck":
         z0 = h0 + deck.start_position_m
     else:  # above mean sea level: a high crest can be above the start, which is no landing problem
@@ -425,7 +500,7 @@ def _assemble(suite: Suite, cond: Condition, key: ScenarioKey, rng: Callable[[st
                 f"(now [{lo:g}, {hi:g}]) or set initial.reference = \"deck\"")
 
     noise = SensorNoise(sensors, sigma, suite.max_steps + 1, flat)
-    ctrl_seed = int(rng("controller").integers(0, 2**31 - 1))
+    ctrl_seed = draws("controller").integer(2**31 - 1)
     return Scenario(suite=suite, key=key, condition=cond, plant=plant, nominal=nominal, z0_m=z0,
                     vz0_mps=suite.initial.velocity_mps, deck=deck, sensor_noise=noise,
                     controller_seed=ctrl_seed)

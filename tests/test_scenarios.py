@@ -227,6 +227,37 @@ def test_vectorised_seeding_is_numpys():
         _pcg64_states(np.zeros((3, 2), dtype=np.uint64))
 
 
+def test_scalar_draws_are_numpys_generator():
+    """_ScalarStream re-implements PCG64's output, numpy's doubles and 32-bit words,
+    uniform and integers (Lemire's rejection) for a scenario's few scalar draws: each must be
+    the value numpy's Generator gives from the same state, in the same order -- rejections
+    (a bound just above 2^31 rejects ~half the words), both halves of a 64-bit output, and
+    uniforms after integers included."""
+    from dockbench.scenarios import _ScalarStream
+
+    rng = np.random.default_rng(5)
+    bounds = [2**31 - 1, 2**31 + 1, 3, 1, 2**32, 2**32 - 1, 1000]
+    for case in range(300):
+        g = np.random.Generator(np.random.PCG64(rng.integers(0, 2**63)))
+        ours = _ScalarStream.of(g)
+        lo, hi = sorted(rng.normal(0.0, 10.0 ** rng.integers(-3, 4), 2).tolist())
+        ops = rng.integers(0, 3, size=6).tolist()
+        for op in ops:
+            if op == 0:
+                assert ours.uniform(lo, hi, 2) == g.uniform(lo, hi, 2).tolist(), case
+            elif op == 1:
+                assert ours.uniform(lo, hi, 1)[0] == float(g.uniform(lo, hi)), case
+            else:
+                high = bounds[case % len(bounds)]
+                assert ours.integer(high) == int(g.integers(0, high)), (case, high)
+    with pytest.raises(ValueError, match="high"):
+        _ScalarStream(1, 1).integer(2**32 + 1)
+    g = np.random.Generator(np.random.PCG64(1))
+    g.integers(0, 10, dtype=np.uint32)  # leaves half an output buffered
+    with pytest.raises(ValueError, match="buffered"):
+        _ScalarStream.of(g)
+
+
 def test_an_interrupted_noise_draw_from_a_state_leaves_the_stream_where_it_was(smoke_suite):
     """A scenario built by make_scenarios keeps its sensors stream as a state: a draw that
     is interrupted must not move it either."""
