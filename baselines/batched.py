@@ -178,17 +178,21 @@ class BatchDescent:
         t = max(t_s, 0.0)
         cfg = self.cfg
         vf = cfg.final_speed_mps
-        h0 = self.h0[e]
         if cfg.shape == "exponential":
+            # per row, compiled (~2 instead of ~12 us a call at 512 rows), the operations of
+            # c = (h0 + vf/lam) e^(-lam S); h = where(S <= S*, c - vf/lam, -vf (S - S*));
+            # h' = where(., -s lam c, -s vf); h'' = where(., -ds lam c + (s lam)^2 c, -ds vf),
+            # the scalar factors computed here as those expressions compute them
+            from dockbench.kernels import descent_exponential
+
             lam = cfg.decay_rate_1ps
             s, ds, big_s = soft_start(t, cfg.soft_start_s)
-            s_star = self._s_star[e]
-            above = big_s <= s_star
-            c = (h0 + vf / lam) * math.exp(-lam * big_s)
-            h = np.where(above, c - vf / lam, -vf * (big_s - s_star))
-            v = np.where(above, -s * lam * c, -s * vf)
-            a = np.where(above, -ds * lam * c + (s * lam) ** 2 * c, -ds * vf)
-            return h, v, a
+            e = np.ascontiguousarray(e, dtype=np.intp)
+            out = np.empty((3, e.size))
+            descent_exponential(self.h0, self._s_star, e, float(big_s), vf / lam, math.exp(-lam * big_s), -s * lam,
+                                -ds * lam, (s * lam) ** 2, -vf, -s * vf, -ds * vf, out[0], out[1], out[2])
+            return out[0], out[1], out[2]
+        h0 = self.h0[e]
         a_ = cfg.accel_mps2
         t1, v1, h1, tc, t2 = self._t1[e], self._v1[e], self._h1[e], self._tc[e], self._t2[e]
         tb = t - t1 - tc

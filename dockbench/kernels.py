@@ -33,7 +33,7 @@ import numba
 import numpy as np
 
 __all__ = ["deck_grid", "locate_touchdown", "ordered_affine", "ordered_correct", "fixed_gain_filter", "batch_step",
-           "warm"]
+           "descent_exponential", "warm"]
 
 
 def _jit(**options):
@@ -376,6 +376,27 @@ def fixed_gain_filter(x_all, index, y, uh, n_pred, f_cols, f_coef, b, h_cols, h_
     return now
 
 
+@_jit()
+def descent_exponential(h0, s_star, index, big_s, off, decay, k_v, k_a1, k_a2, below_h, below_v, below_a,
+                        h, v, a):  # pragma: no cover - compiled
+    """The exponential descent reference of episodes ``index`` at one instant, row by row
+    (``baselines.batched.BatchDescent.at``): above the deck's reach (S <= S*) c = (h0 + v_f/lambda)
+    e^(-lambda S), h = c - v_f/lambda, h' = k_v c, h'' = k_a1 c + k_a2 c; below it h = -v_f (S - S*)
+    and the constant rates. The scalars (the shared time's exponential and products) come
+    computed; the per-row operations are the numpy form's, in its order (the same bits)."""
+    for r in range(index.size):
+        e = index[r]
+        if big_s <= s_star[e]:
+            c = (h0[e] + off) * decay
+            h[r] = c - off
+            v[r] = k_v * c
+            a[r] = k_a1 * c + k_a2 * c
+        else:
+            h[r] = below_h * (big_s - s_star[e])
+            v[r] = below_v
+            a[r] = below_a
+
+
 @_jit(inline="always")
 def _np_max(a, b):  # pragma: no cover - compiled
     """``np.maximum(a, b)`` of two floats: a NaN propagates."""
@@ -455,3 +476,5 @@ def warm() -> None:
                one, 0.05, one, one, np.zeros((1, 2)), np.zeros((1, 2)), 1, 1.0, i1, np.zeros(1),
                np.zeros(1, dtype=np.int64), np.empty((3, 1)), np.empty(1), np.empty(1), np.empty(1),
                np.empty(1, dtype=np.bool_), np.empty(1, dtype=np.bool_))
+    descent_exponential(one, one, i1, 0.0, 0.4, 1.0, -0.5, 0.0, 0.25, -0.2, -0.2, 0.0, np.empty(1), np.empty(1),
+                        np.empty(1))

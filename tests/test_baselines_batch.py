@@ -232,6 +232,47 @@ def test_compiled_filter_steps_are_the_numpy_form_bit_for_bit(steps):
             np.testing.assert_array_equal(hm.correct(x[r:r + 1], y[r:r + 1], k)[0], hm.correct(x, y, k)[r])
 
 
+def _descent_numpy(bd, t_s, e):
+    """BatchDescent.at's exponential branch as numpy wrote it before it was compiled."""
+    from dockbench.reference import soft_start
+
+    t = max(t_s, 0.0)
+    cfg = bd.cfg
+    vf, lam = cfg.final_speed_mps, cfg.decay_rate_1ps
+    h0 = bd.h0[e]
+    s, ds, big_s = soft_start(t, cfg.soft_start_s)
+    s_star = bd._s_star[e]
+    above = big_s <= s_star
+    c = (h0 + vf / lam) * math.exp(-lam * big_s)
+    return (np.where(above, c - vf / lam, -vf * (big_s - s_star)), np.where(above, -s * lam * c, -s * vf),
+            np.where(above, -ds * lam * c + (s * lam) ** 2 * c, -ds * vf))
+
+
+@pytest.mark.parametrize("soft_start_s", [1.0, 0.0])
+def test_the_compiled_descent_reference_is_its_numpy_form_bit_for_bit(soft_start_s):
+    """BatchDescent.at (exponential) runs compiled: every row must be the numpy form's to the
+    bit, above and below the deck's reach, for a subset of rows in any order, a NaN start
+    included; and each row is the one-episode DescentReference's."""
+    from dockbench.baselines.batched import BatchDescent
+    from dockbench.reference import DescentReference, ReferenceConfig
+
+    cfg = ReferenceConfig(soft_start_s=soft_start_s)
+    rng = np.random.default_rng(3)
+    h0 = rng.uniform(0.0, 8.0, 40)
+    h0[[3, 9]] = [0.0, np.nan]
+    bd = BatchDescent(cfg, h0.size)
+    bd.start(h0)
+    subset = np.array([7, 2, 9, 30, 3, 11])
+    for t in [-1.0, 0.0, 0.05, 1.3, 4.0, 9.5, 30.0]:
+        for e in (np.arange(h0.size), subset):
+            got, want = bd.at(t, e), _descent_numpy(bd, t, e)
+            for g, w in zip(got, want):
+                assert g.tobytes() == w.tobytes(), (t, e.size)
+        for i in (0, 5, 17):
+            ref = DescentReference(h0[i], cfg).at(t)
+            assert [float(a[i]) for a in bd.at(t, np.arange(h0.size))] == list(ref)
+
+
 @pytest.mark.parametrize("n_pred, bridge", [(0, 0), (1, 0), (1, 1), (2, 3), (0, 2)])
 def test_the_compiled_filter_decision_is_its_three_numpy_steps(n_pred, bridge):
     """kernels.fixed_gain_filter (BatchSteadyStateObserver's decision): predict through
