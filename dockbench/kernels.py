@@ -8,7 +8,8 @@ state against the deck's Taylor polynomial about the step's start); the batched 
 step arithmetic row by row (:func:`batch_step`: the ZOH step, the contact guard, the
 bounds, ~50 numpy passes over the batch before); and, for batched
 controllers, the fixed-order filter arithmetic of ``baselines/batched.py`` row by row
-(:func:`ordered_affine`, :func:`ordered_correct`, :func:`fixed_gain_filter`). In numpy they
+(:func:`ordered_affine`, :func:`ordered_correct`, :func:`fixed_gain_filter`) and their descent
+reference (:func:`descent_exponential`). In numpy they
 were spent on temporaries and call overhead rather than arithmetic (the deck and the search
 were ~220 of an offshore episode's ~520 us, the LQR observer ~60; ``benchmarks/episode_costs.py``).
 Does not own: what is summed (``dockbench.waves``), the plant matrices (``dockbench.dynamics``)
@@ -20,7 +21,7 @@ by construction. The kernels are plain IEEE arithmetic in a fixed order (numba's
 no fast-math, no contraction into FMA) plus libm's ``cos``/``sin``, so the same machine and
 library versions give the same bits in any process; the filter kernels perform exactly the
 numpy forms' operations in their order, so they equal them to the bit (tests). Compiled on
-first use (~10 s for all six) and cached next to this file (``cache=True``), so a later
+first use (~10 s for all seven) and cached next to this file (``cache=True``), so a later
 process loads them (~0.4 s, plus ~0.3 s to import numba); numba's compiler and runtime add
 ~125 MB to a process's RSS.
 """
