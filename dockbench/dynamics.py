@@ -181,7 +181,7 @@ def _expm(a: np.ndarray) -> np.ndarray:
                     clean[np.tril if lo else np.triu].append(i)
                 continue
         out[i] = scipy.linalg.expm(a[i])  # diagonal, or scaling and squaring (or its error)
-    for fn, rows in clean.items():  # (zeros a finite triangular input's products keep anyway)
+    for fn, rows in clean.items():  # (a finite triangular input's result has these zeros already)
         if rows:  # elementwise (np.where with the triangle's mask): each matrix as alone
             out[rows] = fn(out[rows])
     return out
