@@ -15,6 +15,7 @@ seeds never overlap.
 
 from __future__ import annotations
 
+import functools
 import threading
 import zlib
 from collections.abc import Callable, Sequence
@@ -457,9 +458,12 @@ def _decks(suite: Suite, cond: Condition, rngs) -> list[DeckMotion]:
         jitter=w.jitter, amplitudes=w.amplitudes, rao=rao)
 
 
+@functools.lru_cache(maxsize=32)
 def _suite_constants(suite: Suite) -> tuple[PlantParams, np.ndarray, np.ndarray]:
     """What every scenario of ``suite`` shares: the nominal plant, the sensor sigmas and
-    their tiling over the rows of a noise record (immutable or read-only)."""
+    their tiling over the rows of a noise record (immutable or read-only). Kept per suite
+    (a suite is a frozen, hashable value), so scenarios built one at a time share them too:
+    the tiling is 14 kB on the offshore suite, 140 MB over 10 000 scenarios if each had its own."""
     d = suite.dynamics
     nominal = PlantParams(mass_kg=d.mass_kg, drag_coeff=d.drag_coeff, drag_model=d.drag_model,
                           thrust_gain=1.0, actuator_tau_s=d.actuator_tau_s, g_mps2=d.g_mps2)

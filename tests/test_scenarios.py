@@ -227,6 +227,19 @@ def test_vectorised_seeding_is_numpys():
         _pcg64_states(np.zeros((3, 2), dtype=np.uint64))
 
 
+def test_scenarios_share_their_suites_constants(offshore_suite):
+    """The nominal plant and the sensor sigmas' tiling over a noise record (14 kB) are the
+    suite's, shared by its scenarios however they are built (one each cost a 10 000-scenario
+    batch ~140 MB)."""
+    from dockbench.scenarios import make_scenarios
+
+    one_by_one = [make_scenario(offshore_suite, "ss4", i) for i in range(3)]
+    together = make_scenarios(offshore_suite, scenario_keys(offshore_suite, episodes=3))
+    for sc in one_by_one[1:] + together:
+        assert sc.sensor_noise._flat_sigma is one_by_one[0].sensor_noise._flat_sigma
+        assert sc.nominal is one_by_one[0].nominal
+
+
 def test_scalar_draws_are_numpys_generator():
     """_ScalarStream re-implements PCG64's output, numpy's doubles and 32-bit words,
     uniform and integers (Lemire's rejection) for a scenario's few scalar draws: each must be
