@@ -295,22 +295,19 @@ def test_terminal_leaderboard_prints_ids_verbatim():
     assert "ppo@[red]x" in text and "[b]s" in text
 
 
-def test_a_worker_announces_each_unbatched_episode_before_running_it(smoke_suite):
-    """The driver's deadline is the in-flight episodes' count times one episode's limit: a
-    worker must announce ("start", [i]) before each episode of an unbatched task, or a hang
-    in its first episode would be given the whole task's time."""
+def _worker_messages(suite, controller: str, positions, keys) -> list:
+    """Everything one worker process sends for one task (``positions`` paired with ``keys``),
+    up to its "idle"."""
     from dockbench.harness import WorkItem, _context, _worker_main
     from dockbench.registry import resolve_controller
-    from dockbench.scenarios import scenario_keys
 
-    specs = [resolve_controller(f"{UC}:SimplePD")]
-    keys = scenario_keys(smoke_suite, episodes=2)
     ctx = _context()
     parent, child = ctx.Pipe(duplex=True)
-    proc = ctx.Process(target=_worker_main, args=(child, smoke_suite, specs), daemon=True)
+    proc = ctx.Process(target=_worker_main, args=(child, suite, [resolve_controller(f"{UC}:{controller}")]),
+                       daemon=True)
     proc.start()
     try:
-        parent.send([(i, WorkItem(0, k)) for i, k in enumerate(keys)])
+        parent.send([(i, WorkItem(0, k)) for i, k in zip(positions, keys)])
         msgs = []
         while not msgs or msgs[-1][0] != "idle":
             assert parent.poll(60), msgs
@@ -320,6 +317,17 @@ def test_a_worker_announces_each_unbatched_episode_before_running_it(smoke_suite
     finally:
         if proc.is_alive():
             proc.kill()
+    return msgs
+
+
+def test_a_worker_announces_each_unbatched_episode_before_running_it(smoke_suite):
+    """The driver's deadline is the in-flight episodes' count times one episode's limit: a
+    worker must announce ("start", [i]) before each episode of an unbatched task, or a hang
+    in its first episode would be given the whole task's time."""
+    from dockbench.scenarios import scenario_keys
+
+    keys = scenario_keys(smoke_suite, episodes=2)
+    msgs = _worker_messages(smoke_suite, "SimplePD", range(len(keys)), keys)
     kinds = [(m[0], m[1] if m[0] == "start" else [i for i, _ in m[1]] if m[0] == "results" else None)
              for m in msgs]
     expected = [x for i in range(len(keys)) for x in (("start", [i]), ("results", [i]))] + [("idle", None)]
@@ -330,28 +338,11 @@ def test_a_worker_announces_each_unbatched_episode_before_running_it(smoke_suite
 def test_a_worker_sends_a_batchs_rows_in_one_message_in_order(smoke_suite):
     """A batched task's rows are ready together: the worker announces the task and the batch,
     then sends every (position, row) in one "results" message, in the task's order."""
-    from dockbench.harness import WorkItem, _context, _worker_main
-    from dockbench.registry import resolve_controller
     from dockbench.scenarios import scenario_keys
 
-    specs = [resolve_controller(f"{UC}:BatchPD")]
     keys = scenario_keys(smoke_suite, episodes=3)
-    ctx = _context()
-    parent, child = ctx.Pipe(duplex=True)
-    proc = ctx.Process(target=_worker_main, args=(child, smoke_suite, specs), daemon=True)
-    proc.start()
-    try:
-        parent.send([(i + 10, WorkItem(0, k)) for i, k in enumerate(keys)])
-        msgs = []
-        while not msgs or msgs[-1][0] != "idle":
-            assert parent.poll(60), msgs
-            msgs.append(parent.recv())
-        parent.send(None)
-        proc.join(timeout=10)
-    finally:
-        if proc.is_alive():
-            proc.kill()
     ids = [i + 10 for i in range(len(keys))]
+    msgs = _worker_messages(smoke_suite, "BatchPD", ids, keys)
     assert [m[0] for m in msgs] == ["start", "start", "results", "idle"]
     assert msgs[0][1] == msgs[1][1] == ids
     assert [i for i, _ in msgs[2][1]] == ids
