@@ -23,6 +23,13 @@ sides alike. Their ratio is printed, what does not scale (the small run's time l
 at the marginal cost) with the spread of the small run's time over the repetitions -- on a
 noisy machine a start-up that moves by as much as the large run's marginal part makes the
 ratio noisy -- and the steps/s of the batched core alone (BatchLandingSim with a constant command).
+
+The fastest of the repetitions favours the side whose runs are short: on the 2-core VM the
+speed has brief bursts ~1.5x above its usual (a 400-episode in-process LQR run: fastest 84 ms,
+median 133 over 126 runs in five minutes; a pure-Python loop alike), which a 0.4 s dockbench run
+can fall into and a 20 s paper-style run only averages over. So each line also prints the
+marginal cost and ratio from the *median* run of each size (``medians``): the ratio of the
+sides' usual speeds, the one to read on a noisy machine.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ from __future__ import annotations
 import argparse
 import os
 import sqlite3
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -183,6 +191,9 @@ def main() -> None:
                     runs.setdefault((side, n), []).append(fn(n))
         best = {key: min(r) for key, r in runs.items()}
         m = {side: marginal(best[(side, args.small)], best[(side, args.large)]) for side in sides}
+        # the median run of each size (the steps of a size are the same in every repetition)
+        med = {key: (statistics.median(t for t, _ in r), r[0][1]) for key, r in runs.items()}
+        mm = {side: marginal(med[(side, args.small)], med[(side, args.large)]) for side in sides}
         # what does not scale: the small run's time less its steps at the marginal cost, and
         # how much the small run's time moved between repetitions (the start-up's noise)
         fixed = {}
@@ -191,12 +202,17 @@ def main() -> None:
             spread = max(t for t, _ in runs[(side, args.small)]) - t_small
             fixed[side] = (t_small - m[side] * steps_small, spread)
         label = "LSODA + torch MLP" if kind == "mlp" else "LSODA + numpy LQR"
-        print(f"paper-style loop ({label:17s}){1e6 * m['paper']:18.1f}")
-        print(f"dockbench harness, {cid:14s}{1e6 * m['worker']:18.2f}   ratio {m['paper'] / m['worker']:6.0f}x")
+
+        def medians(side: str, mm=mm) -> str:
+            return f"   medians: {1e6 * mm[side]:7.2f} us, ratio {mm['paper'] / mm[side]:4.0f}x"
+
+        print(f"paper-style loop ({label:17s}){1e6 * m['paper']:18.1f}{'':17s}   medians: {1e6 * mm['paper']:7.1f} us")
+        print(f"dockbench harness, {cid:14s}{1e6 * m['worker']:18.2f}   ratio {m['paper'] / m['worker']:6.0f}x"
+              + medians("worker"))
         print(f"  the same in this process       {1e6 * m['in-process']:18.2f}   ratio {m['paper'] / m['in-process']:6.0f}x"
-              "  (workers=0: no result pipe, no second process)")
+              + medians("in-process") + "  (workers=0: no result pipe, no second process)")
         print(f"dockbench run --controllers {cid:6s}{1e6 * m['run']:18.2f}   ratio {m['paper'] / m['run']:6.0f}x"
-              "  (with store and statistics)")
+              + medians("run") + "  (with store and statistics)")
         print("  what does not scale (small run less its steps at the marginal cost; spread of the small run's "
               "time over the repetitions): " + ", ".join(f"{side} {f:.2f} s (+-{s / 2:.2f})" for side, (f, s) in fixed.items()))
     rate = batched_core_rate(suite)
