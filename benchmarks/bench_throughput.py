@@ -24,12 +24,13 @@ at the marginal cost) with the spread of the small run's time over the repetitio
 noisy machine a start-up that moves by as much as the large run's marginal part makes the
 ratio noisy -- and the steps/s of the batched core alone (BatchLandingSim with a constant command).
 
-The fastest of the repetitions favours the side whose runs are short: on the 2-core VM the
-speed has brief bursts ~1.5x above its usual (a 400-episode in-process LQR run: fastest 84 ms,
-median 133 over 126 runs in five minutes; a pure-Python loop alike), which a 0.4 s dockbench run
-can fall into and a 20 s paper-style run only averages over. So each line also prints the
-marginal cost and ratio from the *median* run of each size (``medians``): the ratio of the
-sides' usual speeds, the one to read on a noisy machine.
+The fastest of the repetitions favours the side whose runs are short, and a start-up that
+happens to be fast in the small run: on the 2-core VM the speed has brief bursts well above its
+usual (``python benchmarks/bench_spells.py``: over 3-5 minutes a pure-Python loop's fastest round
+took half its median time, a 400-episode in-process LQR run's fastest 0.63-0.83 of its median),
+which a 0.4 s dockbench run can fall into and a 20 s paper-style run only averages over. So
+each line also prints the marginal cost and ratio from the *median* run of each size
+(``medians``): the ratio of the sides' usual speeds, the one to read on a noisy machine.
 """
 
 from __future__ import annotations
