@@ -35,10 +35,9 @@ def _py_loop() -> int:
     return s
 
 
-def _timed_ms(fn, n: int = 1) -> float:
+def _timed_ms(fn) -> float:
     t0 = time.perf_counter()
-    for _ in range(n):
-        fn()
+    fn()
     return 1e3 * (time.perf_counter() - t0)
 
 

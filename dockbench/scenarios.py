@@ -78,13 +78,8 @@ _PCG_MULT, _M128 = 0x2360ED051FC65DA44385DF649FCCF645, (1 << 128) - 1
 _M32 = np.uint64(0xFFFFFFFF)
 
 
-def _pcg64_states(entropy: np.ndarray) -> list[dict]:
-    """``PCG64(SeedSequence(row)).state`` for every row of ``entropy`` ((m, L) unsigned
-    integers, each a 32-bit word, L >= 4): :func:`_pcg64_seeds` as numpy's state dicts."""
-    return [_state_dict(state, inc) for state, inc in _pcg64_seeds(entropy)]
-
-
 def _state_dict(state: int, inc: int) -> dict:
+    """``PCG64().state`` of a generator at (state, inc) with no buffered 32-bit word."""
     return {"bit_generator": "PCG64", "state": {"state": state, "inc": inc}, "has_uint32": 0, "uinteger": 0}
 
 
@@ -404,7 +399,7 @@ def make_scenario(suite: Suite, condition: str, index: int, split: str = "eval")
 
 def make_scenarios(suite: Suite, keys: Sequence[ScenarioKey]) -> list[Scenario]:
     """``[make_scenario(suite, k.condition, k.index, k.split) for k in keys]``, bit for bit,
-    built together: the streams' seeding is vectorised over the keys (:func:`_pcg64_states`)
+    built together: the streams' seeding is vectorised over the keys (:func:`_pcg64_seeds`)
     and each sea state's spectrum is evaluated once for all its records. ~2x faster than one
     at a time from a few dozen keys on; below ``_TOGETHER_MIN`` keys, where the vectorised
     seeding's fixed cost (~0.25 ms) dominates, they are built one at a time. The harness
@@ -424,8 +419,11 @@ def make_scenarios(suite: Suite, keys: Sequence[ScenarioKey]) -> list[Scenario]:
         for i, seed in zip(rows, _pcg64_seeds(np.array([entropy[i] for i in rows], dtype=np.uint64))):
             seeds[i] = seed
 
+    def seed(j: int, stream: str) -> tuple[int, int]:
+        return seeds[j * len(names) + STREAMS[stream]]
+
     def state(j: int, stream: str) -> dict:
-        return _state_dict(*seeds[j * len(names) + STREAMS[stream]])
+        return _state_dict(*seed(j, stream))
 
     decks: list[DeckMotion | None] = [None] * len(keys)
     by_condition: dict[str, list[int]] = {}
@@ -436,7 +434,7 @@ def make_scenarios(suite: Suite, keys: Sequence[ScenarioKey]) -> list[Scenario]:
         for j, deck in zip(rows, made):
             decks[j] = deck
     constants = _suite_constants(suite)
-    return [_assemble(suite, cond, k, lambda stream, j=j: _ScalarStream(*seeds[j * len(names) + STREAMS[stream]]),
+    return [_assemble(suite, cond, k, lambda stream, j=j: _ScalarStream(*seed(j, stream)),
                       decks[j], state(j, "sensors"), constants)
             for j, ((cond, _), k) in enumerate(zip(checked, keys))]
 

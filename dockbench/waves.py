@@ -300,7 +300,7 @@ class DeckMotion:
             freqs = f_lo + (np.arange(n) + u[:, :n]) * df
         else:  # integer multiples of df (as an inverse FFT): the record repeats exactly after 1/df
             freqs = np.tile((max(1, round(f_lo / df)) + np.arange(n)) * df, (m, 1))
-        phases = (2 * math.pi) * u[:, n:] if jitter else (2 * math.pi) * u
+        phases = (2 * math.pi) * (u[:, n:] if jitter else u)
         # one record's spectrum gets the 1-D frequencies, so a 1-D spectrum function still works
         s = np.asarray(spectrum(freqs[0] if m == 1 else freqs), dtype=float)
         if s.size != m * n:

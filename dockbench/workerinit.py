@@ -9,7 +9,7 @@ rather than in every worker at once.
 What the server then holds is every worker's to share, so it is moved out of the cyclic
 collector's sight (``gc.freeze()`` before the forks, as Python's ``gc`` documentation advises):
 a worker's collections -- ``harness._spare_from_collector`` runs one as it starts -- neither
-walk the ~200 000 objects of these imports nor write to their headers, which would copy
+walk the ~130 000 objects of these imports nor write to their headers, which would copy
 every page holding one. One PID worker's 80-episode task (offshore, 20 per sea state) took
 0.07-0.10 s instead of 0.17-0.22 s from the pool's start to its last result.
 """

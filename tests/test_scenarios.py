@@ -212,19 +212,20 @@ def test_scenarios_built_together_refuse_what_make_scenario_refuses(offshore_sui
 
 
 def test_vectorised_seeding_is_numpys():
-    """_pcg64_states re-implements SeedSequence's mixing and PCG64's seeding for many
+    """_pcg64_seeds re-implements SeedSequence's mixing and PCG64's seeding for many
     entropy arrays at once: it must give numpy's generator state for any words."""
-    from dockbench.scenarios import _pcg64_states
+    from dockbench.scenarios import _pcg64_seeds, _state_dict
 
     rng = np.random.default_rng(11)
     for length in (4, 5, 8, 9, 10, 13):
         entropy = rng.integers(0, 2**32, size=(200, length), dtype=np.uint64)
         entropy[:5] = [0] * length  # zero words and the extremes
         entropy[5:10] = [2**32 - 1] * length
-        for row, state in zip(entropy, _pcg64_states(entropy)):
+        for row, seed in zip(entropy, _pcg64_seeds(entropy)):
+            state = _state_dict(*seed)
             assert state == np.random.PCG64(np.random.SeedSequence(row.astype(np.uint32))).state, row
     with pytest.raises(ValueError, match="entropy"):
-        _pcg64_states(np.zeros((3, 2), dtype=np.uint64))
+        _pcg64_seeds(np.zeros((3, 2), dtype=np.uint64))
 
 
 def test_scenarios_share_their_suites_constants(offshore_suite):
