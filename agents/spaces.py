@@ -85,17 +85,23 @@ class FeatureStack:
     # -- batched path: one history per episode (row), independent of reset/push ------------
     def reset_rows(self, rows: int) -> None:
         """Start ``rows`` episodes for :meth:`push_rows`."""
-        self._rows = np.zeros((rows, self.k, self.n), dtype=np.float32)
+        self._rows = np.zeros((rows, self.k * self.n), dtype=np.float32)
         self._started = np.zeros(rows, dtype=bool)
 
     def push_rows(self, index: np.ndarray, x: np.ndarray) -> np.ndarray:
         """:meth:`reset` (an episode's first vector) or :meth:`push` for episodes ``index``,
-        ``x`` (len(index), n): returns (len(index), k n)."""
+        ``x`` (len(index), n): returns (len(index), k n), each row what :meth:`reset` or
+        :meth:`push` would return (the same float32 copies, in the same places)."""
+        n = self.n
+        new = self._rows[index]  # a copy: shift it as push shifts its buffer
+        new[:, :-n] = new[:, n:]
+        new[:, -n:] = x
         fresh = ~self._started[index]
-        new = np.where(fresh[:, None, None], x[:, None, :],
-                       np.concatenate([self._rows[index][:, 1:], x[:, None, :]], axis=1))
-        self._rows[index], self._started[index] = new, True
-        return new.reshape(index.size, -1)
+        if fresh.any():
+            new[fresh] = np.tile(np.asarray(x[fresh], dtype=np.float32), (1, self.k))
+            self._started[index[fresh]] = True
+        self._rows[index] = new
+        return new
 
 
 @dataclass(frozen=True)

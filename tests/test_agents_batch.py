@@ -63,3 +63,24 @@ def test_network_rows_equal_single_inputs_and_ignore_the_batch(agent, variant):
     np.testing.assert_array_equal(net.rows(x[::-1])[::-1], y)
     greedy = net.greedy_rows(x)
     assert [net.greedy(row) for row in x] == greedy.tolist()
+
+
+@pytest.mark.parametrize("k", [1, 2, 4])
+def test_feature_stack_rows_equal_reset_and_push_per_episode(k):
+    from dockbench.agents.spaces import FeatureStack
+
+    n, rows = 3, 7
+    rng = np.random.default_rng(k)
+    batched, single = FeatureStack(k, n), [FeatureStack(k, n) for _ in range(rows)]
+    batched.reset_rows(rows)
+    started = set()
+    for step in range(9):  # episodes join at different steps; active subsets in any order
+        index = rng.permutation(rows)[: rng.integers(1, rows + 1)]
+        x = rng.standard_normal((index.size, n)).astype(np.float32)
+        got = batched.push_rows(index, x)
+        assert got.shape == (index.size, k * n) and got.dtype == np.float32
+        for r, e in enumerate(index):
+            want = single[e].push(x[r]) if e in started else single[e].reset(x[r])
+            np.testing.assert_array_equal(got[r], want, err_msg=f"step {step}, episode {e}")
+        started.update(int(e) for e in index)
+        got[:] = np.nan  # the caller may write into what it got: the histories are kept apart
