@@ -64,12 +64,14 @@ def deck_grid(w, ph, amp, t0, dt, n, q, velocity, out):  # pragma: no cover - co
     m, k = w.shape
     inner_r = np.empty(q)
     inner_i = np.empty(q)
+    re = np.empty(n)  # one component's cos(th) at every j (and sin(th) in im)
+    im = np.empty(n)
+    acc0, acc1, acc2 = np.empty(n), np.empty(n), np.empty(n)  # a record's sums, components in order
     for r in range(m):
-        for c in range(3):
-            if c == 1 and not velocity:
-                continue
-            for j in range(n):
-                out[r, c, j] = 0.0
+        for j in range(n):
+            acc0[j] = 0.0
+            acc1[j] = 0.0
+            acc2[j] = 0.0
         for kk in range(k):
             wk = w[r, kk]
             a = amp[r, kk]
@@ -89,13 +91,26 @@ def deck_grid(w, ph, amp, t0, dt, n, q, velocity, out):  # pragma: no cover - co
             while base < n:
                 top = min(q, n - base)
                 for i in range(top):
-                    re = orr * inner_r[i] - ori * inner_i[i]
-                    out[r, 0, base + i] += a * re
-                    out[r, 2, base + i] -= aw2 * re
-                    if velocity:
-                        out[r, 1, base + i] -= aw * (orr * inner_i[i] + ori * inner_r[i])
+                    re[base + i] = orr * inner_r[i] - ori * inner_i[i]
+                if velocity:
+                    for i in range(top):
+                        im[base + i] = orr * inner_i[i] + ori * inner_r[i]
                 orr, ori = orr * qr - ori * qi, orr * qi + ori * qr
                 base += q
+            # the sums in separate loops over j, which the compiler vectorizes (each j's
+            # additions stay in component order)
+            for j in range(n):
+                acc0[j] += a * re[j]
+                acc2[j] -= aw2 * re[j]
+            if velocity:
+                for j in range(n):
+                    acc1[j] -= aw * im[j]
+        for j in range(n):
+            out[r, 0, j] = acc0[j]
+            out[r, 2, j] = acc2[j]
+        if velocity:
+            for j in range(n):
+                out[r, 1, j] = acc1[j]
     return out
 
 
