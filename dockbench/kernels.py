@@ -49,25 +49,40 @@ def _jit(**options):
 
 
 @_jit()
-def deck_grid(w, ph, amp, t0, dt, n, q, velocity, out):  # pragma: no cover - compiled
-    """Heave, its rate (if ``velocity``) and acceleration of each record at t0 + j dt.
+def deck_rotation(w, dt, rot_r, rot_i):  # pragma: no cover - compiled
+    """cos and sin of w_k dt for every component of every record (``deck_grid``'s rotations
+    r = exp(i w dt), which depend on the record and dt only: computed once per record)."""
+    m, k = w.shape
+    for r in range(m):
+        for kk in range(k):
+            rot_r[r, kk] = math.cos(w[r, kk] * dt)
+            rot_i[r, kk] = math.sin(w[r, kk] * dt)
 
-    ``w``, ``ph``, ``amp``: (m, K) angular frequencies, phases and amplitudes; ``out``
-    (m, 3, n) receives sum_k a_k cos(th), -a_k w_k sin(th), -a_k w_k^2 cos(th) with
+
+@_jit()
+def deck_grid(w, ph, amp, rot_r, rot_i, rows, t0, n, q, velocity, out):  # pragma: no cover - compiled
+    """Heave, its rate (if ``velocity``) and acceleration of records ``rows`` at t0 + j dt.
+
+    ``w``, ``ph``, ``amp``: (m, K) angular frequencies, phases and amplitudes; ``rot_r``,
+    ``rot_i`` their :func:`deck_rotation` at dt; ``out`` (rows.size, 3, n) receives, for
+    record ``rows[o]`` in row o, sum_k a_k cos(th), -a_k w_k sin(th), -a_k w_k^2 cos(th) with
     th = w_k t + ph_k (row 1 untouched without ``velocity``). Each component's phasor at
     j = p q + i is the exact start phasor times the outer rotation r^(p q) (p - 1 products)
     times the inner power r^i (i products), r = exp(i w dt), so it carries ~(n/q + q)
     roundings; but the rounding of r itself (~1e-16 in phase) repeats at every step, so the
     error grows like n x 1e-16 relative (~4e-15 m at n = 64, ~3e-14 at 700 on the offshore
-    deck; a direct sum of cosines ~1e-15). Components are added in order.
+    deck; a direct sum of cosines ~1e-15). Components are added in order. The records are
+    read where they lie (no gathered copies), and a record's numbers do not depend on the
+    others of the call.
     """
-    m, k = w.shape
+    k = w.shape[1]
     inner_r = np.empty(q)
     inner_i = np.empty(q)
     re = np.empty(n)  # one component's cos(th) at every j (and sin(th) in im)
     im = np.empty(n)
     acc0, acc1, acc2 = np.empty(n), np.empty(n), np.empty(n)  # a record's sums, components in order
-    for r in range(m):
+    for o in range(rows.size):
+        r = rows[o]
         for j in range(n):
             acc0[j] = 0.0
             acc1[j] = 0.0
@@ -77,8 +92,8 @@ def deck_grid(w, ph, amp, t0, dt, n, q, velocity, out):  # pragma: no cover - co
             a = amp[r, kk]
             aw = a * wk
             aw2 = aw * wk
-            rr = math.cos(wk * dt)
-            ri = math.sin(wk * dt)
+            rr = rot_r[r, kk]
+            ri = rot_i[r, kk]
             cr, ci = 1.0, 0.0
             for i in range(q):
                 inner_r[i] = cr
@@ -106,11 +121,11 @@ def deck_grid(w, ph, amp, t0, dt, n, q, velocity, out):  # pragma: no cover - co
                 for j in range(n):
                     acc1[j] -= aw * im[j]
         for j in range(n):
-            out[r, 0, j] = acc0[j]
-            out[r, 2, j] = acc2[j]
+            out[o, 0, j] = acc0[j]
+            out[o, 2, j] = acc2[j]
         if velocity:
             for j in range(n):
-                out[r, 1, j] = acc1[j]
+                out[o, 1, j] = acc1[j]
     return out
 
 
@@ -475,7 +490,9 @@ def warm() -> None:
     harness calls this once per process before its first episode; ~10 s the first time after
     an install, ~0.4 s after)."""
     w, ph, amp = np.ones((1, 2)), np.zeros((1, 2)), np.full((1, 2), 0.1)
-    deck_grid(w, ph, amp, 0.0, 0.05, 3, 2, True, np.empty((1, 3, 3)))
+    rot_r, rot_i = np.empty((1, 2)), np.empty((1, 2))
+    deck_rotation(w, 0.05, rot_r, rot_i)
+    deck_grid(w, ph, amp, rot_r, rot_i, np.zeros(1, dtype=np.intp), 0.0, 3, 2, True, np.empty((1, 3, 3)))
     deck = [a[0].copy() for a in (w, ph, amp)]
     for a in deck:  # a DeckMotion's arrays are read-only, which numba types apart
         a.setflags(write=False)

@@ -402,14 +402,24 @@ def _derived(freqs: np.ndarray, amplitudes: np.ndarray) -> tuple[np.ndarray, np.
     return w, aw, aw * w
 
 
-def _deck_grid(w: np.ndarray, ph: np.ndarray, amp: np.ndarray, t0: float, dt: float, n: int,
-               velocity: bool) -> np.ndarray:
-    """:func:`dockbench.kernels.deck_grid` of stacked records, (m, 3, n): the one call both
-    :func:`decks_on_grid` and :class:`DeckBatch` make, with the same argument types."""
+def _rotations(w: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """cos and sin of w dt, (m, K) each: :func:`dockbench.kernels.deck_rotation`."""
+    from dockbench.kernels import deck_rotation
+
+    rot_r, rot_i = np.empty(w.shape), np.empty(w.shape)
+    deck_rotation(w, float(dt), rot_r, rot_i)
+    return rot_r, rot_i
+
+
+def _deck_grid(w: np.ndarray, ph: np.ndarray, amp: np.ndarray, rot: tuple[np.ndarray, np.ndarray],
+               rows: np.ndarray, t0: float, n: int, velocity: bool) -> np.ndarray:
+    """:func:`dockbench.kernels.deck_grid` of records ``rows`` of a stack, (rows, 3, n): the one
+    call both :func:`decks_on_grid` and :class:`DeckBatch` make, with the same argument types."""
     from dockbench.kernels import deck_grid
 
     q = math.isqrt(n - 1) + 1 if n > 1 else 1  # inner powers of the rotations (and ~n/q outer)
-    return deck_grid(w, ph, amp, float(t0), float(dt), int(n), q, bool(velocity), np.empty((w.shape[0], 3, n)))
+    return deck_grid(w, ph, amp, rot[0], rot[1], rows, float(t0), int(n), q, bool(velocity),
+                     np.empty((rows.size, 3, n)))
 
 
 def decks_on_grid(decks: list[DeckMotion], t0: float, dt: float, n: int, *,
@@ -429,8 +439,10 @@ def decks_on_grid(decks: list[DeckMotion], t0: float, dt: float, n: int, *,
     for i, d in enumerate(decks):
         groups.setdefault(d.freqs_hz.size, []).append(i)
     for rows in groups.values():
-        out[rows] = _deck_grid(np.array([decks[i]._w for i in rows]), np.array([decks[i].phases_rad for i in rows]),
-                               np.array([decks[i].amplitudes_m for i in rows]), t0, dt, n, velocity)
+        w = np.array([decks[i]._w for i in rows])
+        out[rows] = _deck_grid(w, np.array([decks[i].phases_rad for i in rows]),
+                               np.array([decks[i].amplitudes_m for i in rows]), _rotations(w, dt),
+                               np.arange(len(rows)), t0, n, velocity)
     return out
 
 
@@ -451,8 +463,9 @@ class DeckBatch:
         self._w = np.array([d._w for d in decks])
         self._ph = np.array([d.phases_rad for d in decks])
         self._amp = np.array([d.amplitudes_m for d in decks])
+        self._rot = _rotations(self._w, self.dt)  # once for every block
 
     def on_grid(self, rows: np.ndarray, t0: float, n: int) -> tuple[np.ndarray, np.ndarray]:
         """(position, acceleration) of records ``rows`` at t0 + k dt, k = 0..n-1: (rows, n) each."""
-        g = _deck_grid(self._w[rows], self._ph[rows], self._amp[rows], t0, self.dt, n, False)
+        g = _deck_grid(self._w, self._ph, self._amp, self._rot, np.asarray(rows, dtype=np.intp), t0, n, False)
         return g[:, 0], g[:, 2]

@@ -267,7 +267,7 @@ def test_episodes_use_the_kernels_warm_compiled():
     from dockbench.scenarios import make_scenarios, scenario_keys
     from dockbench.suites import load_suite
 
-    compiled = [kernels.deck_grid, kernels.locate_touchdown, kernels.ordered_affine, kernels.ordered_correct,
+    compiled = [kernels.deck_rotation, kernels.deck_grid, kernels.locate_touchdown, kernels.ordered_affine, kernels.ordered_correct,
                 kernels.fixed_gain_filter, kernels.batch_step, kernels.descent_exponential]
     kernels.warm()
     before = [len(k.signatures) for k in compiled]
