@@ -241,7 +241,7 @@ class SensorNoise:
     def __init__(self, rng: np.random.Generator | dict, sigma: np.ndarray, rows: int,
                  flat_sigma: np.ndarray | None = None):
         """``rng``: the sensors stream, as a generator or as its ``bit_generator.state`` (then
-        drawn through this thread's scratch generator, and the state kept between draws).
+        drawn through this thread's scratch generator from that state, which is kept as it is).
         ``flat_sigma``: ``np.tile(sigma, rows)``, if the caller shares one among scenarios."""
         self.rows, self._sigma = int(rows), sigma
         self._flat_sigma = np.tile(sigma, self.rows) if flat_sigma is None else flat_sigma
@@ -253,30 +253,36 @@ class SensorNoise:
         n = min(int(n), self.rows)
         have = self._drawn.shape[0]
         if n > have:
-            m = min(self.rows, max(n, 2 * have, 128)) - have
-            # an interrupted draw (e.g. the episode's wall-clock alarm) leaves the stream where
-            # it was, or the cached scenario's next rows would shift; the rows and the stream's
-            # new state are stored together, with no call between the two stores
-            g = _at(self._state) if self._rng is None else self._rng
-            before = None if self._rng is None else g.bit_generator.state  # a state kept needs no restore
-            try:
-                more = g.standard_normal(3 * m)  # the (m, 3) array's values, in its order
-                more *= self._flat_sigma[3 * have:3 * (have + m)]  # row by row times sigma, contiguously
-                more = more.reshape(m, 3)
-                drawn = np.concatenate([self._drawn, more]) if have else more
-                drawn.setflags(write=False)
-                after = g.bit_generator.state if self._rng is None else None
-            except BaseException:
-                if before is not None:
+            total = min(self.rows, max(n, 2 * have, 128))
+            if self._rng is None:
+                # a kept state is never advanced: each extension draws again from it, and
+                # since numpy fills value after value the rows drawn before come out again.
+                # That costs an episode longer than 128 steps a second draw and saves every
+                # episode reading the stream's state back (~1.7 us); an interrupted draw
+                # leaves nothing changed
+                drawn = _at(self._state).standard_normal(3 * total)  # the (total, 3) array's values, in order
+                drawn *= self._flat_sigma[:3 * total]  # row by row times sigma, contiguously
+                drawn = drawn.reshape(total, 3)
+            else:
+                # an interrupted draw (e.g. the episode's wall-clock alarm) leaves the stream
+                # where it was, or the cached scenario's next rows would shift
+                g, m = self._rng, total - have
+                before = g.bit_generator.state
+                try:
+                    more = g.standard_normal(3 * m)
+                    more *= self._flat_sigma[3 * have:3 * total]
+                    drawn = np.concatenate([self._drawn, more.reshape(m, 3)])
+                except BaseException:
                     g.bit_generator.state = before
-                raise
+                    raise
+            drawn.setflags(write=False)
             self._drawn = drawn
-            if after is not None:
-                self._state = after
         return self._drawn[:n]
 
     def block(self, start: int, n: int) -> np.ndarray:
         """Rows start .. start + n - 1, NaN past the last row: shape (n, 3)."""
+        if start + n <= self._drawn.shape[0]:  # drawn already (the batched core's every other block)
+            return self._drawn[start:start + n]
         rows = self.head(start + n)[start:]
         if rows.shape[0] == n:
             return rows

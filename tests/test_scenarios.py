@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import numpy as np
@@ -296,6 +297,25 @@ def test_an_interrupted_noise_draw_from_a_state_leaves_the_stream_where_it_was(s
     finally:
         scenarios._SCRATCH.generator = real
     assert np.array_equal(sc.sensor_noise.head(300), make_scenario(smoke_suite, "ss3", 2).noise[:300])
+
+
+def test_noise_drawn_block_by_block_from_a_kept_state_is_the_full_draw(smoke_suite):
+    """A kept state is never advanced: each extension draws again from it (the rows drawn
+    before come out again), so a batch's blocks, in any order of extension, give the full
+    draw's rows, and the state stays the one the scenario was built with."""
+    from dockbench.scenarios import ScenarioKey, make_scenarios
+
+    keys = [ScenarioKey("ss5", i) for i in range(8)]
+    noise, full = make_scenarios(smoke_suite, keys)[1].sensor_noise, make_scenario(smoke_suite, "ss5", 1).noise
+    assert noise._rng is None  # built together: the state is kept
+    state = copy.deepcopy(noise._state)
+    seen = [noise.block(b * 64, 64) for b in range((smoke_suite.max_steps + 64) // 64)]
+    assert noise._drawn.shape[0] == noise.rows and noise._state == state
+    got = np.concatenate(seen)
+    assert np.array_equal(got[:noise.rows], full) and np.isnan(got[noise.rows:]).all()
+    again = make_scenarios(smoke_suite, keys)[1].sensor_noise
+    assert np.array_equal(again.block(200, 5), full[200:205])  # one jump past the first 128 rows
+    assert np.array_equal(again.head(130), full[:130])
 
 
 def test_facts_made_together_are_the_facts_made_alone(offshore_suite, smoke_suite):
