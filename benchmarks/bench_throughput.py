@@ -30,7 +30,11 @@ usual (``python benchmarks/bench_spells.py``: over 3-5 minutes a pure-Python loo
 took half its median time, a 400-episode in-process LQR run's fastest 0.63-0.83 of its median),
 which a 0.4 s dockbench run can fall into and a 20 s paper-style run only averages over. So
 each line also prints the marginal cost and ratio from the *median* run of each size
-(``medians``): the ratio of the sides' usual speeds, the one to read on a noisy machine.
+(``medians``): the ratio of the sides' usual speeds. A median run of one size can still come
+from another round than the median run of the other (a fast small run and a slow large run make
+a dear marginal cost), so each line is also paired by round: in each round, each side's marginal
+cost from its two runs of that round (adjacent in time) and the ratio of the sides' costs of
+that round (minutes apart), with the median and the range of those ratios over the rounds.
 """
 
 from __future__ import annotations
@@ -214,6 +218,18 @@ def main() -> None:
               + medians("in-process") + "  (workers=0: no result pipe, no second process)")
         print(f"dockbench run --controllers {cid:6s}{1e6 * m['run']:18.2f}   ratio {m['paper'] / m['run']:6.0f}x"
               + medians("run") + "  (with store and statistics)")
+        # paired by round: a side's two runs of one round are adjacent in time, and the sides' runs
+        # of a round are minutes apart, so a spell that outlasts a round cancels in the round's
+        # ratio; the median over the rounds and their range
+        per_round = {side: [marginal(a, b) for a, b in zip(runs[(side, args.small)], runs[(side, args.large)])]
+                     for side in sides}
+
+        def paired(side: str, per_round=per_round) -> str:
+            ratios = sorted(p / d for p, d in zip(per_round["paper"], per_round[side]))
+            return f"{side} {statistics.median(ratios):.0f}x ({ratios[0]:.0f}-{ratios[-1]:.0f})"
+
+        print("  paired by round (each round's ratio of the sides' marginal costs; median, range over the "
+              f"{args.repeat} rounds): " + ", ".join(paired(side) for side in sides if side != "paper"))
         print("  what does not scale (small run less its steps at the marginal cost; spread of the small run's "
               "time over the repetitions): " + ", ".join(f"{side} {f:.2f} s (+-{s / 2:.2f})" for side, (f, s) in fixed.items()))
     rate = batched_core_rate(suite)
