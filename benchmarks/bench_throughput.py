@@ -187,6 +187,7 @@ def main() -> None:
                  "in-process": lambda n, cid=cid: dockbench_harness(cid, n, workers=0),
                  "run": lambda n, cid=cid: dockbench_run(cid, n)}
         sides["in-process"](2)  # imports and first-use caches, which the worker runs pay every time
+        sides["worker"](2)  # the fork server's start (once per process), which would fall in one round
         # the repetitions are interleaved -- each round times every side at both sizes -- so that
         # the VM's slow and fast spells (a factor of ~2 here) fall on all sides alike
         runs: dict[tuple[str, int], list[tuple[float, int]]] = {}
