@@ -14,6 +14,12 @@
     it, reports off: (b) plus the SQLite store and the bootstrap statistics of summary.json,
     which grow with the number of episodes and so do not cancel.
 
+Each controller's section runs in a process of its own, as users' separate ``dockbench run``s
+do, so nothing one section leaves behind (torch in the driver, its imports, its memory, the
+fork server) can weigh on the next: at ``6ad6eb5``, both in one process, the LQR worker line
+once came out at 22-32x, and LQR alone right after at 64-71x (whether the PPO section was the
+cause is not established).
+
 Both run the offshore suite's scenarios, at two sizes (episodes per condition); the marginal
 cost per step is (T_large - T_small) / (steps_large - steps_small), so start-up (imports,
 process start, scenario building that does not scale) cancels. Every timed run is repeated
@@ -175,12 +181,20 @@ def main() -> None:
     ap.add_argument("--large", type=int, default=200, help="episodes per condition, large run")
     ap.add_argument("--repeat", type=int, default=3,
                     help="repetitions of every timed run, the paper-style loop's too (the fastest is taken)")
+    ap.add_argument("--section", action="store_true", help=argparse.SUPPRESS)  # one controller, in a child
     args = ap.parse_args()
     suite = load_suite("offshore")
-    print(f"offshore suite, {len(suite.conditions)} sea states; runs of {args.small} and {args.large} "
-          "episodes per sea state; 1 process each")
-    print(f"{'':34}{'marginal us/step':>18}")
-    for cid in [c.strip() for c in args.controllers.split(",") if c.strip()]:
+    cids = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    if not args.section:
+        print(f"offshore suite, {len(suite.conditions)} sea states; runs of {args.small} and {args.large} "
+              "episodes per sea state; 1 process each")
+        print(f"{'':34}{'marginal us/step':>18}", flush=True)
+    if len(cids) > 1:  # each controller's section in a process of its own, as separate runs are
+        for cid in cids:
+            subprocess.run([sys.executable, __file__, "--controllers", cid, "--small", str(args.small),
+                            "--large", str(args.large), "--repeat", str(args.repeat), "--section"], check=True)
+        cids = []
+    for cid in cids:
         kind = "lqr" if "lqr" in cid else "mlp"
         sides = {"paper": lambda n, kind=kind: paper_loop(suite, n, kind),
                  "worker": lambda n, cid=cid: dockbench_harness(cid, n),
@@ -233,8 +247,9 @@ def main() -> None:
               f"{args.repeat} rounds): " + ", ".join(paired(side) for side in sides if side != "paper"))
         print("  what does not scale (small run less its steps at the marginal cost; spread of the small run's "
               "time over the repetitions): " + ", ".join(f"{side} {f:.2f} s (+-{s / 2:.2f})" for side, (f, s) in fixed.items()))
-    rate = batched_core_rate(suite)
-    print(f"batched core alone (2000 episodes, PD law inline): {rate / 1e6:.2f} M episode-steps/s")
+    if not args.section:
+        rate = batched_core_rate(suite)
+        print(f"batched core alone (2000 episodes, PD law inline): {rate / 1e6:.2f} M episode-steps/s")
 
 
 if __name__ == "__main__":
