@@ -180,7 +180,7 @@ def main() -> None:
     ap.add_argument("--small", type=int, default=20, help="episodes per condition, small run")
     ap.add_argument("--large", type=int, default=200, help="episodes per condition, large run")
     ap.add_argument("--repeat", type=int, default=3,
-                    help="repetitions of every timed run, the paper-style loop's too (the fastest is taken)")
+                    help="repetitions of every timed run, the paper-style loop's too (fastest, median and per-round figures over them)")
     ap.add_argument("--section", action="store_true", help=argparse.SUPPRESS)  # one controller, in a child
     args = ap.parse_args()
     suite = load_suite("offshore")
