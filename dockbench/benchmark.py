@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import sys
 import time
 from collections.abc import Callable
@@ -29,6 +28,7 @@ from dockbench.rundir import (
     default_out_dir,
     foreign_files,
     make_manifest,
+    own_files,
     read_manifest,
     suite_fingerprint,
     write_json,
@@ -75,7 +75,7 @@ def _spec_dict(spec: ControllerSpec) -> dict[str, Any]:
         entry = None
     return {"id": spec.id, "target": spec.target, "options": dict(spec.options),
             "privileged": spec.privileged, "kind": entry.kind if entry else "user",
-            "summary": entry.summary if entry else ""}
+            "summary": entry.summary if entry else "", "trust_model": spec.trust_model}
 
 
 def controller_config(controller: Any) -> dict[str, Any]:
@@ -91,9 +91,45 @@ def controller_config(controller: Any) -> dict[str, Any]:
     return cfg if isinstance(cfg, dict) else {"value": cfg}
 
 
-def _specs_from_manifest(manifest: dict[str, Any]) -> list[ControllerSpec]:
-    return [ControllerSpec(c["id"], c["target"], tuple(sorted(c.get("options", {}).items())),
-                           bool(c.get("privileged"))) for c in manifest["controllers"]]
+def _specs_from_manifest(manifest: dict[str, Any], out: Path, *, trust_model: bool) -> list[ControllerSpec]:
+    """The controllers of a run to resume, resolved as if named on this command line.
+
+    A run directory is data: its manifest may name registered ids (``lqr``, a plugin's id) and
+    a policy file for an agent id (``ppo@stem`` with its ``policy_path``), which resolve through
+    the registry exactly as ``--controllers`` would; it never says what code to run. A
+    ``module:attr`` the manifest records is refused: the user names it again with
+    ``--controllers``. ``trust_model`` is this command line's ``--trust-model``, never the file's.
+
+    Raises:
+        RunDirectoryError: a controller is not a registered id, its recorded target is not the
+            registry's, or its options are other than a policy file's path.
+    """
+    from dockbench.registry import resolve_controller
+
+    registry = available_controllers()
+    where = f"--resume: {out / 'manifest.json'}"
+    specs = []
+    for c in manifest["controllers"]:
+        cid, target, options = c["id"], c.get("target"), c.get("options") or {}
+        base, at, _ = cid.partition("@")
+        entry = registry.get(base)
+        if entry is None or target != entry.target:
+            raise RunDirectoryError(
+                f"{where} names controller {cid!r} by the code reference {target!r}, which is not a "
+                "registered controller; a run directory never says what code to run: to resume, name "
+                "every controller again with --controllers (the same ids, in the same order)")
+        path = options.get("policy_path") if isinstance(options, dict) else None
+        if not isinstance(options, dict) or set(options) - {"policy_path", "trust_model"} \
+                or bool(at) != isinstance(path, str):  # (trust_model: recorded by older runs, never read)
+            shown = sorted(map(str, options))[:5] if isinstance(options, dict) else type(options).__name__
+            raise RunDirectoryError(f"{where}: controller {cid!r} has options {shown}; a resumed run "
+                                    "takes only a policy file's path (policy_path, for an ID@FILE "
+                                    "controller) from its manifest")
+        spec = resolve_controller(f"{base}={path}" if at else base, trust_model=trust_model)
+        if spec.id != cid:
+            raise RunDirectoryError(f"{where}: controller {cid!r} resolves to {spec.id!r} now; start a new --out")
+        specs.append(spec)
+    return specs
 
 
 def _resolve_suite(opts: RunOptions, manifest: dict[str, Any] | None) -> Suite:
@@ -192,7 +228,7 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
     if not opts.resume:
         check_out_dir(out, resume=False, force=opts.force)
     if manifest is not None and opts.controllers is None:
-        specs = _specs_from_manifest(manifest)
+        specs = _specs_from_manifest(manifest, out, trust_model=opts.trust_model)
     else:
         specs = parse_controller_list(opts.controllers, trust_model=opts.trust_model)
         if manifest is not None and [s.id for s in specs] != [c["id"] for c in manifest["controllers"]]:
@@ -216,6 +252,9 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
     if manifest is not None:
         _same_controllers(out, manifest, specs, configs)
         kept = manifest.get("trajectories")  # absent in runs made before it was recorded
+        if kept is not None and (isinstance(kept, bool) or not isinstance(kept, int) or not 0 <= kept <= 1000):
+            raise RunDirectoryError(f"--resume: {out / 'manifest.json'}: trajectories must be an integer in "
+                                    f"[0, 1000], got {str(kept)[:40]!r}; the run directory is damaged")
         if opts.trajectories is not None and kept is not None and opts.trajectories != kept:
             raise RunDirectoryError(f"--resume: {out} stores trajectories of {kept} scenarios per sea state; "
                                     "leave out --trajectories to resume it")
@@ -244,8 +283,9 @@ def _same_controllers(out: Path, manifest: dict[str, Any], specs: list[Controlle
     """--resume: every controller must be the one the run started with -- same target, options
     and configuration (a policy file's weight digest included), not just the same id."""
     def norm(v: Any) -> Any:  # where a policy file lies may change (another machine); its digest may not
-        v = json.loads(json.dumps(v, default=str))
-        return {k: x for k, x in v.items() if k not in ("policy_file", "policy_path")} if isinstance(v, dict) else v
+        v = json.loads(json.dumps(v, default=str))  # (trust_model: this command line's, never compared)
+        return {k: x for k, x in v.items() if k not in ("policy_file", "policy_path", "trust_model")} \
+            if isinstance(v, dict) else v
 
     recorded = {c.get("id"): c for c in manifest["controllers"] if isinstance(c, dict)}
     for spec in specs:
@@ -313,13 +353,8 @@ def _prepare_dir(out: Path, force: bool, *, fresh: bool = True):
     if force:  # check_out_dir has made sure that dockbench wrote everything here
         if foreign_files(out):
             raise RunDirectoryError(f"--force: {out} changed since it was checked; choose another --out")
-        for p in out.iterdir():
-            if p.name == ".lock":
-                continue
-            if p.is_dir() and not p.is_symlink():
-                shutil.rmtree(p)
-            else:
-                p.unlink()
+        for p in own_files(out):  # regular files only: never a directory, never through a link
+            p.unlink()
     return lock
 
 

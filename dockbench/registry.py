@@ -23,7 +23,7 @@ from dockbench.config import closest
 from dockbench.errors import ConfigError, ControllerNotFoundError
 
 __all__ = ["ControllerEntry", "ControllerSpec", "available_controllers", "resolve_controller",
-           "build_controller", "parse_controller_list", "ENTRY_POINT_GROUP"]
+           "build_controller", "check_target", "parse_controller_list", "ENTRY_POINT_GROUP"]
 
 ENTRY_POINT_GROUP = "dockbench.controllers"
 _ID_RE = re.compile(r"^[a-z0-9][a-z0-9-]{0,47}$")
@@ -76,10 +76,16 @@ class ControllerSpec:
     target: str
     options: tuple[tuple[str, Any], ...] = field(default_factory=tuple)
     privileged: bool = False
+    trust_model: bool = False
+    """``--trust-model`` on this command line: passed to the factory, never stored as an option
+    (a run directory records it for provenance only; nothing reads it back from a file)."""
 
     @property
     def kwargs(self) -> dict[str, Any]:
-        return dict(self.options)
+        kwargs = dict(self.options)
+        if self.trust_model:
+            kwargs["trust_model"] = True
+        return kwargs
 
 
 _WARNED: set[str] = set()  # plugin names already warned about in this process
@@ -142,13 +148,10 @@ def resolve_controller(text: str, *, trust_model: bool = False) -> ControllerSpe
             raise ControllerNotFoundError(f"policy file for {cid!r} not found: {p}")
         e = registry[cid]
         opts: tuple[tuple[str, Any], ...] = (("policy_path", str(p.resolve())),)
-        if trust_model:
-            opts += (("trust_model", True),)
-        return ControllerSpec(f"{cid}@{p.stem}", e.target, opts, _privileged(e))
+        return ControllerSpec(f"{cid}@{p.stem}", e.target, opts, _privileged(e), trust_model=trust_model)
     if ":" in text:
         obj = _import_target(text)
-        if not callable(obj):
-            raise ControllerNotFoundError(f"{text!r} is not a class or factory")
+        check_target(obj, text)
         name = getattr(obj, "name", None)
         if isinstance(name, str) and not _ID_RE.match(name):  # reports and threshold files use the id
             raise ConfigError(f"{text}: name {name!r} is not a controller id ({_id_rule(name)})")
@@ -211,9 +214,42 @@ def parse_controller_list(text: str | None, *, trust_model: bool = False) -> lis
     return specs
 
 
+def check_target(obj: Any, target: str) -> None:
+    """Refuse, before calling it, what cannot be a controller or a controller factory.
+
+    A class must define callable ``reset`` and ``act``; any other target must be a function
+    written in Python (``def``), not a builtin or another callable object (``os:system``
+    and its like are refused here, so a misnamed reference never runs). What a factory
+    returns is checked by :func:`build_controller` after the call.
+
+    Raises:
+        ControllerNotFoundError: ``obj`` is neither such a class nor a Python function.
+    """
+    if inspect.isclass(obj):
+        missing = [m for m in ("reset", "act") if not callable(getattr(obj, m, None))]
+        if missing:
+            raise ControllerNotFoundError(
+                f"{target!r} is a class without a callable {missing[0]}(); a controller needs name, "
+                "reset(spec) and act(obs) (see dockbench.controller.Controller)")
+        return
+    if not inspect.isfunction(obj):
+        raise ControllerNotFoundError(f"{target!r} is not a class or factory: a controller reference names a "
+                                      "class with reset() and act(), or a Python function that returns one")
+
+
 def build_controller(spec: ControllerSpec) -> Any:
-    """Instantiate the controller a spec names (in whatever process runs it)."""
+    """Instantiate the controller a spec names (in whatever process runs it).
+
+    The target is checked (:func:`check_target`) before it is called, and what it built
+    after. Specs come only from the registry and the command line (:func:`resolve_controller`),
+    never from a file.
+
+    Raises:
+        ControllerNotFoundError: the target is not a controller class or factory, or it
+            built an object without callable ``reset``/``act``.
+    """
     obj = _import_target(spec.target)
+    check_target(obj, spec.target)
     kwargs = spec.kwargs
     controller = obj(**kwargs) if kwargs else obj()
     if inspect.isclass(controller):  # a factory returned a class

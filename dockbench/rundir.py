@@ -11,6 +11,8 @@ from __future__ import annotations
 import json
 import os
 import platform
+import re
+import stat
 import subprocess
 import sys
 import tempfile
@@ -23,7 +25,7 @@ from dockbench import __version__
 from dockbench.errors import RunDirectoryError
 
 __all__ = ["atomic_write_text", "atomic_write_bytes", "write_json", "read_manifest", "make_manifest",
-           "check_out_dir", "default_out_dir", "RUN_FILES", "RUN_DIR_FILES", "foreign_files",
+           "check_out_dir", "default_out_dir", "RUN_FILES", "RUN_DIR_FILES", "foreign_files", "own_files",
            "suite_fingerprint"]
 
 RUN_FILES = ("manifest.json", "results.sqlite", "summary.json", "report.html", "report.pdf")
@@ -32,10 +34,34 @@ RUN_DIR_FILES = (*RUN_FILES, "results.sqlite-wal", "results.sqlite-shm", "check.
 """Everything dockbench itself puts in a run directory (``--force`` removes exactly these)."""
 
 
+_OWN_NAMES = "|".join(map(re.escape, RUN_DIR_FILES))
+_OWN_TEMPORARY = re.compile(rf"\.(?:{_OWN_NAMES})\.(?:[a-z0-9_]{{8}}\.)?tmp")
+"""dockbench's own temporary files: ``.NAME.XXXXXXXX.tmp`` (atomic writes) or ``.NAME.tmp``."""
+
+
+def own_files(out: Path) -> list[Path]:
+    """The files in ``out`` that dockbench wrote and ``--force`` may remove: regular files (not
+    directories, links or special files) named as dockbench names them (``RUN_DIR_FILES`` and
+    its temporary files), the lock excepted."""
+    return sorted(p for p in out.iterdir() if p.name != ".lock" and _is_own(p))
+
+
+def _is_own(p: Path) -> bool:
+    if p.name not in RUN_DIR_FILES and not _OWN_TEMPORARY.fullmatch(p.name):
+        return False
+    try:
+        return stat.S_ISREG(p.lstat().st_mode)
+    except OSError:
+        return False
+
+
 def foreign_files(out: Path) -> list[str]:
-    """Names in ``out`` that dockbench did not write (its own temporary files are ``.*.tmp``)."""
-    return sorted(p.name for p in out.iterdir()
-                  if p.name not in RUN_DIR_FILES and not (p.name.startswith(".") and p.name.endswith(".tmp")))
+    """Names in ``out`` that dockbench did not write: anything but :func:`own_files` and the lock
+    (a directory or link under one of dockbench's names counts as foreign)."""
+    own = {p.name for p in own_files(out)}
+    return sorted(p.name for p in out.iterdir() if p.name not in own and not (p.name == ".lock" and _is_own(p)))
+
+
 _DEPENDENCIES = ("numpy", "scipy", "gymnasium", "control", "casadi", "osqp", "filterpy", "matplotlib",
                  "jinja2", "torch", "stable-baselines3", "ray")
 

@@ -127,7 +127,7 @@ def test_resume_after_a_killed_run_equals_an_uninterrupted_run(tmp_path):
         stored = c.execute("SELECT COUNT(*) FROM episodes").fetchone()[0]
     assert 3 <= stored < 10, "the run should have been killed mid-way"
     assert not (out / "summary.json").exists()
-    resumed = cli("run", "--out", str(out), "--resume", "--workers", "1")
+    resumed = cli("run", "--out", str(out), "--resume", "--workers", "1", "--controllers", f"{UC}:Slow")
     assert resumed.returncode == 0, resumed.stderr
     assert f"{10 - stored} episodes to run ({stored} already stored)" in resumed.stderr
     assert comparable_rows(out) == comparable_rows(tmp_path / "full")
@@ -401,9 +401,10 @@ def test_resume_keeps_the_runs_trajectory_setting(tmp_path):
     assert json.loads((out / "manifest.json").read_text())["trajectories"] == 0
     with sqlite3.connect(out / "results.sqlite") as db:  # as if the run had been interrupted
         db.execute("DELETE FROM episodes WHERE scenario = 0")
-    r = cli("run", "--out", str(out), "--resume", "--trajectories", "2")
+    again = ("--controllers", f"{UC}:SimplePD")  # code is named on the command line, never by the run
+    r = cli("run", "--out", str(out), "--resume", "--trajectories", "2", *again)
     assert r.returncode == 2 and "stores trajectories of 0 scenarios per sea state" in r.stderr
-    r = cli("run", "--out", str(out), "--resume", "--workers", "0", "--no-report")
+    r = cli("run", "--out", str(out), "--resume", "--workers", "0", "--no-report", *again)
     assert r.returncode == 0, r.stderr
     with sqlite3.connect(out / "results.sqlite") as db:
         assert db.execute("SELECT COUNT(*) FROM episodes").fetchone()[0] == 6
@@ -423,7 +424,8 @@ def test_a_run_directory_in_use_is_refused(tmp_path):
             time.sleep(0.05)
         assert proc.poll() is None, "the first run ended before the test could race it"
         for extra in (["--force"], ["--resume"]):
-            r = cli(*(args if extra == ["--force"] else ["run"]), "--out", str(out), *extra)
+            r = cli(*(args if extra == ["--force"] else ["run", "--controllers", f"{UC}:Slow"]), "--out", str(out),
+                    *extra)
             assert r.returncode == 2 and "is in use by another dockbench run" in r.stderr, (extra, r.stderr)
     finally:
         _, err = proc.communicate(timeout=300)

@@ -78,7 +78,7 @@ def test_ray_resume_completes_a_partial_store(tmp_path):
         s.db.execute("DELETE FROM episodes WHERE scenario >= 1")
         s.db.commit()
     assert main(["run", "--out", str(tmp_path / "part"), "--resume", "--backend", "ray",
-                 "--no-report", "--no-progress"]) == 0
+                 "--controllers", f"{UC}:SimplePD", "--no-report", "--no-progress"]) == 0
     assert rows(tmp_path / "part") == rows(tmp_path / "full")
 
 
