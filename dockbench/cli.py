@@ -15,6 +15,7 @@ from collections.abc import Callable, Sequence
 
 from dockbench import __version__
 from dockbench.errors import ConfigError, DockbenchError
+from dockbench.escape import terminal
 
 __all__ = ["main", "build_parser"]
 
@@ -42,7 +43,7 @@ def _cmd_controllers(args: argparse.Namespace) -> int:
 
     for e in available_controllers().values():
         flag = " [privileged]" if e.privileged else ""
-        print(f"{e.id:<12} {e.kind:<8} {e.summary}{flag}")
+        print(terminal(f"{e.id:<12} {e.kind:<8} {e.summary}{flag}"))
     return EXIT_OK
 
 
@@ -227,7 +228,7 @@ class _Parser(argparse.ArgumentParser):
         self._negative_number_matcher = re.compile(r"^-\d+%?$|^-\d*\.\d+%?$")
 
     def error(self, message: str):  # noqa: D102 - argparse's hook
-        self.exit(EXIT_BAD_INPUT, f"dockbench: error: {message} (see {self.prog} --help)\n")
+        self.exit(EXIT_BAD_INPUT, f"dockbench: error: {terminal(message)} (see {self.prog} --help)\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -352,8 +353,8 @@ def _main(argv: Sequence[str] | None) -> int:
         pin_blas_threads()
     try:
         return int(args.func(args))
-    except DockbenchError as exc:
-        print(f"dockbench: error: {exc}", file=sys.stderr)
+    except DockbenchError as exc:  # one line, whatever file names or values the message quotes
+        print(f"dockbench: error: {terminal(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("dockbench: interrupted", file=sys.stderr)

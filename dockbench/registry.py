@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import importlib
 import inspect
-import re
 import sys
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
@@ -21,12 +20,19 @@ from typing import Any
 
 from dockbench.config import closest
 from dockbench.errors import ConfigError, ControllerNotFoundError
+from dockbench.ids import (
+    check_controller_id,
+    controller_label,
+    id_rule,
+    is_controller_id,
+    suggest_id,
+    suggest_name,
+)
 
 __all__ = ["ControllerEntry", "ControllerSpec", "available_controllers", "resolve_controller",
            "build_controller", "check_target", "parse_controller_list", "ENTRY_POINT_GROUP"]
 
 ENTRY_POINT_GROUP = "dockbench.controllers"
-_ID_RE = re.compile(r"^[a-z0-9][a-z0-9-]{0,47}$")
 
 
 @dataclass(frozen=True)
@@ -98,12 +104,12 @@ def available_controllers() -> dict[str, ControllerEntry]:
         if ep.name in out:
             continue  # built-in ids are stable; a plugin cannot shadow them
         source = ep.dist.name if ep.dist else "plugin"
-        if not _ID_RE.match(ep.name):  # reports, stores and threshold files key on the id
+        if not is_controller_id(ep.name):  # reports, stores and threshold files key on the id
             if ep.name in _WARNED:
                 continue
             _WARNED.add(ep.name)
             print(f"dockbench: warning: {source} registers controller {ep.name!r}, which is not a controller "
-                  f"id ({_id_rule(ep.name)}); it is ignored", file=sys.stderr)
+                  f"id ({id_rule(ep.name)}); it is ignored", file=sys.stderr)
             continue
         out[ep.name] = ControllerEntry(ep.name, ep.value, "user", f"from {source}")
     return out
@@ -132,7 +138,14 @@ def resolve_controller(text: str, *, trust_model: bool = False) -> ControllerSpe
 
     Accepts a registered id (``lqr``), ``module:attr`` (a user's class or factory), or
     ``ID=PATH`` (a trained policy for an agent id, or for any id whose factory takes
-    ``policy_path``).
+    ``policy_path``). The spec's id is checked here (grammar in :mod:`dockbench.ids`): a
+    class's ``name`` or, without one, its attribute name lowercased must be a controller id;
+    ``ID=PATH`` runs as the label ``ID@<file stem>``, and a stem that is not a name is refused
+    with a suggested file name.
+
+    Raises:
+        ControllerNotFoundError: the id, module, attribute or policy file does not resolve.
+        ConfigError: the id or label it gives is not one.
     """
     text = text.strip()
     registry = available_controllers()
@@ -148,33 +161,25 @@ def resolve_controller(text: str, *, trust_model: bool = False) -> ControllerSpe
             raise ControllerNotFoundError(f"policy file for {cid!r} not found: {p}")
         e = registry[cid]
         opts: tuple[tuple[str, Any], ...] = (("policy_path", str(p.resolve())),)
-        return ControllerSpec(f"{cid}@{p.stem}", e.target, opts, _privileged(e), trust_model=trust_model)
+        label = controller_label(cid, p.stem, f"{cid}=PATH: the stem of policy file {p.name!r} (the run names "
+                                 f"the controller {cid}@STEM)",
+                                 fix=f"rename the file and its .json, e.g. to {suggest_name(p.stem) + p.suffix!r}")
+        return ControllerSpec(label, e.target, opts, _privileged(e), trust_model=trust_model)
     if ":" in text:
         obj = _import_target(text)
         check_target(obj, text)
         name = getattr(obj, "name", None)
-        if isinstance(name, str) and not _ID_RE.match(name):  # reports and threshold files use the id
-            raise ConfigError(f"{text}: name {name!r} is not a controller id ({_id_rule(name)})")
-        cid = name if isinstance(name, str) else text.rsplit(":", 1)[1].lower()  # (ids of earlier runs)
+        attr = text.rsplit(":", 1)[1]
+        if isinstance(name, str):  # reports and threshold files use the id
+            cid = check_controller_id(name, f"{text}: name")
+        else:  # the attribute name lowercased (ids of earlier runs)
+            cid = check_controller_id(attr.lower(), f"{text} has no name attribute, so its id would be its "
+                                      "attribute name lowercased:", fix=f"give it name = {suggest_id(attr)!r}")
         return ControllerSpec(cid, text, (), bool(getattr(obj, "privileged", False)))
     if text in registry:
         e = registry[text]
         return ControllerSpec(e.id, e.target, (), _privileged(e))
     raise _unknown(text, registry)
-
-
-def _id_rule(name: str) -> str:
-    """What an id is (``_ID_RE``), with the id suggested for ``name``."""
-    return ("lowercase letters, digits and '-', starting with a letter or digit, at most 48 characters, "
-            f"e.g. {_suggest_id(name)!r}")
-
-
-def _suggest_id(text: str) -> str:
-    """A controller id made from a name or class name: HoverThenDrop -> hover-then-drop,
-    PDController -> pd-controller (an acronym ends before its last capital's word)."""
-    kebab = re.sub(r"(?<=[a-z0-9])(?=[A-Z])|(?<=[A-Z])(?=[A-Z][a-z])", "-", text)
-    kebab = re.sub(r"[^a-z0-9]+", "-", kebab.lower()).strip("-")[:48].strip("-")
-    return kebab or "controller"
 
 
 def _privileged(e: ControllerEntry) -> bool:

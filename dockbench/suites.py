@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import re
 import sys
 from dataclasses import dataclass, field
 from importlib import resources
@@ -34,6 +33,7 @@ from typing import Any, Literal
 
 from dockbench.config import from_mapping, spec, unknown_key_message
 from dockbench.errors import ConfigError
+from dockbench.ids import check_name
 from dockbench.reference import ReferenceConfig
 
 if sys.version_info >= (3, 11):
@@ -47,16 +47,6 @@ __all__ = [
     "load_suite", "parse_suite", "shipped_suites", "suite_to_dict",
 ]
 
-_NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,63}$")
-
-
-def _check_name(path: str, value: str) -> None:
-    if not _NAME_RE.match(value):
-        raise ConfigError(
-            f"{path} must be 1-64 characters of letters, digits, '_', '.', '-' "
-            f"starting with a letter or digit, got {value!r}")
-
-
 @dataclass(frozen=True)
 class SuiteMeta:
     """The ``[suite]`` table."""
@@ -67,7 +57,7 @@ class SuiteMeta:
     description: str = spec("-", doc="One line shown in reports.")
 
     def _validate(self, path: str) -> None:
-        _check_name(f"{path}.name", self.name)
+        check_name(self.name, f"{path}.name")
 
 
 @dataclass(frozen=True)
@@ -82,7 +72,7 @@ class Condition:
     description: str = spec("-", doc="Free text, e.g. 'WMO sea state 4 (moderate)'.")
 
     def _validate(self, path: str) -> None:
-        _check_name(f"{path}.name", self.name)
+        check_name(self.name, f"{path}.name")
 
 
 @dataclass(frozen=True)

@@ -281,7 +281,7 @@ def test_sys_exit_in_act_fails_its_episode_whatever_the_workers(tmp_path, worker
 
 
 def test_terminal_leaderboard_prints_ids_verbatim():
-    """A policy file named "[red]x.npz" gives the id ppo@[red]x: text, not rich markup."""
+    """A run directory naming a controller ppo@[red]x shows it as text, not rich markup."""
     from rich.console import Console
 
     from dockbench.progress import leaderboard_table

@@ -8,9 +8,9 @@ import pytest
 @pytest.mark.parametrize("text,want", [("HoverThenDrop", "hover-then-drop"), ("PDController", "pd-controller"),
                                        ("MPC", "mpc"), ("KF LQR!", "kf-lqr"), ("Bad Name!", "bad-name")])
 def test_a_suggested_id_splits_words_and_acronyms(text, want):
-    from dockbench.registry import _ID_RE, _suggest_id
+    from dockbench.ids import is_controller_id, suggest_id
 
-    assert _suggest_id(text) == want and _ID_RE.match(want)
+    assert suggest_id(text) == want and is_controller_id(want)
 
 
 def test_a_plugin_controller_whose_name_is_not_an_id_is_ignored_with_a_warning(monkeypatch, capsys):

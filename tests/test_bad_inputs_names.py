@@ -1,0 +1,173 @@
+"""Hostile ids and names: refused where they enter (policy file stems, ``module:attr`` names,
+suite and condition names, a trailing newline), and escaped by every writer for its own
+format when a run directory -- data, perhaps made by anyone -- brings them anyway: GitHub
+workflow commands, the check table, JUnit XML, a threshold file, the Markdown leaderboard,
+CSV, the terminal leaderboard, ``compare``. Fuzzed with hypothesis in this process; the ids'
+entry points end to end through the CLI."""
+
+from __future__ import annotations
+
+import re
+import tempfile
+import unicodedata
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from dockbench.errors import ConfigError
+from dockbench.ids import check_name, is_controller_id, is_name
+from tests.test_bad_inputs import GOOD_SUITE, UC, _policy, assert_clean_failure, run, snapshot
+
+ROOT = Path(__file__).resolve().parents[1]
+OC = "tests.fixtures.outputs_controllers"
+FUZZ = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+BIDI = set("\u061c\u200e\u200f\u202a\u202b\u202c\u202d\u202e\u2066\u2067\u2068\u2069")
+
+
+def raw_controls(text: str, allow: str = "") -> list[str]:
+    """The characters of ``text`` a terminal or log would act on (C0, C1, DEL, lone
+    surrogates, line separators, bidi overrides), but those in ``allow``."""
+    return [c for c in text if c not in allow and (unicodedata.category(c) in ("Cc", "Cs", "Zl", "Zp") or c in BIDI)]
+
+
+# -- hostile strings ---------------------------------------------------------------------------
+TOKENS = ["\n", "\r", "\r\n", "::error title=x::y", "::warning::w", "\x1b[31m", "\x1b]8;;http://e.x\x07", "\x00",
+          "\x07", "\x08", "\x7f", "\x85", "\x9b2J", "|", "\\|", "\\", "`", "``", "=", "+", "-", "@", "\t", '"', "'",
+          "[", "]", "[red]", "[/]", "%", "%0A", "%25", ",", ":", ".", "<b>", "&amp;", "*", "_", "~", "!",
+          "\u202e", "\u2028", "\ud800", "\udfff", "\ufffe", "é", "🚀", "ss.3", "pid", " ", "=HYPERLINK(\"http://e.x\")"]
+hostile = st.one_of(
+    st.lists(st.sampled_from(TOKENS), min_size=1, max_size=6).map("".join),
+    st.text(st.characters(min_codepoint=0, max_codepoint=0x10FFFF, exclude_categories=()), min_size=1, max_size=10),
+)
+
+
+# -- ids and names where they enter ------------------------------------------------------------
+@pytest.mark.parametrize("text,ok", [
+    ("lqr", True), ("kf-lqr", True), ("a" * 48, True), ("0-pd", True),
+    ("lqr\n", False), ("lqr\r", False), ("a" * 49, False), ("-lqr", False), ("Lqr", False), ("kf_lqr", False),
+    ("ppo@policy", False), ("x\n::error title=x::y", False), ("\x1b[31mred", False), ("", False), (" lqr", False),
+])
+def test_controller_id_is_the_whole_string(text, ok):
+    assert is_controller_id(text) is ok
+
+
+@pytest.mark.parametrize("text,ok", [
+    ("ss4", True), ("ss.3", True), ("Sea_State-5", True), ("x" * 64, True),
+    ("ss4\n", False), ("x" * 65, False), ("../etc", False), (".hidden", False), ("ss 4", False), ("ss4|x", False),
+    ("\x1b[2Jss4", False), ("ss\u202e4", False),
+])
+def test_suite_and_condition_names_are_the_whole_string(text, ok):
+    assert is_name(text) is ok
+    if not ok:
+        with pytest.raises(ConfigError, match=r"conditions\[0\]\.name must be 1-64 characters"):
+            check_name(text, "conditions[0].name")
+
+
+def _policy_named(stem: str):
+    """The shipped ppo policy as ``<stem>.npz`` + ``<stem>.json``."""
+    def make(d: Path) -> Path:
+        path = _policy(d)
+        target = d / f"{stem}.npz"
+        path.with_suffix(".json").rename(target.with_suffix(".json"))
+        path.rename(target)
+        return target
+    return make
+
+
+def _suite_named(old: str, new: str):
+    def make(d: Path) -> Path:
+        d.mkdir(exist_ok=True)
+        p = d / "suite.toml"
+        p.write_text(GOOD_SUITE.replace(old, new))
+        return p
+    return make
+
+
+ENTRY_CASES = [  # (name, make(dir) -> path or None, --controllers given that path, suite, message)
+    ("policy-forged-annotation", _policy_named("evil\n::error title=x::y"), "ppo={}", "smoke",
+     r"the stem of policy file 'evil\n::error title=x::y.npz' (the run names the controller ppo@STEM) must be "
+     r"1-64 characters of letters, digits, '_', '.', '-' starting with a letter or digit, got 'evil\n::error "
+     r"title=x::y'; rename the file and its .json, e.g. to 'evil-error-title-x-y.npz'"),
+    ("policy-trailing-newline", _policy_named("policy\n"), "ppo={}", "smoke", "e.g. to 'policy.npz'"),
+    ("policy-ansi", _policy_named("\x1b[31mred"), "ppo={}", "smoke", "e.g. to '31mred.npz'"),
+    ("policy-space", _policy_named("my policy"), "ppo={}", "smoke", "e.g. to 'my-policy.npz'"),
+    ("policy-too-long", _policy_named("p" * 65), "ppo={}", "smoke", "must be 1-64 characters"),
+    ("policy-missing-newline-path", lambda d: Path("/nonexistent/a\n::error title=x::y.npz"), "ppo={}", "smoke",
+     r"policy file for 'ppo' not found: /nonexistent/a\n::error title=x::y.npz"),
+    ("class-without-name", None, f"{OC}:Hover_Pad", "smoke",
+     "has no name attribute, so its id would be its attribute name lowercased: 'hover_pad' is not a controller "
+     "id (lowercase letters, digits and '-'"),
+    ("name-trailing-newline", None, f"{OC}:TrailingNewline", "smoke", r"name 'trailing-nl\n' is not a controller id"),
+    ("name-forged-annotation", None, f"{OC}:ForgedAnnotation", "smoke",
+     r"name 'x\n::error title=forged::pwned' is not a controller id"),
+    ("name-ansi", None, f"{OC}:AnsiName", "smoke", r"name '\x1b[31mred' is not a controller id"),
+    ("suite-name-trailing-newline", _suite_named('name = "mini"', 'name = "mini\\n"'), f"{UC}:SimplePD", "{}",
+     r"suite.name must be 1-64 characters of letters, digits, '_', '.', '-' starting with a letter or digit, "
+     r"got 'mini\n'"),
+    ("condition-name-ansi", _suite_named('name = "ss4"', 'name = "\\u001b[2Jss4\\n"'), f"{UC}:SimplePD", "{}",
+     r"conditions[\x1b[2Jss4\n].name must be 1-64 characters"),
+]
+
+
+@pytest.mark.parametrize("name,make,controllers,suite,message", ENTRY_CASES, ids=[c[0] for c in ENTRY_CASES])
+def test_ids_and_names_are_refused_where_they_enter(tmp_path, name, make, controllers, suite, message):
+    """Exit 2, one line (a newline or escape sequence in a file name or value is shown
+    escaped), nothing written, and nothing a GitHub runner or a terminal would act on."""
+    path = make(tmp_path / "in") if make is not None else None
+    before = snapshot(tmp_path)
+    r = run(["run", "--suite", suite.format(path), "--controllers", controllers.format(path), "--episodes", "1",
+             "--workers", "0", "--out", str(tmp_path / "out"), "--no-report", "--no-progress"], tmp_path)
+    assert_clean_failure(r, message)
+    assert not raw_controls(r.stderr.rstrip("\n")) and not raw_controls(r.stdout)
+    assert not any(line.startswith("::") for line in (r.stdout + r.stderr).splitlines())
+    assert not (tmp_path / "out").exists() and snapshot(tmp_path) == before
+
+
+def test_argument_errors_are_one_line_too(tmp_path):
+    """argparse quotes some values as they are (unrecognized arguments): escaped as well."""
+    r = run(["suites", "\x1b[2J", "x\n::error title=x::y"], tmp_path)
+    assert_clean_failure(r, r"unrecognized arguments: \x1b[2J x\n::error title=x::y")
+    assert not raw_controls(r.stderr.rstrip("\n"))
+
+
+def test_a_plugin_name_with_a_trailing_newline_is_no_id(monkeypatch, capsys):
+    from importlib.metadata import EntryPoint
+
+    from dockbench import registry
+
+    eps = [EntryPoint("fancy-pd\n", f"{UC}:SimplePD", registry.ENTRY_POINT_GROUP)]
+    monkeypatch.setattr(registry, "entry_points", lambda group: eps)
+    monkeypatch.setattr(registry, "_WARNED", set())
+    assert "fancy-pd\n" not in registry.available_controllers()
+    assert r"registers controller 'fancy-pd\n', which is not a controller id" in capsys.readouterr().err
+
+
+def test_a_class_without_name_whose_attribute_is_an_id_keeps_it():
+    """``module:attr`` without ``name`` runs as its attribute name lowercased (earlier runs'
+    ids), when that is an id; the policy stem of `dockbench train` is a label."""
+    from dockbench.registry import resolve_controller
+
+    assert resolve_controller(f"{OC}:Hoverpad").id == "hoverpad"
+    assert resolve_controller(f"ppo={ROOT / 'agents' / 'policies' / 'ppo.npz'}").id == "ppo@ppo"
+
+
+@FUZZ
+@given(stem=hostile)
+def test_a_policy_file_gives_a_valid_label_or_a_clear_error(stem):
+    """Whatever a policy file is called, ID=PATH gives ``ppo@<name>`` or a ConfigError."""
+    from dockbench.registry import resolve_controller
+
+    assume("/" not in stem and "\x00" not in stem and not re.search("[\ud800-\udfff]", stem))
+    assume(len(stem.encode()) < 200)
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / f"{stem}.npz"
+        p.write_bytes(b"")
+        try:
+            spec = resolve_controller(f"ppo={p}")
+        except ConfigError as exc:
+            assert not is_name(p.stem) and "rename the file" in str(exc)
+            return
+        cid, _, suffix = spec.id.partition("@")
+        assert cid == "ppo" and suffix == p.stem and is_name(suffix)
