@@ -29,6 +29,7 @@ from xml.etree import ElementTree as ET
 
 from dockbench.config import closest, unknown_key_message
 from dockbench.errors import ConfigError
+from dockbench.escape import github_data, github_property, terminal, toml_key, xml_chars
 from dockbench.summary import METRIC_PATHS, MIN_CI_MEASUREMENTS
 
 if sys.version_info >= (3, 11):
@@ -381,12 +382,18 @@ def _fmt(v: float | None) -> str:
 
 
 def format_text(results: list[CheckResult]) -> str:
+    """The table printed on a terminal: one row per result, failures first, and a count.
+
+    Every cell goes through :func:`dockbench.escape.terminal` (ids and names come from a run
+    directory, which is data): no control character reaches the terminal, no cell spans lines.
+    """
     rows = sorted(results, key=lambda r: (r.verdict == "pass", r.controller, r.condition or "", r.metric))
     head = ("verdict", "controller", "condition", "metric", "value", "95% CI", "bound")
-    table = [head] + [(r.verdict.upper(), r.controller, r.condition or "all", r.metric, _fmt(r.value),
-                       f"[{_fmt(r.ci95[0])}, {_fmt(r.ci95[1])}]" if r.ci95 else "-",
-                       f"{'>=' if r.kind == 'min' else '<='} {r.bound:.4g}"
-                       + (" (CI end)" if r.use_ci else "") + (f"  {r.note}" if r.note else ""))
+    table = [head] + [tuple(terminal(c) for c in (
+        r.verdict.upper(), r.controller, r.condition or "all", r.metric, _fmt(r.value),
+        f"[{_fmt(r.ci95[0])}, {_fmt(r.ci95[1])}]" if r.ci95 else "-",
+        f"{'>=' if r.kind == 'min' else '<='} {r.bound:.4g}"
+        + (" (CI end)" if r.use_ci else "") + (f"  {r.note}" if r.note else "")))
                       for r in rows]
     widths = [max(len(row[i]) for row in table) for i in range(len(head) - 1)]
     lines = ["  ".join(cell.ljust(w) for cell, w in zip(row[:-1], widths)) + "  " + row[-1] for row in table]
@@ -396,23 +403,31 @@ def format_text(results: list[CheckResult]) -> str:
 
 
 def format_github(results: list[CheckResult]) -> str:
+    """One GitHub workflow command per result (``::error`` for a failure, ``::notice`` for a
+    pass), the title and message escaped as GitHub's spec says (``dockbench.escape``): a name
+    holding a newline and ``::error ...`` stays inside its own annotation."""
     lines = []
     for r in results:
         level = "error" if r.verdict == "fail" else "notice"
-        lines.append(f"::{level} title=dockbench check {r.verdict}::{r.name}: {r.describe()}")
+        lines.append(f"::{level} title={github_property(f'dockbench check {r.verdict}')}::"
+                     f"{github_data(f'{r.name}: {r.describe()}')}")
     return "\n".join(lines)
 
 
 def write_junit(results: list[CheckResult], path: str | Path) -> None:
+    """JUnit XML, one testcase per result, written atomically; characters XML 1.0 cannot
+    carry (controls, lone surrogates) are replaced by their escapes (:func:`xml_chars`), so
+    the file parses whatever the names hold."""
     from dockbench.rundir import atomic_write_bytes
 
     suite = ET.Element("testsuite", name="dockbench check", tests=str(len(results)),
                        failures=str(sum(r.verdict == "fail" for r in results)))
     for r in results:
-        case = ET.SubElement(suite, "testcase", classname=f"dockbench.{r.controller}", name=r.name)
+        case = ET.SubElement(suite, "testcase", classname=xml_chars(f"dockbench.{r.controller}"),
+                             name=xml_chars(r.name))
         if r.verdict == "fail":
-            f = ET.SubElement(case, "failure", message=r.describe())
-            f.text = f"value {_fmt(r.value)}, 95% CI {r.ci95}, bound {r.kind} {r.bound:g}"
+            f = ET.SubElement(case, "failure", message=xml_chars(r.describe()))
+            f.text = xml_chars(f"value {_fmt(r.value)}, 95% CI {r.ci95}, bound {r.kind} {r.bound:g}")
     root = ET.Element("testsuites")
     root.append(suite)
     atomic_write_bytes(path, ET.tostring(root, encoding="utf-8", xml_declaration=True))
@@ -447,8 +462,9 @@ def _load_summary(run_dir: Path) -> dict[str, Any]:
     if summary.get("statistics") != STATISTICS_VERSION:  # judged on today's statistics, never old intervals
         from dockbench.store import ResultStore
 
-        print(f"dockbench: note: {p} was made by an earlier version of the statistics; judging a summary "
-              "rebuilt from the store (dockbench run --out DIR --resume rewrites the file)", file=sys.stderr)
+        print(terminal(f"dockbench: note: {p} was made by an earlier version of the statistics; judging a "
+                       "summary rebuilt from the store (dockbench run --out DIR --resume rewrites the file)"),
+              file=sys.stderr)
         with ResultStore(run_dir / "results.sqlite", readonly=True) as store:
             summary = build_summary(store, manifest, reference=summary.get("reference"))
     summary["_manifest"] = manifest
@@ -554,10 +570,46 @@ def suggest_thresholds(run_dir: str | Path, *, margin: str = "5%", inference_fac
     one or two timed episodes (~100-200 decisions: their second-largest), so a couple of
     scheduler or page-fault stalls move it ~20x on a loaded VM (a 16 us p99 measured 276 in a
     CI run, a 28 us median's p99 ~3 ms with two workers and the driver on 2 cores).
+
+    Raises:
+        ConfigError: ``margin`` is not a tolerance.
+        RunDirectoryError: the run directory is not a finished run, or names a controller or
+            sea state that no TOML file can hold (a lone surrogate).
     """
     tol = parse_tolerance(margin, "--margin")
-    summary = _load_summary(Path(run_dir))
-    lines = [f"# dockbench thresholds from {run_dir} (suite {summary['suite']!r}, seed {summary.get('seed')});",
+    return thresholds_toml(_load_summary(Path(run_dir)), str(run_dir), margin=tol,
+                           inference_factor=inference_factor)
+
+
+def thresholds_toml(summary: dict[str, Any], source: str, *, margin: float = 0.05,
+                    inference_factor: float = 10.0) -> str:
+    """The text of :func:`suggest_thresholds` for a loaded ``summary`` (of run ``source``).
+
+    Every table key (a controller id, a sea state's name) is written by
+    :func:`dockbench.escape.toml_key`, so any name reads back as itself: ``[pid.conditions."ss.3"]``,
+    not ``[pid.conditions.ss.3]`` (a table ``3`` in a table ``ss``).
+
+    Args:
+        summary: a summary as ``_load_summary`` returns it.
+        source: the run directory, named in the file's first comment.
+        margin: slack on landing quality, a fraction.
+        inference_factor: factor on the median decision time.
+
+    Raises:
+        RunDirectoryError: a controller or sea state name holds a lone surrogate.
+    """
+    from dockbench.errors import RunDirectoryError
+
+    tol = margin
+
+    def key(name: str, what: str) -> str:
+        try:
+            return toml_key(name)
+        except ValueError:
+            raise RunDirectoryError(f"{source}: summary.json names {what} {name!r}, which no TOML file can "
+                                    "hold (a lone surrogate); the run directory is damaged") from None
+
+    lines = [terminal(f"# dockbench thresholds from {source} (suite {summary['suite']!r}, seed {summary.get('seed')});"),
              f"# landing-quality bounds have {100 * tol:g}% slack, inference time {inference_factor:g}x.",
              "# Regenerate with: dockbench check RUN --write-thresholds FILE", ""]
 
@@ -568,7 +620,8 @@ def suggest_thresholds(run_dir: str | Path, *, margin: str = "5%", inference_fac
         return _round4(v, decimal.ROUND_CEILING)
 
     for cid, g in summary["controllers"].items():
-        lines.append(f"[{cid}]" if _bare(cid) else f'["{cid}"]')
+        ckey = key(cid, "the controller")
+        lines.append(f"[{ckey}]")
         lines.append(f"success_rate = {{ min = {lower(max(0.0, g['success_rate'] * (1 - tol)))} }}")
         for metric in ("impact_velocity.median", "impact_velocity.p95", "time_to_land.median"):
             v, _ = _metric_value(g, metric)
@@ -582,8 +635,7 @@ def suggest_thresholds(run_dir: str | Path, *, margin: str = "5%", inference_fac
                          "  # the tail: stalls on a busy machine move it several-fold")
         for cond, groups in summary["conditions"].items():
             if cid in groups:
-                key = cid if _bare(cid) else f'"{cid}"'
-                lines.append(f"\n[{key}.conditions.{cond}]")
+                lines.append(f"\n[{ckey}.conditions.{key(cond, 'the sea state')}]")
                 lines.append(f"success_rate = {{ min = {lower(max(0.0, groups[cid]['success_rate'] * (1 - tol)))} }}")
         lines.append("")
     return "\n".join(lines)
@@ -593,9 +645,3 @@ def _round4(v: float, rounding: str) -> str:
     """``v`` to 4 significant digits, rounded toward ``rounding`` (never across ``v``)."""
     d = decimal.Context(prec=4, rounding=rounding).create_decimal(decimal.Decimal(v))
     return f"{float(d):.4g}"
-
-
-def _bare(key: str) -> bool:
-    import re
-
-    return re.fullmatch(r"[A-Za-z0-9_-]+", key) is not None

@@ -2,16 +2,17 @@
 
 Owns: making any string -- a controller id, a sea state's name, an error message, read from
 a run directory that may have been made or edited by anyone -- safe in the format it is
-written to: a terminal (or a log). Ids and names are checked where they enter
-(``dockbench.ids``); the writers escape anyway, because a run directory read back is data.
-Does not own HTML, which Jinja2's autoescape handles in the reports.
+written to: a terminal, GitHub workflow commands, XML 1.0, a TOML key. Ids and names are checked where they enter (``dockbench.ids``); the writers
+escape anyway, because a run directory read back is data. Does not own HTML, which Jinja2's
+autoescape handles in the reports.
 """
 
 from __future__ import annotations
 
+import re
 import unicodedata
 
-__all__ = ["terminal"]
+__all__ = ["terminal", "github_data", "github_property", "xml_chars", "toml_key"]
 
 _BIDI = frozenset("\u061c\u200e\u200f\u202a\u202b\u202c\u202d\u202e\u2066\u2067\u2068\u2069")
 
@@ -45,3 +46,55 @@ def terminal(text: object, *, multiline: bool = False) -> str:
         return s  # the common case: nothing to do
     return "".join(_escaped(ch) if _unsafe_on_terminal(ch) and not (multiline and ch == "\n") else ch
                    for ch in s)
+
+
+def github_data(text: object) -> str:
+    """The message of a GitHub workflow command (``::error title=...::MESSAGE``), escaped as
+    GitHub's runner unescapes it (``%`` -> ``%25``, CR -> ``%0D``, LF -> ``%0A``), and other
+    control characters as :func:`terminal` does: one line that cannot start a second command."""
+    s = str(text).replace("%", "%25").replace("\r", "%0D").replace("\n", "%0A")
+    return terminal(s)
+
+
+def github_property(text: object) -> str:
+    """A property value of a workflow command (``title=VALUE``): :func:`github_data`, plus
+    ``:`` -> ``%3A`` and ``,`` -> ``%2C``, which would end the value."""
+    return github_data(text).replace(":", "%3A").replace(",", "%2C")
+
+
+_XML_ILLEGAL = re.compile("[^\t\n\r\u0020-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
+
+
+def xml_chars(text: object) -> str:
+    """``text`` with each character XML 1.0 cannot carry (controls other than tab, LF, CR;
+    lone surrogates; U+FFFE, U+FFFF) replaced by its Python escape (``\\x00``); the markup
+    characters are left to the XML writer (``xml.etree`` escapes them)."""
+    return _XML_ILLEGAL.sub(lambda m: _escaped(m.group()), str(text))
+
+
+_TOML_BARE = re.compile(r"[A-Za-z0-9_-]+")
+_TOML_SHORT = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
+
+
+def toml_key(key: str) -> str:
+    """``key`` as one TOML key: bare when it is letters, digits, ``_`` and ``-``, else a
+    basic string with ``"``, ``\\``, every control character and what :func:`terminal`
+    escapes written as escapes (``\\u001B``), so that a dot in a name (``ss.3``) is not a
+    dotted key and the file shows a reviewer what it holds.
+
+    Raises:
+        ValueError: ``key`` holds a lone surrogate, which no TOML document can hold.
+    """
+    if _TOML_BARE.fullmatch(key):
+        return key
+    out = []
+    for ch in key:
+        if ch in _TOML_SHORT:
+            out.append(_TOML_SHORT[ch])
+        elif "\ud800" <= ch <= "\udfff":
+            raise ValueError(f"{key!r} holds a lone surrogate, which TOML cannot write")
+        elif _unsafe_on_terminal(ch):
+            out.append(f"\\u{ord(ch):04X}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'

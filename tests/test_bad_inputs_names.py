@@ -7,18 +7,36 @@ entry points end to end through the CLI."""
 
 from __future__ import annotations
 
+import json
 import re
+import sys
 import tempfile
+import types
 import unicodedata
 from pathlib import Path
+from xml.etree import ElementTree as ET
 
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from dockbench.errors import ConfigError
+from dockbench.check import (
+    CheckResult,
+    evaluate,
+    format_github,
+    format_text,
+    load_thresholds,
+    thresholds_toml,
+    write_junit,
+)
+from dockbench.errors import ConfigError, RunDirectoryError
 from dockbench.ids import check_name, is_controller_id, is_name
 from tests.test_bad_inputs import GOOD_SUITE, UC, _policy, assert_clean_failure, run, snapshot
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parents[1]
 OC = "tests.fixtures.outputs_controllers"
@@ -41,6 +59,10 @@ hostile = st.one_of(
     st.lists(st.sampled_from(TOKENS), min_size=1, max_size=6).map("".join),
     st.text(st.characters(min_codepoint=0, max_codepoint=0x10FFFF, exclude_categories=()), min_size=1, max_size=10),
 )
+
+
+def hostile_names(n: int = 3):
+    return st.lists(hostile, min_size=1, max_size=n, unique=True)
 
 
 # -- ids and names where they enter ------------------------------------------------------------
@@ -171,3 +193,137 @@ def test_a_policy_file_gives_a_valid_label_or_a_clear_error(stem):
             return
         cid, _, suffix = spec.id.partition("@")
         assert cid == "ppo" and suffix == p.stem and is_name(suffix)
+
+
+# -- a real run, and the same run under hostile names ------------------------------------------
+TWO_CONDITIONS = GOOD_SUITE.replace("episodes = 2", "episodes = 1") + """
+[[conditions]]
+name = "ss.3"
+hs_m = 0.9
+tp_s = 6.5
+"""
+
+
+@pytest.fixture(scope="module")
+def real_run(tmp_path_factory):
+    """One episode per sea state of two controllers; one sea state is called ``ss.3`` (a
+    valid name with a dot)."""
+    base = tmp_path_factory.mktemp("names")
+    (base / "suite.toml").write_text(TWO_CONDITIONS)
+    r = run(["run", "--suite", "suite.toml", "--controllers", f"{UC}:SimplePD,{OC}:Hoverpad", "--workers", "0",
+             "--out", "run", "--no-report", "--no-progress"], base)
+    assert r.returncode == 0, r.stderr
+    return base / "run"
+
+
+def _sub(x, names: dict[str, str]):
+    """``x`` (JSON data) with each key and string equal to a name in ``names`` renamed."""
+    if isinstance(x, dict):
+        return {names.get(k, k): _sub(v, names) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_sub(v, names) for v in x]
+    return names.get(x, x) if isinstance(x, str) else x
+
+
+def test_generated_thresholds_load_back_and_the_run_passes_them(real_run, tmp_path):
+    """--write-thresholds quotes every key: ``ss.3`` is one sea state, not a table 3 in ss."""
+    t = tmp_path / "t.toml"
+    r = run(["check", str(real_run), "--write-thresholds", str(t)], tmp_path)
+    assert r.returncode == 0, r.stderr
+    data = tomllib.loads(t.read_text())
+    assert set(data) == {"simple-pd", "hoverpad"}
+    assert set(data["simple-pd"]["conditions"]) == {"ss4", "ss.3"}
+    r = run(["check", str(real_run), "--thresholds", str(t)], tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "thresholds").glob("*.toml")), ids=lambda p: p.name)
+def test_shipped_threshold_files_load(path):
+    data = tomllib.loads(path.read_text())
+    assert data and all(is_controller_id(k) or "@" in k for k in data)
+
+
+# -- every writer, fuzzed in this process ------------------------------------------------------
+@pytest.fixture(scope="module")
+def base(real_run):
+    """The real run's summary, episode rows and self-comparison, renamed per example below."""
+    from dockbench.reports.compare import compare_runs
+    from dockbench.store import ResultStore
+
+    class Base(types.SimpleNamespace):
+        def __repr__(self):  # hypothesis shows the arguments of a failing example
+            return "base"
+
+    with ResultStore(real_run / "results.sqlite", readonly=True) as s:
+        rows = s.episodes()
+    return Base(summary=json.loads((real_run / "summary.json").read_text()), rows=rows,
+                comparison=compare_runs(real_run, real_run))
+
+
+def _renaming(ids: list[str], conds: list[str]) -> dict[str, str]:
+    return {**dict(zip(["simple-pd", "hoverpad"], ids)), **dict(zip(["ss4", "ss.3"], conds))}
+
+
+def _results(ids, conds, notes) -> list[CheckResult]:
+    return [CheckResult(cid, cond, "success_rate", "min", 0.5, 0.7, [0.4, 0.9], False, verdict, note)
+            for cid in ids for cond in [None, *conds] for verdict, note in (("pass", ""), ("fail", notes[0]))]
+
+
+def _gh_unescape(text: str) -> str:
+    """What GitHub's runner makes of escaped command data."""
+    return text.replace("%0D", "\r").replace("%0A", "\n").replace("%3A", ":").replace("%2C", ",").replace("%25", "%")
+
+
+@FUZZ
+@given(ids=hostile_names(), conds=hostile_names(), notes=hostile_names(1))
+def test_github_annotations_cannot_be_forged(ids, conds, notes):
+    results = _results(ids, conds, notes)
+    lines = format_github(results).split("\n")
+    assert len(lines) == len(results)
+    for line, r in zip(lines, results):
+        m = re.fullmatch(r"::(error|notice) title=([^:,\r]*)::([^\r]*)", line)
+        assert m and m.group(1) == ("error" if r.verdict == "fail" else "notice"), line
+        assert not raw_controls(line)
+        if r.controller.isprintable():
+            assert _gh_unescape(m.group(3)).startswith(r.controller)
+
+
+@FUZZ
+@given(ids=hostile_names(), conds=hostile_names(), notes=hostile_names(1))
+def test_the_check_table_is_one_line_per_result(ids, conds, notes):
+    results = _results(ids, conds, notes)
+    text = format_text(results)
+    assert not raw_controls(text, allow="\n") and len(text.split("\n")) == len(results) + 2
+
+
+@FUZZ
+@given(ids=hostile_names(), conds=hostile_names(), notes=hostile_names(1))
+def test_junit_parses_whatever_the_names(ids, conds, notes):
+    results = _results(ids, conds, notes)
+    with tempfile.TemporaryDirectory() as d:
+        write_junit(results, Path(d) / "j.xml")
+        cases = ET.parse(Path(d) / "j.xml").getroot().findall("testsuite/testcase")
+    assert len(cases) == len(results)
+    assert len([c for c in cases if c.find("failure") is not None]) == len(results) // 2
+    for case, r in zip(cases, results):
+        if not re.search("[^\t\n\r\u0020-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]", r.controller):
+            assert case.get("classname") == f"dockbench.{r.controller}"  # what XML can carry, carried as it is
+
+
+@FUZZ
+@given(ids=hostile_names(2), conds=hostile_names(2), source=hostile)
+def test_generated_thresholds_read_back_and_pass(base, ids, conds, source):
+    summary = _sub(base.summary, _renaming(ids, conds))
+    try:
+        text = thresholds_toml(summary, source)
+    except RunDirectoryError as exc:
+        assert "lone surrogate" in str(exc) and any(re.search("[\ud800-\udfff]", n) for n in [*ids, *conds])
+        return
+    data = tomllib.loads(text)
+    assert set(data) == set(summary["controllers"])
+    for cid, table in data.items():
+        assert set(table["conditions"]) == {c for c, g in summary["conditions"].items() if cid in g}
+    with tempfile.TemporaryDirectory() as d:
+        (Path(d) / "t.toml").write_text(text, encoding="utf-8")
+        results = evaluate(summary, load_thresholds(Path(d) / "t.toml", summary))
+    assert results and all(r.verdict == "pass" for r in results)
