@@ -2,7 +2,8 @@
 
 Owns: making any string -- a controller id, a sea state's name, an error message, read from
 a run directory that may have been made or edited by anyone -- safe in the format it is
-written to: a terminal, GitHub workflow commands, XML 1.0, a TOML key. Ids and names are checked where they enter (``dockbench.ids``); the writers
+written to: a terminal, GitHub workflow commands, XML 1.0, a TOML key, a Markdown table cell,
+a CSV cell. Ids and names are checked where they enter (``dockbench.ids``); the writers
 escape anyway, because a run directory read back is data. Does not own HTML, which Jinja2's
 autoescape handles in the reports.
 """
@@ -12,7 +13,7 @@ from __future__ import annotations
 import re
 import unicodedata
 
-__all__ = ["terminal", "github_data", "github_property", "xml_chars", "toml_key"]
+__all__ = ["terminal", "github_data", "github_property", "xml_chars", "toml_key", "markdown_cell", "csv_cell"]
 
 _BIDI = frozenset("\u061c\u200e\u200f\u202a\u202b\u202c\u202d\u202e\u2066\u2067\u2068\u2069")
 
@@ -98,3 +99,37 @@ def toml_key(key: str) -> str:
         else:
             out.append(ch)
     return '"' + "".join(out) + '"'
+
+
+_MD_SPECIAL = re.compile(r"([\\`*_\[\]<>!&~|])")
+
+
+def markdown_cell(text: object, *, code: bool = False) -> str:
+    """``text`` as the content of one GitHub-flavoured Markdown table cell: one line
+    (:func:`terminal`), no ``|`` that would end the cell, no inline markup, link or HTML.
+
+    Args:
+        text: the cell's text.
+        code: show it as inline code (`` `lqr` ``) when it holds no backslash, backtick or
+            ``|`` (every valid id); otherwise, and without ``code``, Markdown's special
+            characters are backslash-escaped.
+
+    Returns:
+        The cell's Markdown.
+    """
+    s = terminal(text)
+    if code and not set(s) & set("\\`|"):
+        return f"`{s}`"
+    return _MD_SPECIAL.sub(r"\\\1", s)
+
+
+_FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+
+
+def csv_cell(value: object) -> object:
+    """A CSV cell that a spreadsheet will not run as a formula: a text cell starting with
+    ``=``, ``+``, ``-``, ``@``, tab or CR gets a leading ``'`` (OWASP's CSV-injection advice).
+    Numbers (a negative one too), None and booleans are returned unchanged."""
+    if isinstance(value, str) and value.startswith(_FORMULA_START):
+        return "'" + value
+    return value

@@ -12,11 +12,12 @@ import io
 from pathlib import Path
 
 from dockbench.errors import ConfigError
+from dockbench.escape import csv_cell, markdown_cell
 from dockbench.ranking import leaderboard_order, success_ci, value_ci
 from dockbench.rundir import atomic_write_text, read_manifest
 from dockbench.store import EPISODE_COLUMNS, ResultStore
 
-__all__ = ["export_episodes"]
+__all__ = ["export_episodes", "episodes_csv", "leaderboard_markdown"]
 
 
 def _us(v: float) -> str:
@@ -24,7 +25,13 @@ def _us(v: float) -> str:
 
 
 def leaderboard_markdown(summary: dict) -> str:
-    """The pooled leaderboard as a Markdown table, values with their 95 % CIs."""
+    """The pooled leaderboard as a Markdown table, values with their 95 % CIs.
+
+    Returns:
+        A header, a delimiter row and one row per controller, each of six cells: an id is
+        written by :func:`dockbench.escape.markdown_cell`, so a ``|``, a newline or markup in
+        it (a run directory is data) neither splits a row nor renders as a link or HTML.
+    """
     head = ("| controller | success % | impact median m/s | impact p95 m/s | time to land median s "
             "| inference p50 / p99 us |\n|---|---|---|---|---|---|")
     groups = summary["controllers"]
@@ -33,7 +40,7 @@ def leaderboard_markdown(summary: dict) -> str:
     for cid in order:
         g = groups[cid]
         inf = g["inference_us"]
-        name = f"{cid} *(privileged bound)*" if g["privileged"] else f"`{cid}`"
+        name = f"{markdown_cell(cid)} *(privileged bound)*" if g["privileged"] else markdown_cell(cid, code=True)
         timing = "-" if inf["p50"] is None else f"{_us(inf['p50'])} / {_us(inf['p99'])}"
         rows.append(f"| {name} | {success_ci(g)} "
                     f"| {value_ci(g['impact_velocity'], 'median', 3)} | {value_ci(g['impact_velocity'], 'p95', 3)} "
@@ -41,7 +48,35 @@ def leaderboard_markdown(summary: dict) -> str:
     return "\n".join([head, *rows]) + "\n"
 
 
+def episodes_csv(rows: list[dict]) -> str:
+    """The episode table as CSV: a header of :data:`EPISODE_COLUMNS`, one record per row.
+
+    Records end in CRLF (RFC 4180): the csv module quotes a field holding a character of the
+    line terminator, so a CR in an error message is quoted too and cannot end a record. A text
+    cell a spreadsheet would run as a formula gets a leading ``'``
+    (:func:`dockbench.escape.csv_cell`); numbers are left as they are.
+    """
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(EPISODE_COLUMNS), lineterminator="\r\n")
+    w.writeheader()
+    w.writerows({k: csv_cell(v) for k, v in row.items()} for row in rows)
+    return buf.getvalue()
+
+
 def export_episodes(run_dir: str | Path, *, fmt: str = "csv", out: str | Path | None = None) -> Path:
+    """Write a run's episode table (``csv``, ``parquet``) or leaderboard (``markdown``).
+
+    In CSV a text cell that a spreadsheet would read as a formula (``=HYPERLINK(...)`` in an
+    error message) is neutralised by :func:`dockbench.escape.csv_cell`; numbers are written
+    as they are. Parquet is typed and written unchanged.
+
+    Returns:
+        The path written (``DIR/episodes.<fmt>``, ``DIR/leaderboard.md`` or ``out``).
+
+    Raises:
+        ConfigError: an unknown format, no summary for markdown, no pyarrow for parquet.
+        RunDirectoryError: ``run_dir`` is not a readable run directory.
+    """
     run_dir = Path(run_dir)
     read_manifest(run_dir)
     if fmt == "markdown":
@@ -61,11 +96,7 @@ def export_episodes(run_dir: str | Path, *, fmt: str = "csv", out: str | Path | 
     with ResultStore(run_dir / "results.sqlite", readonly=True) as store:
         rows = store.episodes()
     if fmt == "csv":
-        buf = io.StringIO()
-        w = csv.DictWriter(buf, fieldnames=list(EPISODE_COLUMNS), lineterminator="\n")
-        w.writeheader()
-        w.writerows(rows)
-        atomic_write_text(target, buf.getvalue())
+        atomic_write_text(target, episodes_csv(rows))
         return target
     if fmt == "parquet":
         try:

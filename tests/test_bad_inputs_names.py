@@ -7,6 +7,8 @@ entry points end to end through the CLI."""
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 import re
 import sys
@@ -30,6 +32,7 @@ from dockbench.check import (
     write_junit,
 )
 from dockbench.errors import ConfigError, RunDirectoryError
+from dockbench.export import episodes_csv, leaderboard_markdown
 from dockbench.ids import check_name, is_controller_id, is_name
 from tests.test_bad_inputs import GOOD_SUITE, UC, _policy, assert_clean_failure, run, snapshot
 
@@ -41,6 +44,7 @@ else:  # pragma: no cover
 ROOT = Path(__file__).resolve().parents[1]
 OC = "tests.fixtures.outputs_controllers"
 FUZZ = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+FORMULA = ("=", "+", "-", "@", "\t", "\r")  # what a spreadsheet may run as a formula (OWASP)
 BIDI = set("\u061c\u200e\u200f\u202a\u202b\u202c\u202d\u202e\u2066\u2067\u2068\u2069")
 
 
@@ -327,3 +331,67 @@ def test_generated_thresholds_read_back_and_pass(base, ids, conds, source):
         (Path(d) / "t.toml").write_text(text, encoding="utf-8")
         results = evaluate(summary, load_thresholds(Path(d) / "t.toml", summary))
     assert results and all(r.verdict == "pass" for r in results)
+
+
+def _md_cells(row: str) -> list[str]:
+    """A GitHub-flavoured Markdown table row's cells: split on each ``|`` not escaped by a
+    backslash (a backslash escapes the next character, itself included)."""
+    cells, cur, i = [], "", 0
+    while i < len(row):
+        if row[i] == "\\" and i + 1 < len(row):
+            cur, i = cur + row[i:i + 2], i + 2
+            continue
+        if row[i] == "|":
+            cells.append(cur)
+            cur = ""
+        else:
+            cur += row[i]
+        i += 1
+    cells.append(cur)
+    assert cells[0] == "" and cells[-1].strip() == "", row  # a row starts and ends with a pipe
+    return cells[1:-1]
+
+
+def _md_text(cell: str) -> str:
+    """The text a cell renders: inline code as it is (but ``\\|``), else backslash escapes undone."""
+    cell = cell.strip().removesuffix(" *(privileged bound)*")
+    if len(cell) > 1 and cell.startswith("`") and cell.endswith("`"):
+        return cell[1:-1].replace("\\|", "|")
+    return re.sub(r"\\(.)", r"\1", cell)
+
+
+@FUZZ
+@given(ids=hostile_names(2), privileged=st.lists(st.booleans(), min_size=2, max_size=2))
+def test_markdown_rows_keep_their_cells(base, ids, privileged):
+    summary = _sub(base.summary, _renaming(ids, []))
+    for flag, g in zip(privileged, summary["controllers"].values()):
+        g["privileged"] = flag
+    rows = leaderboard_markdown(summary).rstrip("\n").split("\n")
+    assert len(rows) == 2 + len(summary["controllers"])
+    assert not raw_controls("".join(rows))
+    names = []
+    for row in rows:
+        cells = _md_cells(row)
+        assert len(cells) == 6, row
+        names.append(_md_text(cells[0]))
+    for cid in summary["controllers"]:
+        if cid.isprintable():
+            assert cid.strip() in [n.strip() for n in names[2:]]
+
+
+@FUZZ
+@given(texts=st.lists(hostile, min_size=4, max_size=4), negative=st.floats(-1e6, -1e-6))
+def test_csv_cells_round_trip_and_run_no_formula(base, texts, negative):
+    rows = [dict(r) for r in base.rows]
+    for r, text in zip(rows, texts):
+        r.update(controller=text, error=text, failure_reason=text, condition=text.upper())
+        r["impact_velocity_mps"], r["steps"] = negative, -3
+    parsed = list(csv.DictReader(io.StringIO(episodes_csv(rows), newline="")))
+    assert len(parsed) == len(rows)
+    for row, cells in zip(rows, parsed):
+        for key, value in row.items():
+            if isinstance(value, str):
+                assert cells[key] == ("'" + value if value.startswith(FORMULA) else value)
+            elif value is not None and not isinstance(value, bool):
+                assert cells[key] == str(value)  # numbers, a negative one too, as they are
+        assert not any(cells[k].startswith(FORMULA) for k, v in row.items() if isinstance(v, str))
