@@ -15,7 +15,6 @@ from typing import Any
 import numpy as np
 from rich.console import Console, Group
 from rich.live import Live
-from rich.markup import escape
 from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
@@ -25,7 +24,9 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 from rich.table import Table
+from rich.text import Text
 
+from dockbench.escape import terminal
 from dockbench.ranking import leaderboard_order, success_ci, value_ci
 
 __all__ = ["RunProgress", "leaderboard_table", "print_leaderboard"]
@@ -36,8 +37,12 @@ def _fmt(v: Any, digits: int = 3) -> str:
 
 
 def leaderboard_table(summary: dict[str, Any], title: str | None = None) -> Table:
-    """The final leaderboard: one row per controller, each value with its 95 % CI."""
-    t = Table(title=title or f"dockbench - {escape(summary['suite'])} (95 % CIs)", header_style="bold")
+    """The final leaderboard: one row per controller, each value with its 95 % CI.
+
+    Ids and the suite's name are :class:`rich.text.Text` (never read as rich markup) through
+    :func:`dockbench.escape.terminal` (no control character, one line per cell).
+    """
+    t = Table(title=title or Text(terminal(f"dockbench - {summary['suite']} (95 % CIs)")), header_style="bold")
     for col in ("controller", "episodes", "success %", "impact median m/s", "impact p95 m/s",
                 "time to land median s", "inference p50 us"):
         t.add_column(col, justify="left" if col == "controller" else "right")
@@ -46,7 +51,7 @@ def leaderboard_table(summary: dict[str, Any], title: str | None = None) -> Tabl
     for cid in ordered:
         g = groups[cid]
         inf_txt = value_ci(g["inference_us"], "p50", 1)
-        name = escape(f"{cid} (privileged bound)" if g["privileged"] else cid)  # ids are not markup
+        name = Text(terminal(f"{cid} (privileged bound)" if g["privileged"] else cid))  # ids are not markup
         t.add_row(name, str(g["episodes"]), success_ci(g),
                   value_ci(g["impact_velocity"], "median", 2), value_ci(g["impact_velocity"], "p95", 2),
                   value_ci(g["time_to_land"], "median", 1), inf_txt)
@@ -116,7 +121,7 @@ class RunProgress:
             v = [r[1] for r in rows if r[1] is not None]
             tt = [r[2] for r in rows if r[2] is not None]
             us = [r[3] for r in rows if r[3] is not None]
-            t.add_row(escape(cid), str(len(rows)), f"{succ:.0f}",
+            t.add_row(Text(terminal(cid)), str(len(rows)), f"{succ:.0f}",
                       _fmt(float(np.median(v)) if v else None),
                       _fmt(float(np.percentile(v, 95)) if v else None),
                       _fmt(float(np.median(tt)) if tt else None, 1),

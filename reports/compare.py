@@ -30,6 +30,7 @@ from dockbench.reports.analysis import impact_values
 from dockbench.reports.rundata import RunData, episode_key, load_run
 
 from dockbench.errors import ConfigError
+from dockbench.escape import terminal
 
 __all__ = ["Comparison", "compare_runs", "format_comparison", "comparison_document", "pairing_mode"]
 
@@ -290,11 +291,15 @@ _LEGEND = ("Differences are B − A: a negative Δ impact means B lands softer. 
 
 
 def format_comparison(cmp: Comparison) -> str:
-    """The text table printed on stdout."""
+    """The text table printed on stdout.
+
+    Each cell and each line above the table goes through :func:`dockbench.escape.terminal`:
+    the ids, sea states, paths and dates come from the two run directories, which are data.
+    """
     cols = _columns(cmp.paired)
-    body = [[c.text for c in _cells(r, cmp.paired)] for r in cmp.rows]
+    body = [[terminal(c.text) for c in _cells(r, cmp.paired)] for r in cmp.rows]
     widths = [max(len(h), *(len(r[j]) for r in body)) for j, h in enumerate(cols)]
-    lines = [_run_line("A", cmp.a), _run_line("B", cmp.b), *cmp.notes, ""]
+    lines = [terminal(line) for line in (_run_line("A", cmp.a), _run_line("B", cmp.b), *cmp.notes)] + [""]
     fmt_row = "  ".join(f"{{:<{w}}}" if j < 2 else f"{{:>{w}}}" for j, w in enumerate(widths))
     lines.append(fmt_row.format(*cols).rstrip())
     lines.append("  ".join("-" * w for w in widths))

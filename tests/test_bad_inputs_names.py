@@ -7,10 +7,14 @@ entry points end to end through the CLI."""
 
 from __future__ import annotations
 
+import copy
 import csv
+import dataclasses
 import io
 import json
 import re
+import shutil
+import sqlite3
 import sys
 import tempfile
 import types
@@ -229,6 +233,31 @@ def _sub(x, names: dict[str, str]):
     return names.get(x, x) if isinstance(x, str) else x
 
 
+EVIL = {"simple-pd": "evil\n::error title=x::y", "hoverpad": "pd|x\x1b[31m<b>`[red]", "ss4": '=HYPERLINK("http://e.x")',
+        "ss.3": "ss.3"}
+
+
+def _hostile_copy(src: Path, dst: Path, names: dict[str, str]) -> Path:
+    """A copy of run ``src`` whose controllers and sea states are renamed (manifest, summary,
+    store), as anyone could hand over a run directory; one stored error is a formula."""
+    shutil.copytree(src, dst)
+    for part in ("manifest.json", "summary.json"):
+        (dst / part).write_text(json.dumps(_sub(json.loads((dst / part).read_text()), names)))
+    db = sqlite3.connect(dst / "results.sqlite")
+    try:
+        for (table,) in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'").fetchall():
+            cols = {row[1] for row in db.execute(f"PRAGMA table_info({table})")}
+            for col in {"controller", "condition"} & cols:
+                for old, new in names.items():
+                    db.execute(f"UPDATE {table} SET {col} = ? WHERE {col} = ?", (new, old))
+        db.execute("UPDATE episodes SET error = ? WHERE rowid = (SELECT MIN(rowid) FROM episodes)",
+                   ('=HYPERLINK("http://e.x","click")',))
+        db.commit()
+    finally:
+        db.close()
+    return dst
+
+
 def test_generated_thresholds_load_back_and_the_run_passes_them(real_run, tmp_path):
     """--write-thresholds quotes every key: ``ss.3`` is one sea state, not a table 3 in ss."""
     t = tmp_path / "t.toml"
@@ -245,6 +274,52 @@ def test_generated_thresholds_load_back_and_the_run_passes_them(real_run, tmp_pa
 def test_shipped_threshold_files_load(path):
     data = tomllib.loads(path.read_text())
     assert data and all(is_controller_id(k) or "@" in k for k in data)
+
+
+def test_a_hostile_run_directory_end_to_end(real_run, tmp_path):
+    """The run renamed to hostile ids: its generated threshold file reads back and passes;
+    --format github writes one annotation per check and none forged; JUnit parses; the
+    text table, the Markdown, CSV and compare carry no control character and no split row."""
+    bad = _hostile_copy(real_run, tmp_path / "bad", EVIL)
+    t = tmp_path / "t.toml"
+    assert run(["check", str(bad), "--write-thresholds", str(t)], tmp_path).returncode == 0
+    data = tomllib.loads(t.read_text())
+    assert set(data) == {EVIL["simple-pd"], EVIL["hoverpad"]}
+    assert set(data[EVIL["simple-pd"]]["conditions"]) == {EVIL["ss4"], "ss.3"}
+
+    junit = tmp_path / "j.xml"
+    r = run(["check", str(bad), "--thresholds", str(t), "--format", "github", "--junit", str(junit)], tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    checks = json.loads((bad / "check.json").read_text())["checks"]
+    lines = r.stdout.splitlines()
+    assert len(lines) == len(checks) and all(re.fullmatch(r"::notice title=[^:,]*::[^\r]*", x) for x in lines)
+    cases = ET.parse(junit).getroot().findall("testsuite/testcase")
+    assert len(cases) == len(checks)
+    assert {c.get("classname") for c in cases} == {"dockbench.evil\n::error title=x::y", "dockbench.pd|x\\x1b[31m<b>`[red]"}
+
+    r = run(["check", str(bad), "--thresholds", str(t)], tmp_path)
+    assert r.returncode == 0 and len(r.stdout.splitlines()) == len(checks) + 2, r.stdout
+    assert not raw_controls(r.stdout, allow="\n")
+
+    r = run(["export", str(bad), "--format", "markdown"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    rows = r.stdout.splitlines()
+    assert len(rows) == 4 and all(len(_md_cells(row)) == 6 for row in rows), rows
+    assert not raw_controls(r.stdout, allow="\n")
+
+    r = run(["export", str(bad), "--format", "csv", "--output", str(tmp_path / "e.csv")], tmp_path)
+    assert r.returncode == 0, r.stderr
+    with open(tmp_path / "e.csv", newline="", encoding="utf-8") as f:
+        table = list(csv.DictReader(f))
+    assert len(table) == 4 and {row["controller"] for row in table} == {EVIL["simple-pd"], EVIL["hoverpad"]}
+    assert {row["condition"] for row in table} == {"'" + EVIL["ss4"], "ss.3"}
+    assert "'=HYPERLINK(\"http://e.x\",\"click\")" in {row["error"] for row in table}
+    assert not any(row[k].startswith(FORMULA) for row in table for k in ("controller", "condition", "error"))
+
+    r = run(["compare", str(bad), str(bad)], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert not raw_controls(r.stdout, allow="\n") and "evil\\n::error title=x::y" in r.stdout
+    assert not any(line.startswith("::") for line in r.stdout.splitlines())
 
 
 # -- every writer, fuzzed in this process ------------------------------------------------------
@@ -395,3 +470,48 @@ def test_csv_cells_round_trip_and_run_no_formula(base, texts, negative):
             elif value is not None and not isinstance(value, bool):
                 assert cells[key] == str(value)  # numbers, a negative one too, as they are
         assert not any(cells[k].startswith(FORMULA) for k, v in row.items() if isinstance(v, str))
+
+
+def _rendered(renderable) -> str:
+    from rich.console import Console
+
+    out = io.StringIO()
+    Console(file=out, width=4000, color_system=None, force_terminal=False, legacy_windows=False).print(renderable)
+    return out.getvalue()
+
+
+@FUZZ
+@given(ids=hostile_names(2), suite=hostile)
+def test_the_terminal_leaderboard_prints_names_as_text(base, ids, suite):
+    from dockbench.progress import RunProgress, leaderboard_table
+
+    summary = _sub(base.summary, _renaming(ids, []))
+    summary["suite"] = suite
+    text = _rendered(leaderboard_table(summary))
+    assert not raw_controls(text, allow="\n")
+    assert len(text.rstrip("\n").split("\n")) == len(summary["controllers"]) + 5  # title, 3 rules, head
+    for cid in summary["controllers"]:
+        if cid.isprintable():
+            assert cid in text  # not read as rich markup
+    live = RunProgress(len(ids), enabled=False)
+    for cid in ids:
+        live.update(types.SimpleNamespace(controller=cid, success=True, impact_velocity_mps=0.2,
+                                          time_to_land_s=3.0, inference_us_p50=5.0))
+    text = _rendered(live._render())
+    assert not raw_controls(text, allow="\n") and len(text.rstrip("\n").split("\n")) == 2 + len(ids)
+
+
+@FUZZ
+@given(ids=hostile_names(2), conds=hostile_names(2), note=hostile, created=hostile)
+def test_compare_output_is_one_line_per_row(base, ids, conds, note, created):
+    from dockbench.reports.compare import format_comparison
+
+    cmp = copy.copy(base.comparison)
+    clean = format_comparison(cmp).split("\n")
+    names = _renaming(ids, conds)
+    cmp.rows = [{**r, "controller": names.get(r["controller"], r["controller"]),
+                 "condition": names.get(r["condition"], r["condition"])} for r in cmp.rows]
+    cmp.notes = [*cmp.notes, note]
+    cmp.a = dataclasses.replace(cmp.a, manifest={**cmp.a.manifest, "created": created})
+    text = format_comparison(cmp)
+    assert not raw_controls(text, allow="\n") and len(text.split("\n")) == len(clean) + 1
