@@ -8,9 +8,11 @@ still does, since a run directory read back is data that may hold anything.
 Grammar (of the whole string: checked with ``re.fullmatch``, so ``"lqr\\n"`` is not ``"lqr"``):
 
 - **controller id** ``[a-z0-9][a-z0-9-]{0,47}``: kebab-case, at most 48 characters. The
-  built-ins, names of the ``dockbench.controllers`` entry points, the ``name`` of a
-  ``module:attr`` class or factory, or without one its attribute name lowercased
-  (``pkg.mod:SimplePD`` -> ``simplepd``).
+  built-ins, names of the ``dockbench.controllers`` entry points and the ``name`` of a
+  ``module:attr`` class or factory are refused when they are not ids (they are what their
+  authors chose). A ``module:attr`` without ``name`` runs as :func:`attribute_id`: its
+  attribute name lowercased when that is an id (``pkg.mod:SimplePD`` -> ``simplepd``, as in
+  earlier runs), else made into one (``ppo_paper`` -> ``ppo-paper``).
 - **name** ``[A-Za-z0-9][A-Za-z0-9_.-]{0,63}``: suite names, condition (sea state) names and
   the suffix of a run label.
 - **run label** ``<controller id>@<name>``: a trained policy given as ``ID=PATH`` runs as its
@@ -27,7 +29,7 @@ import re
 from dockbench.errors import ConfigError
 
 __all__ = ["CONTROLLER_ID", "NAME", "is_controller_id", "is_name", "check_controller_id", "check_name",
-           "controller_label", "suggest_id", "suggest_name"]
+           "controller_label", "attribute_id", "suggest_id", "suggest_name"]
 
 CONTROLLER_ID = re.compile(r"[a-z0-9][a-z0-9-]{0,47}")
 """A controller id (match it with ``fullmatch``)."""
@@ -103,6 +105,13 @@ def controller_label(cid: str, suffix: str, where: str, fix: str = "") -> str:
     check_controller_id(cid, f"{where}: controller")
     check_name(suffix, where, fix)
     return f"{cid}@{suffix}"
+
+
+def attribute_id(attr: str) -> str:
+    """The id of a ``module:attr`` controller without a ``name``: ``attr`` lowercased when that
+    is an id, else :func:`suggest_id` of it (``Hover_Pad`` -> ``hover-pad``). Always an id."""
+    low = attr.lower()
+    return low if is_controller_id(low) else suggest_id(attr)
 
 
 def suggest_id(text: str) -> str:

@@ -21,11 +21,11 @@ from typing import Any
 from dockbench.config import closest
 from dockbench.errors import ConfigError, ControllerNotFoundError
 from dockbench.ids import (
+    attribute_id,
     check_controller_id,
     controller_label,
     id_rule,
     is_controller_id,
-    suggest_id,
     suggest_name,
 )
 
@@ -139,7 +139,8 @@ def resolve_controller(text: str, *, trust_model: bool = False) -> ControllerSpe
     Accepts a registered id (``lqr``), ``module:attr`` (a user's class or factory), or
     ``ID=PATH`` (a trained policy for an agent id, or for any id whose factory takes
     ``policy_path``). The spec's id is checked here (grammar in :mod:`dockbench.ids`): a
-    class's ``name`` or, without one, its attribute name lowercased must be a controller id;
+    class's ``name`` must be a controller id, and one without a name runs as
+    :func:`dockbench.ids.attribute_id` of its attribute name (``ppo_paper`` -> ``ppo-paper``);
     ``ID=PATH`` runs as the label ``ID@<file stem>``, and a stem that is not a name is refused
     with a suggested file name.
 
@@ -172,9 +173,8 @@ def resolve_controller(text: str, *, trust_model: bool = False) -> ControllerSpe
         attr = text.rsplit(":", 1)[1]
         if isinstance(name, str):  # reports and threshold files use the id
             cid = check_controller_id(name, f"{text}: name")
-        else:  # the attribute name lowercased (ids of earlier runs)
-            cid = check_controller_id(attr.lower(), f"{text} has no name attribute, so its id would be its "
-                                      "attribute name lowercased:", fix=f"give it name = {suggest_id(attr)!r}")
+        else:  # the attribute name lowercased (ids of earlier runs), or made into an id
+            cid = attribute_id(attr)
         return ControllerSpec(cid, text, (), bool(getattr(obj, "privileged", False)))
     if text in registry:
         e = registry[text]

@@ -126,9 +126,6 @@ ENTRY_CASES = [  # (name, make(dir) -> path or None, --controllers given that pa
     ("policy-too-long", _policy_named("p" * 65), "ppo={}", "smoke", "must be 1-64 characters"),
     ("policy-missing-newline-path", lambda d: Path("/nonexistent/a\n::error title=x::y.npz"), "ppo={}", "smoke",
      r"policy file for 'ppo' not found: /nonexistent/a\n::error title=x::y.npz"),
-    ("class-without-name", None, f"{OC}:Hover_Pad", "smoke",
-     "has no name attribute, so its id would be its attribute name lowercased: 'hover_pad' is not a controller "
-     "id (lowercase letters, digits and '-'"),
     ("name-trailing-newline", None, f"{OC}:TrailingNewline", "smoke", r"name 'trailing-nl\n' is not a controller id"),
     ("name-forged-annotation", None, f"{OC}:ForgedAnnotation", "smoke",
      r"name 'x\n::error title=forged::pwned' is not a controller id"),
@@ -174,12 +171,15 @@ def test_a_plugin_name_with_a_trailing_newline_is_no_id(monkeypatch, capsys):
     assert r"registers controller 'fancy-pd\n', which is not a controller id" in capsys.readouterr().err
 
 
-def test_a_class_without_name_whose_attribute_is_an_id_keeps_it():
+@pytest.mark.parametrize("target,cid", [(f"{OC}:Hoverpad", "hoverpad"), (f"{OC}:Hover_Pad", "hover-pad"),
+                                        ("dockbench.agents.policy:ppo_paper", "ppo-paper")])
+def test_a_class_without_name_runs_as_a_kebab_case_id(target, cid):
     """``module:attr`` without ``name`` runs as its attribute name lowercased (earlier runs'
-    ids), when that is an id; the policy stem of `dockbench train` is a label."""
+    ids) when that is an id, else as the id made of it (the run fixture below runs Hover_Pad
+    end to end); the policy stem of `dockbench train` is a label."""
     from dockbench.registry import resolve_controller
 
-    assert resolve_controller(f"{OC}:Hoverpad").id == "hoverpad"
+    assert resolve_controller(target).id == cid
     assert resolve_controller(f"ppo={ROOT / 'agents' / 'policies' / 'ppo.npz'}").id == "ppo@ppo"
 
 
@@ -214,11 +214,12 @@ tp_s = 6.5
 
 @pytest.fixture(scope="module")
 def real_run(tmp_path_factory):
-    """One episode per sea state of two controllers; one sea state is called ``ss.3`` (a
-    valid name with a dot)."""
+    """One episode per sea state of two controllers, one a class without a name whose attribute
+    name is no id (it runs as hover-pad); one sea state is called ``ss.3`` (a valid name with
+    a dot)."""
     base = tmp_path_factory.mktemp("names")
     (base / "suite.toml").write_text(TWO_CONDITIONS)
-    r = run(["run", "--suite", "suite.toml", "--controllers", f"{UC}:SimplePD,{OC}:Hoverpad", "--workers", "0",
+    r = run(["run", "--suite", "suite.toml", "--controllers", f"{UC}:SimplePD,{OC}:Hover_Pad", "--workers", "0",
              "--out", "run", "--no-report", "--no-progress"], base)
     assert r.returncode == 0, r.stderr
     return base / "run"
@@ -233,7 +234,7 @@ def _sub(x, names: dict[str, str]):
     return names.get(x, x) if isinstance(x, str) else x
 
 
-EVIL = {"simple-pd": "evil\n::error title=x::y", "hoverpad": "pd|x\x1b[31m<b>`[red]", "ss4": '=HYPERLINK("http://e.x")',
+EVIL = {"simple-pd": "evil\n::error title=x::y", "hover-pad": "pd|x\x1b[31m<b>`[red]", "ss4": '=HYPERLINK("http://e.x")',
         "ss.3": "ss.3"}
 
 
@@ -264,7 +265,7 @@ def test_generated_thresholds_load_back_and_the_run_passes_them(real_run, tmp_pa
     r = run(["check", str(real_run), "--write-thresholds", str(t)], tmp_path)
     assert r.returncode == 0, r.stderr
     data = tomllib.loads(t.read_text())
-    assert set(data) == {"simple-pd", "hoverpad"}
+    assert set(data) == {"simple-pd", "hover-pad"}
     assert set(data["simple-pd"]["conditions"]) == {"ss4", "ss.3"}
     r = run(["check", str(real_run), "--thresholds", str(t)], tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -284,7 +285,7 @@ def test_a_hostile_run_directory_end_to_end(real_run, tmp_path):
     t = tmp_path / "t.toml"
     assert run(["check", str(bad), "--write-thresholds", str(t)], tmp_path).returncode == 0
     data = tomllib.loads(t.read_text())
-    assert set(data) == {EVIL["simple-pd"], EVIL["hoverpad"]}
+    assert set(data) == {EVIL["simple-pd"], EVIL["hover-pad"]}
     assert set(data[EVIL["simple-pd"]]["conditions"]) == {EVIL["ss4"], "ss.3"}
 
     junit = tmp_path / "j.xml"
@@ -311,7 +312,7 @@ def test_a_hostile_run_directory_end_to_end(real_run, tmp_path):
     assert r.returncode == 0, r.stderr
     with open(tmp_path / "e.csv", newline="", encoding="utf-8") as f:
         table = list(csv.DictReader(f))
-    assert len(table) == 4 and {row["controller"] for row in table} == {EVIL["simple-pd"], EVIL["hoverpad"]}
+    assert len(table) == 4 and {row["controller"] for row in table} == {EVIL["simple-pd"], EVIL["hover-pad"]}
     assert {row["condition"] for row in table} == {"'" + EVIL["ss4"], "ss.3"}
     assert "'=HYPERLINK(\"http://e.x\",\"click\")" in {row["error"] for row in table}
     assert not any(row[k].startswith(FORMULA) for row in table for k in ("controller", "condition", "error"))
@@ -340,7 +341,7 @@ def base(real_run):
 
 
 def _renaming(ids: list[str], conds: list[str]) -> dict[str, str]:
-    return {**dict(zip(["simple-pd", "hoverpad"], ids)), **dict(zip(["ss4", "ss.3"], conds))}
+    return {**dict(zip(["simple-pd", "hover-pad"], ids)), **dict(zip(["ss4", "ss.3"], conds))}
 
 
 def _results(ids, conds, notes) -> list[CheckResult]:
