@@ -67,6 +67,17 @@ not_in_nav: |
   github-actions.yml
 
 nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Suites and scenarios: suites.md
+  - Controllers: controllers.md
+  - DRL agents: agents.md
+  - Reports: reports.md
+  - Statistics: statistics.md
+  - Gating CI: ci.md
+  - Scaling out: scaling.md
+  - Performance: performance.md
+  - Security: security.md
   - API reference:
       - Overview: api/index.md
       - Core (dockbench):
