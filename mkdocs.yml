@@ -90,9 +90,11 @@ nav:
           - dockbench.dynamics: api/dockbench.dynamics.md
           - dockbench.env: api/dockbench.env.md
           - dockbench.episode: api/dockbench.episode.md
+          - dockbench.escape: api/dockbench.escape.md
           - dockbench.export: api/dockbench.export.md
           - dockbench.features: api/dockbench.features.md
           - dockbench.harness: api/dockbench.harness.md
+          - dockbench.ids: api/dockbench.ids.md
           - dockbench.kernels: api/dockbench.kernels.md
           - dockbench.progress: api/dockbench.progress.md
           - dockbench.ranking: api/dockbench.ranking.md
