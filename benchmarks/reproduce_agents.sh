@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Reproduce the agents' results in agents/README.md, one training process at a time (1 thread).
+# Reproduce the agents' results in docs/agents.md, one training process at a time (1 thread).
 #
 #   benchmarks/reproduce_agents.sh [paper|tuned-offshore|tuned-paper|sim2real|eval|all]
 #
