@@ -6,7 +6,7 @@ integrator that reproduces the seed paper's SciPy Adams/BDF integration, and loc
 first instant inside a step where the UAV meets the deck. Does not own: the deck (waves),
 measurements (sensors), saturation policy or episode bookkeeping (simulation).
 
-The model (DESIGN.md): ``drag_model = "velocity"`` puts aerodynamic drag on velocity,
+The model (docs/suites.md): ``drag_model = "velocity"`` puts aerodynamic drag on velocity,
 c_v = k_d/m. ``"paper"`` is the seed's Eq. 32 read literally, drag on *position*,
 c_z = k_fdz/m -- kept for reproduction only. U is thrust per *nominal* mass (what a
 controller commands); b = m_nominal/m_true is the thrust gain a mass error causes.

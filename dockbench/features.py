@@ -8,7 +8,7 @@ Does not own: the measurements themselves (``dockbench.simulation``).
 - ``"extended"``: [h, dz/dt, dh/dt estimate] -- adds the relative velocity from a first-order
   low-passed finite difference of h (time constant ``tf_s``). A policy on [h, dz/dt] alone
   cannot see the deck's velocity, the one thing that decides a soft touchdown at Hs >= 2 m
-  (research/landing-prototype.md).
+  (docs/agents.md, the tuned presets).
 """
 
 from __future__ import annotations

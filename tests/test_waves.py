@@ -1,5 +1,5 @@
-"""Oracles for the spectrum and the deck record (research/waves.md, 'checks a correct
-implementation passes')."""
+"""Oracles for the spectrum and the deck record: closed forms and moments a correct JONSWAP
+implementation reproduces (the checks docs/suites.md describes)."""
 
 from __future__ import annotations
 
