@@ -17,6 +17,8 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import operator
+import reprlib
 import types
 import typing
 from collections.abc import Mapping
@@ -24,7 +26,11 @@ from typing import Any, get_args, get_origin
 
 from dockbench.errors import ConfigError
 
-__all__ = ["spec", "from_mapping", "closest", "unknown_key_message"]
+__all__ = ["spec", "from_mapping", "check_field", "check_fields", "closest", "unknown_key_message", "describe_value",
+           "MAX_STR_LEN"]
+
+MAX_STR_LEN = 1000
+"""Longest string a field takes unless its :func:`spec` says otherwise (``max_len``)."""
 
 
 def spec(
@@ -35,12 +41,18 @@ def spec(
     lt: float | None = None,
     le: float | None = None,
     choices: tuple[Any, ...] | None = None,
+    max_len: int = MAX_STR_LEN,
     unit: str = "",
     doc: str = "",
     default_factory: Any = dataclasses.MISSING,
 ) -> Any:
-    """A dataclass field with validation metadata (bounds, choices, unit, one-line doc)."""
-    metadata = {"gt": gt, "ge": ge, "lt": lt, "le": le, "choices": choices, "unit": unit, "doc": doc}
+    """A dataclass field with validation metadata (bounds, choices, unit, one-line doc).
+
+    ``max_len`` is the longest string a ``str`` field takes (characters): a description is
+    shown in every report, so a suite must not be able to make one of megabytes.
+    """
+    metadata = {"gt": gt, "ge": ge, "lt": lt, "le": le, "choices": choices, "max_len": max_len,
+                "unit": unit, "doc": doc}
     if default_factory is not dataclasses.MISSING:
         return dataclasses.field(default_factory=default_factory, metadata=metadata)
     return dataclasses.field(default=default, metadata=metadata)
@@ -54,15 +66,39 @@ def closest(name: str, valid: typing.Iterable[str]) -> str | None:
 
 def unknown_key_message(key: str, where: str, valid: typing.Iterable[str]) -> str:
     valid = sorted(valid)
-    msg = f"unknown key {key!r} in {where}; valid: {', '.join(valid)}"
+    msg = f"unknown key {describe_value(key)} in {where}; valid: {', '.join(valid)}"
     hint = closest(key, valid)
     if hint:
         msg += f" (did you mean {hint!r}?)"
     return msg
 
 
-def _describe(value: Any) -> str:
-    return repr(value) if isinstance(value, str) else f"{value!r}"
+class _Repr(reprlib.Repr):
+    """reprlib with room for a field's value, and integers of any size (``repr`` of one above
+    4300 digits raises)."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.maxstring, self.maxother, self.maxlevel = 80, 80, 3
+
+    def repr_int(self, x: int, level: int) -> str:
+        a = abs(x)
+        if a.bit_length() <= 128:
+            return repr(x)
+        digits = int((a.bit_length() - 1) * math.log10(2)) + 1  # exact once checked against 10**digits
+        return f"an integer of {digits + (a >= 10 ** digits)} digits"
+
+
+_REPR = _Repr()
+
+
+def describe_value(value: Any) -> str:
+    """A value for a message: its repr, shortened (long strings, deep or long lists, huge
+    integers), so a hostile file cannot make a message of megabytes or fail to print one."""
+    return _REPR.repr(value)
+
+
+_describe = describe_value
 
 
 def _check_number(path: str, value: float, meta: Mapping[str, Any]) -> None:
@@ -70,11 +106,11 @@ def _check_number(path: str, value: float, meta: Mapping[str, Any]) -> None:
     if isinstance(value, float) and not math.isfinite(value):
         raise ConfigError(f"{path} must be a finite number (in{unit}), got {value!r}" if unit
                           else f"{path} must be a finite number, got {value!r}")
-    for key, op, word in (("gt", float.__gt__, ">"), ("ge", float.__ge__, ">="),
-                          ("lt", float.__lt__, "<"), ("le", float.__le__, "<=")):
+    for key, op, word in (("gt", operator.gt, ">"), ("ge", operator.ge, ">="),
+                          ("lt", operator.lt, "<"), ("le", operator.le, "<=")):
         bound = meta.get(key)
-        if bound is not None and not op(float(value), float(bound)):
-            raise ConfigError(f"{path} must be {word} {bound:g}{unit}, got {value!r}")
+        if bound is not None and not op(value, bound):  # exact for ints of any size (no float())
+            raise ConfigError(f"{path} must be {word} {bound:g}{unit}, got {_describe(value)}")
 
 
 def _coerce(path: str, value: Any, tp: Any, meta: Mapping[str, Any]) -> Any:
@@ -120,12 +156,50 @@ def _coerce(path: str, value: Any, tp: Any, meta: Mapping[str, Any]) -> Any:
             raise ConfigError(f"{path} must be a string, got {type(value).__name__} {_describe(value)}")
         if not value.strip():
             raise ConfigError(f"{path} must not be empty")
+        max_len = meta.get("max_len", MAX_STR_LEN)
+        if max_len is not None and len(value) > max_len:
+            raise ConfigError(f"{path} must be at most {max_len} characters, got {len(value)}")
         choices = meta.get("choices")
         if choices and value not in choices:
             options = ", ".join(repr(c) for c in choices)
-            raise ConfigError(f"{path} must be one of {options}, got {value!r}")
+            raise ConfigError(f"{path} must be one of {options}, got {_describe(value)}")
         return value
     raise TypeError(f"unsupported field type {tp!r} at {path}")  # a schema bug, not user input
+
+
+def check_field(cls: type, name: str, value: Any, path: str) -> Any:
+    """``value`` validated as the field ``name`` of the dataclass ``cls`` (type, bounds,
+    choices, length), with ``path`` naming it in the message: one schema for a setting that
+    also comes from elsewhere than a file (a CLI option).
+
+    Returns:
+        The value as the field holds it (an int given for a float field becomes a float).
+
+    Raises:
+        ConfigError: the value does not fit the field.
+    """
+    f = next(f for f in dataclasses.fields(cls) if f.name == name)
+    return _coerce(path, value, typing.get_type_hints(cls)[name], f.metadata)
+
+
+def check_fields(cls: type, data: Any, path: str, *, required: typing.Iterable[str] = ()) -> None:
+    """Check the fields of ``cls`` that ``data`` has, each as :func:`from_mapping` would (type,
+    bounds, choices, length), without building ``cls`` or its ``_validate()`` relations: for
+    a record written by an earlier or later version (unknown keys are ignored, missing ones
+    allowed unless ``required``).
+
+    Raises:
+        ConfigError: ``data`` is not a table, a field in it does not fit, or a required one is
+            missing.
+    """
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{path} must be a table, got {type(data).__name__} {_describe(data)}")
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        if f.name in data:
+            _coerce(f"{path}.{f.name}", data[f.name], hints[f.name], f.metadata)
+        elif f.name in required:
+            raise ConfigError(f"missing required key {path}.{f.name}")
 
 
 def from_mapping(cls: type, data: Any, path: str) -> Any:

@@ -25,27 +25,33 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
-from dockbench.config import from_mapping, spec, unknown_key_message
+from dockbench.config import check_fields, from_mapping, spec, unknown_key_message
 from dockbench.errors import ConfigError
 from dockbench.ids import check_name
 from dockbench.reference import ReferenceConfig
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
-
 __all__ = [
     "Suite", "SuiteMeta", "Condition", "DynamicsConfig", "RandomizationConfig", "InitialConfig",
     "SensorConfig", "WaveConfig", "SuccessConfig", "ReferenceConfig", "RewardConfig",
-    "load_suite", "parse_suite", "shipped_suites", "suite_to_dict",
+    "load_suite", "parse_suite", "shipped_suites", "suite_to_dict", "check_suite_record",
+    "MAX_CONDITIONS", "MAX_EPISODES_PER_RUN",
 ]
+
+MAX_CONDITIONS = 256
+"""Most sea states in a suite (a 16 x 16 grid of Hs and Tp): every report has a row, a
+figure point and a table per sea state."""
+MAX_EPISODES_PER_RUN = 1_000_000
+"""Most evaluation episodes of a suite per controller (conditions x episodes): reading a run
+for its summary or report holds every stored episode, ~1.5 kB each in memory (so 1.5 GB per
+controller at this limit), and its store takes ~200 B per episode on disk."""
+MAX_STEPS = 1_000_000
+"""Most control periods in an episode (success.time_limit_s / dynamics.dt_s)."""
+
 
 @dataclass(frozen=True)
 class SuiteMeta:
@@ -54,7 +60,7 @@ class SuiteMeta:
     name: str = spec(doc="Suite name, used in run directories and reports.")
     seed: int = spec(0, ge=0, le=2**63 - 1, doc="Root seed of every scenario (waves, sensors, draws).")
     episodes: int = spec(20, ge=1, le=1_000_000, doc="Evaluation episodes per condition.")
-    description: str = spec("-", doc="One line shown in reports.")
+    description: str = spec("-", max_len=1000, doc="One line shown in reports.")
 
     def _validate(self, path: str) -> None:
         check_name(self.name, f"{path}.name")
@@ -66,10 +72,11 @@ class Condition:
 
     name: str = spec(doc="Condition id, e.g. 'ss4'; used by reports and thresholds.")
     hs_m: float = spec(gt=0.0, le=20.0, unit="m", doc="Significant wave height H_m0.")
-    tp_s: float = spec(gt=0.0, le=30.0, unit="s", doc="Spectral peak period.")
+    tp_s: float = spec(gt=0.0, ge=0.5, le=30.0, unit="s",
+                       doc="Spectral peak period (from 0.5 s, wave-basin scale: a record's sines grow as 1/Tp).")
     gamma: float = spec(3.3, ge=1.0, le=7.0,  # = waves.GAMMA_RANGE (not imported: it brings numpy)
                        doc="JONSWAP peak enhancement (1 = Pierson-Moskowitz; DNV-RP-C205 range, where A_g keeps Hs).")
-    description: str = spec("-", doc="Free text, e.g. 'WMO sea state 4 (moderate)'.")
+    description: str = spec("-", max_len=1000, doc="Free text, e.g. 'WMO sea state 4 (moderate)'.")
 
     def _validate(self, path: str) -> None:
         check_name(self.name, f"{path}.name")
@@ -236,7 +243,9 @@ class Suite:
             if isinstance(episodes, bool) or not isinstance(episodes, int) or not 1 <= episodes <= 1_000_000:
                 raise ConfigError(f"--episodes must be an integer in [1, 1000000], got {episodes!r}")
             meta = dataclasses.replace(meta, episodes=episodes)
-        return dataclasses.replace(self, suite=meta)
+        out = dataclasses.replace(self, suite=meta)
+        _check_run_size(out, "--episodes" if episodes is not None else "suite.episodes")
+        return out
 
 
 _SECTIONS = {
@@ -262,6 +271,9 @@ def parse_suite(data: Any, source: str = "<mapping>") -> Suite:
         raise ConfigError(f"{source}: a suite needs at least one [[conditions]] entry")
     if not isinstance(raw_conditions, list):
         raise ConfigError("conditions must be an array of tables ([[conditions]])")
+    if len(raw_conditions) > MAX_CONDITIONS:
+        raise ConfigError(f"{source}: a suite may have at most {MAX_CONDITIONS} [[conditions]], "
+                          f"got {len(raw_conditions)}")
     conditions = []
     for i, raw in enumerate(raw_conditions):
         label = raw.get("name") if isinstance(raw, dict) and isinstance(raw.get("name"), str) else str(i)
@@ -287,11 +299,49 @@ def _check_cross_fields(s: Suite) -> None:
     if s.success.time_limit_s < d.dt_s:
         raise ConfigError(f"success.time_limit_s must be >= dynamics.dt_s ({d.dt_s:g} s), "
                           f"got {s.success.time_limit_s:g}")
-    if s.max_steps > 1_000_000:
-        raise ConfigError(f"success.time_limit_s / dynamics.dt_s must be <= 1e6 steps, got {s.max_steps}")
+    steps = s.success.time_limit_s / d.dt_s  # a float first: a tiny dt_s makes it inf, not an int
+    if not steps <= MAX_STEPS:
+        raise ConfigError(f"success.time_limit_s / dynamics.dt_s must be <= 1e6 steps, got {steps:.4g}")
+    _check_run_size(s, "suite.episodes")
     if s.initial.height_m[1] >= s.success.max_height_m:
         raise ConfigError(f"initial.height_m must stay below success.max_height_m "
                           f"({s.success.max_height_m:g} m), got {list(s.initial.height_m)}")
+
+
+def _check_run_size(s: Suite, field: str) -> None:
+    """Conditions x episodes within :data:`MAX_EPISODES_PER_RUN` (``field`` names the setting
+    that set the episode count: the suite's or ``--episodes``)."""
+    total = len(s.conditions) * s.episodes
+    if total > MAX_EPISODES_PER_RUN:
+        raise ConfigError(f"{field} {s.episodes} x {len(s.conditions)} conditions is {total} episodes per "
+                          f"controller, above the {MAX_EPISODES_PER_RUN} limit of a run; split the suite "
+                          "into runs of fewer sea states or episodes")
+
+
+def check_suite_record(data: Any, path: str = "suite") -> None:
+    """A resolved suite as a run's manifest records it (:func:`suite_to_dict`), checked as data
+    to be read: every field it has is of its type and within its range, as in a suite file,
+    and what readers index is there (suite name, seed and episodes; each condition's name,
+    hs_m, tp_s, gamma and description). Keys this version does not know are ignored and the
+    other sections' fields may be missing (a manifest of another version). Names and the
+    relations between fields are not checked again: a report shows whatever names a run has
+    (escaped), and ``--resume`` validates the whole suite.
+
+    Raises:
+        ConfigError: naming the field (``path``-prefixed, e.g. ``suite.conditions[0].hs_m``).
+    """
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path} must be a table, got {type(data).__name__}")
+    check_fields(SuiteMeta, data.get("suite"), f"{path}.suite", required=("name", "seed", "episodes"))
+    conditions = data.get("conditions")
+    if not isinstance(conditions, list) or not 1 <= len(conditions) <= MAX_CONDITIONS:
+        raise ConfigError(f"{path}.conditions must be a list of 1 to {MAX_CONDITIONS} tables")
+    for i, c in enumerate(conditions):
+        check_fields(Condition, c, f"{path}.conditions[{i}]", required=("name", "hs_m", "tp_s", "gamma",
+                                                                          "description"))
+    for key, cls in _SECTIONS.items():
+        if key in data:
+            check_fields(cls, data[key], f"{path}.{key}")
 
 
 def shipped_suites() -> dict[str, Path]:
@@ -316,21 +366,9 @@ def load_suite(name_or_path: str | Path) -> Suite:
             extra = f" (did you mean {hint!r}?)" if hint else ""
             raise ConfigError(f"unknown suite {text_source!r}; shipped: {', '.join(shipped)}{extra}; "
                               "or give a path to a .toml file")
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(f"suite file not found: {path}") from None
-    except IsADirectoryError:
-        raise ConfigError(f"suite path is a directory, not a file: {path}") from None
-    except OSError as exc:
-        raise ConfigError(f"cannot read suite file {path}: {exc.strerror}") from None
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise ConfigError(f"suite file {path} is not UTF-8 text") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"suite file {path} is not valid TOML: {exc}") from None
-    return parse_suite(data, source)
+    from dockbench.safeio import load_toml
+
+    return parse_suite(load_toml(path, what="suite file"), source)
 
 
 def suite_to_dict(s: Suite) -> dict[str, Any]:
