@@ -15,6 +15,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import math
 import os
 import zipfile
 from dataclasses import dataclass
@@ -25,13 +26,18 @@ import numpy as np
 
 from dockbench.agents.network import NumpyNetwork
 from dockbench.agents.spaces import ActionMapping, ObservationScaling
+from dockbench.config import describe_value
 from dockbench.errors import ConfigError, ControllerNotFoundError, UnsafeFileError
 from dockbench.features import OBSERVATION_MODES
+from dockbench.safeio import limit_bytes, load_json, read_limited, too_large
 
 __all__ = ["PolicyFile", "write_policy", "read_policy", "FORMAT", "FORMAT_VERSION", "AGENTS"]
 
 FORMAT, FORMAT_VERSION = "dockbench-policy", 1
 AGENTS = ("dqn", "double-dqn", "dueling-dqn", "ppo")
+_WEIGHTS = "policy weights file"
+_MAX_MEMBERS = 4096
+"""Most members of a policy .npz (one per array; a network has a few dozen)."""
 _SB3_MEMBERS = {"data", "policy.pth"}  # what every stable-baselines3 .zip contains
 _TRUST_HINT = ("pass --trust-model (trust_model=True) only if you trust where it came from, or "
                "evaluate the .npz/.json policy that `dockbench train` wrote")
@@ -116,7 +122,7 @@ def read_policy(path: str | Path, *, trust_model: bool = False, expected_agent: 
     if not isinstance(weights, dict):
         raise ConfigError(f"{json_path}: \"weights\" must be an object with the weights' sha256 and "
                           f"array shapes, got {type(weights).__name__}")
-    blob = npz_path.read_bytes()
+    blob = read_limited(npz_path, what=_WEIGHTS)
     if weights.get("sha256") != hashlib.sha256(blob).hexdigest():
         raise ConfigError(f"{npz_path.name} does not match its metadata {json_path.name} "
                           "(SHA-256 differs): the pair was mixed up or one file was modified")
@@ -141,10 +147,8 @@ def _check_shapes(arrays: dict[str, np.ndarray], recorded: Any, npz_path: Path, 
 
 
 def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        meta = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"policy metadata {path} is not valid JSON: {exc}") from None
+    # NaN stays readable: `dockbench train` writes training curves as they came
+    meta = load_json(path, what="policy metadata file", finite=False)
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise ConfigError(f"{path} is not dockbench policy metadata (expected \"format\": \"{FORMAT}\")")
     if meta.get("format_version") != FORMAT_VERSION:
@@ -154,18 +158,60 @@ def _read_json(path: Path) -> dict[str, Any]:
 
 
 def _read_npz(path: Path, blob: bytes) -> dict[str, np.ndarray]:
+    """The arrays of an .npz, after its zip directory and each array's .npy header have shown
+    that nothing in it unpacks beyond the limit of a policy weights file (a few MB of zip can
+    hold GBs of zeros) or needs unpickling."""
+    if blob.count(b"PK\x01\x02") > _MAX_MEMBERS:  # central directory entries (an upper bound), before
+        raise ConfigError(f"{path} has more than {_MAX_MEMBERS} members; a policy .npz holds a "  # they are parsed
+                          "few arrays")
     try:
         with zipfile.ZipFile(io.BytesIO(blob)) as zf:
             names = set(zf.namelist())
+            if names >= _SB3_MEMBERS:
+                raise UnsafeFileError(f"{path} is a stable-baselines3 model (a pickle) renamed to .npz; "
+                                      f"{_TRUST_HINT}")
+            _check_unpacked_size(path, zf)
     except zipfile.BadZipFile:
         raise ConfigError(f"{path} is not an .npz archive") from None
-    if names >= _SB3_MEMBERS:
-        raise UnsafeFileError(f"{path} is a stable-baselines3 model (a pickle) renamed to .npz; {_TRUST_HINT}")
     try:
         with np.load(io.BytesIO(blob), allow_pickle=False) as npz:
             return {k: npz[k] for k in npz.files}
-    except ValueError as exc:  # object arrays need pickle: refused by allow_pickle=False
-        raise UnsafeFileError(f"{path} holds pickled (object) arrays, which are never loaded: {exc}") from None
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:  # truncated data, a bad CRC
+        raise ConfigError(f"{path} is a damaged .npz archive: {exc}") from None
+
+
+def _check_unpacked_size(path: Path, zf: zipfile.ZipFile) -> None:
+    """Every member's unpacked size (the zip directory's) and every array's size (its .npy
+    header's shape x itemsize), in total within the policy weights limit; nothing is
+    decompressed but the headers."""
+    from numpy.lib import format as npy
+
+    limit = limit_bytes(_WEIGHTS)
+    members = zf.infolist()
+    listed = sum(m.file_size for m in members)
+    if listed > limit:
+        raise ConfigError(too_large(path, _WEIGHTS, listed, limit, unpacked=True))
+    arrays = 0
+    for m in members:
+        if not m.filename.endswith(".npy"):
+            raise ConfigError(f"{path}: member {describe_value(m.filename)} is not an array (.npy); "
+                              "a policy .npz holds arrays only")
+        try:
+            with zf.open(m) as fh:
+                version = npy.read_magic(fh)
+                if version not in ((1, 0), (2, 0)):
+                    raise ValueError(f".npy format version {version[0]}.{version[1]}; policies use 1.0 or 2.0")
+                read_header = npy.read_array_header_1_0 if version == (1, 0) else npy.read_array_header_2_0
+                shape, _, dtype = read_header(fh)
+        except (ValueError, OSError, EOFError) as exc:
+            raise ConfigError(f"{path}: member {describe_value(m.filename)} is not a readable .npy array "
+                              f"({exc})") from None
+        if dtype.hasobject:
+            raise UnsafeFileError(f"{path} holds pickled (object) arrays, which are never loaded "
+                                  f"({describe_value(m.filename)})")
+        arrays += math.prod(shape) * dtype.itemsize
+        if arrays > limit:
+            raise ConfigError(too_large(path, _WEIGHTS, arrays, limit, unpacked=True))
 
 
 def _build(meta: dict[str, Any], arrays: dict[str, np.ndarray], path: Path,
