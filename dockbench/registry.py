@@ -124,6 +124,11 @@ def _import_target(target: str) -> Any:
     except ModuleNotFoundError as exc:
         raise ControllerNotFoundError(f"cannot import module {module_name!r} for controller "
                                       f"{target!r}: {exc}") from None
+    except (Exception, SystemExit) as exc:  # noqa: BLE001 - the module's own code failed at import
+        detail = " ".join(str(exc).split())  # one line (a SyntaxError names the file and line)
+        detail = detail if len(detail) <= 300 else detail[:300] + "..."
+        raise ConfigError(f"module {module_name!r} for controller {target!r} failed to import: "
+                          f"{type(exc).__name__}: {detail}") from None
     obj = module
     for part in attr.split("."):
         try:
