@@ -51,14 +51,19 @@ def _cmd_waves(args: argparse.Namespace) -> int:
     from dockbench.errors import ConfigError
     from dockbench.seastate import describe_sea_state
 
-    if args.plot is not None and not args.plot.lower().endswith((".png", ".svg", ".pdf")):
-        raise ConfigError(f"--plot must name a .png, .svg or .pdf file, got {args.plot!r}")
+    if args.plot is not None:
+        if not args.plot.lower().endswith((".png", ".svg", ".pdf")):
+            raise ConfigError(f"--plot must name a .png, .svg or .pdf file, got {args.plot!r}")
+        _writable("--plot", args.plot)  # before the record is synthesized, not after
     rec = describe_sea_state(hs_m=args.hs_m, tp_s=args.tp_s, gamma=args.gamma, seed=args.seed,
                              duration_s=args.duration_s)
     if args.plot:
         from dockbench.reports.plots import save_wave_figure
 
-        save_wave_figure(rec, args.plot)
+        try:
+            save_wave_figure(rec, args.plot)
+        except OSError as exc:
+            raise ConfigError(f"--plot {args.plot}: cannot write: {exc.strerror or exc}") from None
         print(f"wrote {args.plot}")
     return EXIT_OK
 

@@ -63,12 +63,17 @@ def record_stats(t_s: np.ndarray, z_m: np.ndarray, vz_mps: np.ndarray) -> Spectr
 def describe_sea_state(*, hs_m: float, tp_s: float, gamma: float, seed: int,
                        duration_s: float) -> WaveRecord:
     """Print spectrum vs record statistics; return the record (for an optional figure)."""
+    from dockbench.config import check_field
     from dockbench.errors import ConfigError
+    from dockbench.suites import Condition, SuiteMeta
 
     if not (math.isfinite(duration_s) and 60.0 <= duration_s <= 36000.0):
         raise ConfigError(f"--duration-s must be in [60, 36000] s, got {duration_s!r}")
-    if seed < 0:
-        raise ConfigError(f"--seed must be >= 0, got {seed}")
+    # the ranges a suite's sea state and seed have (beyond them the synthesis overflows, or
+    # its number of sines, which grows as 1/Tp, does not fit in memory)
+    hs_m = check_field(Condition, "hs_m", hs_m, "hs_m")
+    tp_s = check_field(Condition, "tp_s", tp_s, "tp_s")
+    seed = check_field(SuiteMeta, "seed", seed, "--seed")
     rec = synthesize_record(hs_m, tp_s, gamma, seed=seed, duration_s=duration_s)
     spec = spectrum_stats(rec.f_hz, rec.s_m2phz)
     got = record_stats(rec.t_s, rec.z_m, rec.vz_mps)
