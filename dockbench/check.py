@@ -27,15 +27,10 @@ from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree as ET
 
-from dockbench.config import closest, unknown_key_message
+from dockbench.config import closest, describe_value, unknown_key_message
 from dockbench.errors import ConfigError
 from dockbench.escape import github_data, github_property, terminal, toml_key, xml_chars
 from dockbench.summary import METRIC_PATHS, MIN_CI_MEASUREMENTS
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 __all__ = ["Bound", "CheckResult", "load_thresholds", "evaluate", "compare_to_baseline",
            "format_text", "format_github", "write_junit", "REGRESSION_METRICS"]
@@ -131,13 +126,13 @@ def _parse_bounds(where: str, table: dict[str, Any], controller: str, condition:
                                   f"{where[:-1]}.conditions.SEA_STATE] (did you mean 'conditions'?)")
             raise ConfigError(unknown_key_message(metric, where, METRIC_PATHS).replace("unknown key", "unknown metric"))
         if not isinstance(rule, dict):
-            raise ConfigError(f"{where}.{metric} must be a table like {{ max = 0.4 }}, got {rule!r}")
+            raise ConfigError(f"{where}.{metric} must be a table like {{ max = 0.4 }}, got {describe_value(rule)}")
         for key in rule:
             if key not in ("min", "max", "use_ci"):
                 raise ConfigError(unknown_key_message(key, f"{where}.{metric}", ("min", "max", "use_ci")))
         use_ci = rule.get("use_ci", False)
         if not isinstance(use_ci, bool):
-            raise ConfigError(f"{where}.{metric}.use_ci must be true or false, got {use_ci!r}")
+            raise ConfigError(f"{where}.{metric}.use_ci must be true or false, got {describe_value(use_ci)}")
         if use_ci and not _has_ci(metric):
             raise ConfigError(f"{where}.{metric}: use_ci needs a metric with a 95 % CI; {metric} has none")
         kinds = [k for k in ("min", "max") if k in rule]
@@ -150,28 +145,31 @@ def _parse_bounds(where: str, table: dict[str, Any], controller: str, condition:
                               "for a band)")
         for kind in kinds:
             v = rule[kind]
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ConfigError(f"{where}.{metric}.{kind} must be a finite number, got {v!r}")
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not _finite(v):
+                raise ConfigError(f"{where}.{metric}.{kind} must be a finite number, got {describe_value(v)}")
             lo, hi = _domain(metric)
             if not lo <= v <= hi:
                 rule_txt = f"in [{lo:g}, {hi:g}]" if hi < math.inf else f">= {lo:g}"
                 raise ConfigError(f"{where}.{metric}.{kind} must be {rule_txt} (the values {metric} can "
-                                  f"take), got {v!r}")
+                                  f"take), got {describe_value(v)}")
             out.append(Bound(controller, condition, metric, kind, float(v), use_ci))
     return out
 
 
+def _finite(v: float) -> bool:
+    """A finite float, or an int a float can hold (a 400-digit one cannot)."""
+    try:
+        return math.isfinite(v)
+    except OverflowError:
+        return False
+
+
 def load_thresholds(path: str | Path, summary: dict[str, Any]) -> list[Bound]:
     """Parse and validate a threshold file against the run it will judge."""
+    from dockbench.safeio import load_toml
+
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ConfigError(f"thresholds file not found: {p}") from None
-    except (UnicodeDecodeError, IsADirectoryError):
-        raise ConfigError(f"thresholds file {p} is not a UTF-8 text file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"thresholds file {p} is not valid TOML: {exc}") from None
+    data = load_toml(p, what="thresholds file")
     if not data:
         raise ConfigError(f"thresholds file {p} has no bounds")
     controllers = summary["controllers"]
@@ -180,7 +178,7 @@ def load_thresholds(path: str | Path, summary: dict[str, Any]) -> list[Bound]:
         if cid not in controllers:
             hint = closest(cid, controllers)
             extra = f" (did you mean {hint!r}?)" if hint else ""
-            raise ConfigError(f"{p}: controller {cid!r} is not in this run; the run has "
+            raise ConfigError(f"{p}: controller {describe_value(cid)} is not in this run; the run has "
                               f"{', '.join(controllers)}{extra}")
         if not isinstance(table, dict):
             raise ConfigError(f"{p}: [{cid}] must be a table of metric bounds")
@@ -444,21 +442,13 @@ def dumps(doc: dict) -> str:
 
 
 def _load_summary(run_dir: Path) -> dict[str, Any]:
-    from dockbench.errors import RunDirectoryError
-    from dockbench.rundir import read_manifest
+    from dockbench.rundir import read_manifest, read_summary
 
     manifest = read_manifest(run_dir)
     p = run_dir / "summary.json"
-    try:
-        summary = json.loads(p.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise RunDirectoryError(f"{run_dir} has no summary.json (the run did not finish; "
-                                "resume it with dockbench run --out DIR --resume)") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise RunDirectoryError(f"{p} is not valid JSON ({exc})") from None
-    from dockbench.summary import STATISTICS_VERSION, build_summary, check_summary
+    summary = read_summary(run_dir)
+    from dockbench.summary import STATISTICS_VERSION, build_summary
 
-    check_summary(summary, str(p))
     if summary.get("statistics") != STATISTICS_VERSION:  # judged on today's statistics, never old intervals
         from dockbench.store import ResultStore
 

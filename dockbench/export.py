@@ -14,7 +14,7 @@ from pathlib import Path
 from dockbench.errors import ConfigError
 from dockbench.escape import csv_cell, markdown_cell
 from dockbench.ranking import leaderboard_order, success_ci, value_ci
-from dockbench.rundir import atomic_write_text, read_manifest
+from dockbench.rundir import atomic_write_text, read_manifest, read_summary
 from dockbench.store import EPISODE_COLUMNS, ResultStore
 
 __all__ = ["export_episodes", "episodes_csv", "leaderboard_markdown"]
@@ -80,16 +80,8 @@ def export_episodes(run_dir: str | Path, *, fmt: str = "csv", out: str | Path | 
     run_dir = Path(run_dir)
     read_manifest(run_dir)
     if fmt == "markdown":
-        import json
-
         target = Path(out) if out else run_dir / "leaderboard.md"
-        try:
-            summary = json.loads((run_dir / "summary.json").read_text(encoding="utf-8"))
-        except (FileNotFoundError, ValueError):
-            raise ConfigError(f"{run_dir} has no readable summary.json; finish the run first") from None
-        from dockbench.summary import check_summary
-
-        check_summary(summary, str(run_dir / "summary.json"))
+        summary = read_summary(run_dir)
         atomic_write_text(target, leaderboard_markdown(summary))
         return target
     target = Path(out) if out else run_dir / f"episodes.{fmt}"

@@ -1,7 +1,9 @@
 """Run directories: layout, the manifest, atomic writes, and what may be resumed.
 
 Owns: ``DIR/manifest.json`` (resolved suite, controllers, versions, platform, git revision,
-command line), atomic file replacement (write a temporary file beside the target, fsync,
+command line), reading a run directory's JSON files within limits and against their schemas
+(:func:`read_manifest`, :func:`read_summary`: the one place every reader goes through), atomic
+file replacement (write a temporary file beside the target, fsync,
 rename), validating ``--out`` before anything is written, and checking that a ``--resume``
 directory was made by the same suite. Does not own: the results (``dockbench.store``).
 """
@@ -24,7 +26,8 @@ from typing import Any
 from dockbench import __version__
 from dockbench.errors import RunDirectoryError
 
-__all__ = ["atomic_write_text", "atomic_write_bytes", "write_json", "read_manifest", "make_manifest",
+__all__ = ["atomic_write_text", "atomic_write_bytes", "write_json", "read_manifest", "read_summary",
+           "read_json_document", "check_manifest", "make_manifest",
            "check_out_dir", "default_out_dir", "RUN_FILES", "RUN_DIR_FILES", "foreign_files", "own_files",
            "suite_fingerprint"]
 
@@ -102,27 +105,114 @@ def write_json(path: str | Path, data: Any) -> None:
     atomic_write_text(path, json.dumps(data, indent=2, sort_keys=False, allow_nan=False) + "\n")
 
 
+DAMAGED = "; the run directory is damaged"
+
+
+def read_json_document(path: str | Path, what: str) -> Any:
+    """A JSON file of a run directory, parsed within limits: a regular file of at most the
+    size limit of a ``what`` ("manifest", "summary", "check results file":
+    ``dockbench.safeio.LIMITS_MB``), nested at most ``safeio.MAX_DEPTH`` deep, its numbers
+    finite. What it must contain is the caller's (:func:`read_manifest`, :func:`read_summary`).
+
+    Raises:
+        FileNotFoundError: ``path`` does not exist (callers say what that means).
+        RunDirectoryError: anything else, naming the file.
+    """
+    from dockbench.safeio import load_json
+
+    return load_json(path, what=what, error=RunDirectoryError, hint=DAMAGED)
+
+
 def read_manifest(run_dir: str | Path) -> dict[str, Any]:
-    p = Path(run_dir) / "manifest.json"
-    if not Path(run_dir).is_dir():
+    """``DIR/manifest.json``, checked against the manifest's schema (:func:`check_manifest`).
+
+    Raises:
+        RunDirectoryError: ``run_dir`` is no run directory, or its manifest is damaged.
+    """
+    run_dir = Path(run_dir)
+    p = run_dir / "manifest.json"
+    if not run_dir.is_dir():
         raise RunDirectoryError(f"run directory not found: {run_dir}")
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
+        data = read_json_document(p, "manifest")
     except FileNotFoundError:
         raise RunDirectoryError(f"{run_dir} is not a dockbench run directory (no manifest.json)") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise RunDirectoryError(f"{p} is not valid JSON ({exc}); the run directory is damaged") from None
+    check_manifest(data, p)
+    return data
+
+
+_OPTIONAL_FIELDS: dict[str, tuple[type, ...]] = {
+    "dockbench_version": (str,), "created": (str,), "command": (str,), "git_revision": (str,),
+    "workers": (int,), "backend": (str,), "versions": (dict,), "platform": (dict,), "resumed": (list,),
+    "warnings": (list,), "trajectories": (int,),
+}
+_CONTROLLER_FIELDS: dict[str, tuple[type, ...]] = {
+    "target": (str,), "options": (dict,), "privileged": (bool,), "kind": (str,), "summary": (str,),
+    "config": (dict,),
+}
+
+
+def check_manifest(data: Any, p: Path) -> None:
+    """What readers of a manifest rely on: a resolved suite (``dockbench.suites.check_suite_record``:
+    every field of its type and range), controllers with an id and a target, and the optional
+    fields (versions, platform, resumed, ...) of their types, null allowed.
+
+    Raises:
+        RunDirectoryError: naming ``p`` and the key.
+    """
+    from dockbench.errors import ConfigError
+    from dockbench.suites import check_suite_record
+
     if not isinstance(data, dict) or "suite" not in data or "controllers" not in data:
         raise RunDirectoryError(f"{p} is not a dockbench manifest (missing 'suite' or 'controllers')")
     suite, controllers = data["suite"], data["controllers"]
     if not (isinstance(suite, dict) and isinstance(suite.get("suite"), dict)
             and isinstance(suite["suite"].get("name"), str) and isinstance(suite.get("conditions"), list)):
-        raise RunDirectoryError(f"{p}: 'suite' is not a resolved suite table; the run directory is damaged")
+        raise RunDirectoryError(f"{p}: 'suite' is not a resolved suite table{DAMAGED}")
+    try:
+        check_suite_record(suite, "suite")
+    except ConfigError as exc:
+        raise RunDirectoryError(f"{p}: {exc}{DAMAGED}") from None
     if not (isinstance(controllers, list)
             and all(isinstance(c, dict) and isinstance(c.get("id"), str) for c in controllers)):
-        raise RunDirectoryError(f"{p}: 'controllers' must be a list of tables with an 'id'; "
-                                "the run directory is damaged")
-    return data
+        raise RunDirectoryError(f"{p}: 'controllers' must be a list of tables with an 'id'{DAMAGED}")
+    for i, c in enumerate(controllers):
+        _check_types(p, f"controllers[{i}]", c, _CONTROLLER_FIELDS, required=("target",))
+    _check_types(p, "", data, _OPTIONAL_FIELDS)
+    kept = data.get("trajectories")
+    if kept is not None and not 0 <= kept <= 1000:
+        raise RunDirectoryError(f"{p}: 'trajectories' must be in [0, 1000], got {kept}{DAMAGED}")
+    if not all(isinstance(r, dict) for r in data.get("resumed") or []):
+        raise RunDirectoryError(f"{p}: 'resumed' must be a list of tables{DAMAGED}")
+
+
+def _check_types(p: Path, where: str, table: dict[str, Any], fields: dict[str, tuple[type, ...]],
+                 required: tuple[str, ...] = ()) -> None:
+    for key, types in fields.items():
+        v = table.get(key)
+        name = f"{where}.{key}" if where else key
+        if v is None and key in required:
+            raise RunDirectoryError(f"{p}: {name!r} is missing{DAMAGED}")
+        if v is not None and (not isinstance(v, types) or isinstance(v, bool) and bool not in types):
+            raise RunDirectoryError(f"{p}: {name!r} must be {' or '.join(t.__name__ for t in types)} or null, "
+                                    f"got {type(v).__name__}{DAMAGED}")
+
+
+def read_summary(run_dir: str | Path) -> dict[str, Any]:
+    """``DIR/summary.json``, checked against the summary's schema (``dockbench.summary.check_summary``).
+
+    Raises:
+        RunDirectoryError: there is none (the run did not finish), or it is damaged.
+    """
+    p = Path(run_dir) / "summary.json"
+    try:
+        doc = read_json_document(p, "summary")
+    except FileNotFoundError:
+        raise RunDirectoryError(f"{run_dir} has no summary.json (the run did not finish; "
+                                "resume it with dockbench run --out DIR --resume)") from None
+    from dockbench.summary import check_summary
+
+    return check_summary(doc, str(p))
 
 
 def suite_fingerprint(suite_dict: dict[str, Any]) -> str:

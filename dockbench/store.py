@@ -9,6 +9,11 @@ harness's driver process writes; workers return records).
 
 A run killed at any moment (SIGKILL included) loses at most the episodes that were not yet
 committed; ``dockbench run --resume`` asks :meth:`ResultStore.done_keys` what is left.
+
+A store is data from wherever the run directory came from: opening one checks its schema
+version, that every table and column of the schema is there, and that every stored value
+is of its column's type (one SQL scan per table); a damaged one is one
+``RunDirectoryError`` naming the file, table, row and column.
 """
 
 from __future__ import annotations
@@ -81,6 +86,44 @@ CREATE TABLE IF NOT EXISTS trajectories (
 """
 
 
+_OPTIONAL_TABLES = ("timings",)
+"""Tables a store of schema 1 may lack (written before dockbench kept them)."""
+_NON_NEGATIVE = ("scenario", "steps", "solver_fallbacks")
+
+
+def _columns() -> dict[str, list[tuple[str, str, bool]]]:
+    """table -> [(column, declared type, NOT NULL)] of ``_SCHEMA``: the one description of the
+    tables, read back from SQLite itself so the check below cannot drift from it."""
+    db = sqlite3.connect(":memory:")
+    try:
+        db.executescript(_SCHEMA)
+        tables = [r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
+        return {t: [(r[1], r[2], bool(r[3] or r[5])) for r in db.execute(f"PRAGMA table_info({t})")]
+                for t in tables}
+    finally:
+        db.close()
+
+
+_TYPEOF = {"TEXT": ("text",), "INTEGER": ("integer",), "REAL": ("real", "integer"), "BLOB": ("blob",)}
+
+
+def _bad_value(column: str, decl: str, not_null: bool) -> str:
+    """A SQL condition true where ``column`` holds what its declared type does not allow: another
+    storage class (text in a REAL column), NULL in a NOT NULL one, an infinite number, a bool
+    that is not 0/1, a negative count, latencies that are not whole float32 values."""
+    kinds = ", ".join(f"'{k}'" for k in _TYPEOF[decl] + (() if not_null else ("null",)))
+    cond = f"typeof({column}) NOT IN ({kinds})"
+    if decl == "REAL":
+        cond += f" OR (typeof({column}) = 'real' AND abs({column}) > 1.7976931348623157e308)"
+    if column in _BOOL_COLUMNS:
+        cond += f" OR {column} NOT IN (0, 1)"
+    if column in _NON_NEGATIVE:
+        cond += f" OR {column} < 0"
+    if decl == "BLOB":
+        cond += f" OR length({column}) % 4 != 0"
+    return f"({cond})"
+
+
 @contextlib.contextmanager
 def _writing(path: Path):
     """Turn a failed write (disk full, read-only, I/O error) into one clear error. SQLite
@@ -98,6 +141,19 @@ def _clean(v: Any) -> Any:
     return v
 
 
+_DAMAGED = "; the run directory is damaged"
+_EXPECTED: dict[str, list[tuple[str, str, bool]]] | None = None
+
+
+@contextlib.contextmanager
+def _reading(path: Path):
+    """A read that fails inside SQLite (a damaged page, an I/O error) is one clear error."""
+    try:
+        yield
+    except sqlite3.DatabaseError as exc:
+        raise RunDirectoryError(f"{path} is not a readable dockbench results store ({exc}){_DAMAGED}") from None
+
+
 _ADD_SCENARIO = ("INSERT OR IGNORE INTO scenarios VALUES (:condition, :scenario, :split, :hs_m, :tp_s, "
                  ":gamma, :mass_kg, :drag_coeff, :h0_m, :deck_sigma_m, :deck_rate_sigma_mps)")
 
@@ -107,6 +163,7 @@ class ResultStore:
 
     def __init__(self, path: str | Path, *, create: bool = False, readonly: bool = False):
         self.path = Path(path)
+        self.readonly = readonly
         if not create and not self.path.is_file():
             raise RunDirectoryError(f"no results store at {self.path}")
         try:
@@ -136,11 +193,48 @@ class ResultStore:
                                     f"({exc}): the run directory is damaged (a new run needs another --out)") from None
 
     def _check_schema(self) -> None:
+        """The schema version, then every table and column of ``_SCHEMA`` (``timings`` may be
+        missing) and every stored value of its column's type (:func:`_bad_value`): one scan
+        per table at open, so readers never meet text where a number belongs.
+
+        Raises:
+            RunDirectoryError: naming the file, table, column and row.
+        """
+        from dockbench.config import describe_value
+
+        have = {r[0] for r in self.db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        if "meta" not in have:
+            raise RunDirectoryError(f"{self.path} has no table 'meta': not a dockbench results store{_DAMAGED}")
         row = self.db.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
-        if row is None or int(row[0]) != SCHEMA_VERSION:
-            found = None if row is None else row[0]
+        if row is None or str(row[0]) != str(SCHEMA_VERSION):
+            found = None if row is None else describe_value(row[0])
             raise RunDirectoryError(f"{self.path}: results schema version {found}, this dockbench "
                                     f"reads version {SCHEMA_VERSION}")
+        global _EXPECTED
+        if _EXPECTED is None:
+            _EXPECTED = _columns()
+        self.has_timings = "timings" in have
+        for table, columns in _EXPECTED.items():
+            if table not in have:
+                if table in _OPTIONAL_TABLES:
+                    continue
+                raise RunDirectoryError(f"{self.path} has no table {table!r}{_DAMAGED}")
+            present = {r[1] for r in self.db.execute(f"PRAGMA table_info({table})")}
+            missing = [c for c, _, _ in columns if c not in present]
+            if missing:
+                raise RunDirectoryError(f"{self.path}: table {table!r} has no column {missing[0]!r}{_DAMAGED}")
+            tests = [_bad_value(c, decl, nn) for c, decl, nn in columns]
+            bad = self.db.execute(f"SELECT rowid, {', '.join(tests)} FROM {table} "
+                                  f"WHERE {' OR '.join(tests)} LIMIT 1").fetchone()
+            if bad is not None:
+                col, decl, _ = columns[next(i for i, hit in enumerate(bad[1:]) if hit)]
+                kind, value = self.db.execute(f"SELECT typeof({col}), {col} FROM {table} WHERE rowid = ?",
+                                              (bad[0],)).fetchone()
+                raise RunDirectoryError(f"{self.path}: table {table!r} row {bad[0]} column {col!r} holds "
+                                        f"{kind} {describe_value(value)}, not a valid {decl} value{_DAMAGED}")
+        if not self.readonly:  # a store to be continued: its summary will read every latency, so
+            for _ in self._latencies():  # a damaged one is found now, before anything is written
+                pass
 
     def close(self) -> None:
         self.db.close()
@@ -157,8 +251,9 @@ class ResultStore:
             self.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, value))
 
     def get_meta(self, key: str) -> str | None:
-        row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
-        return None if row is None else row[0]
+        with _reading(self.path):
+            row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        return None if row is None else str(row[0])
 
     def add_episode(self, row: dict[str, Any], trajectory: dict | None = None,
                     decision_us: np.ndarray | None = None, scenario: dict[str, Any] | None = None) -> bool:
@@ -190,8 +285,9 @@ class ResultStore:
     # -- reading ----------------------------------------------------------------------------
     def done_keys(self) -> set[tuple[str, str, int, str]]:
         """(controller, condition, scenario, split) of every stored episode."""
-        return {tuple(r) for r in self.db.execute(
-            "SELECT controller, condition, scenario, split FROM episodes")}
+        with _reading(self.path):
+            return {tuple(r) for r in self.db.execute(
+                "SELECT controller, condition, scenario, split FROM episodes")}
 
     def episodes(self, controller: str | None = None, split: str = "eval") -> list[dict[str, Any]]:
         q = "SELECT * FROM episodes WHERE split = ?"
@@ -201,29 +297,60 @@ class ResultStore:
             args.append(controller)
         q += " ORDER BY controller, condition, scenario"
         out = []
-        for r in self.db.execute(q, args):
-            d = dict(r)
-            for name in _BOOL_COLUMNS:
-                d[name] = bool(d[name])
-            out.append(d)
+        with _reading(self.path):
+            for r in self.db.execute(q, args):
+                d = dict(r)
+                for name in _BOOL_COLUMNS:
+                    d[name] = bool(d[name])
+                out.append(d)
         return out
 
     def decision_times(self, split: str = "eval") -> dict[tuple[str, str, int], np.ndarray]:
         """(controller, condition, scenario) -> the per-decision latencies (us) that episode
-        measured. Empty for a store written before dockbench kept them (no timings table)."""
-        try:
-            cur = self.db.execute("SELECT controller, condition, scenario, decision_us FROM timings "
-                                  "WHERE split = ?", (split,))
-        except sqlite3.OperationalError:
-            return {}
-        return {(r[0], r[1], r[2]): np.frombuffer(r[3], dtype="<f4") for r in cur}
+        measured. Empty for a store written before dockbench kept them (no timings table).
+
+        Raises:
+            RunDirectoryError: a stored latency is not a finite number.
+        """
+        return {(r[1], r[2], r[3]): us for r, us in self._latencies("WHERE split = ?", (split,))}
+
+    def _latencies(self, where: str = "", args: tuple = ()) -> Iterator[tuple[Any, np.ndarray]]:
+        """(row, its latencies) of the timings table; RunDirectoryError at a latency that is
+        not a finite number (a damaged blob)."""
+        if not self.has_timings:
+            return
+        with _reading(self.path):
+            for r in self.db.execute("SELECT rowid, controller, condition, scenario, decision_us FROM timings "
+                                     + where, args):
+                us = np.frombuffer(r[4], dtype="<f4")
+                if not np.isfinite(us).all():
+                    raise RunDirectoryError(f"{self.path}: table 'timings' row {r[0]} column 'decision_us' "
+                                            f"holds a latency that is not a finite number{_DAMAGED}")
+                yield r, us
 
     def iter_trajectories(self) -> Iterator[tuple[str, str, int, dict[str, list[float]]]]:
-        for r in self.db.execute("SELECT * FROM trajectories ORDER BY condition, scenario, controller"):
-            yield r["controller"], r["condition"], r["scenario"], json.loads(r["data"])
+        """(controller, condition, scenario, {series: values}) of each stored trajectory.
+
+        Raises:
+            RunDirectoryError: a trajectory is not a JSON object of lists of numbers (or nulls).
+        """
+        from dockbench.safeio import parse_json
+
+        with _reading(self.path):
+            rows = self.db.execute("SELECT rowid, * FROM trajectories ORDER BY condition, scenario, controller")
+            for r in rows:
+                where = f"{self.path}: table 'trajectories' row {r[0]} column 'data'"
+                data = parse_json(r["data"].encode("utf-8"), where, error=RunDirectoryError, hint=_DAMAGED)
+                if not (isinstance(data, dict) and all(
+                        isinstance(v, list) and all(x is None or isinstance(x, (int, float)) for x in v)
+                        for v in data.values())):
+                    raise RunDirectoryError(f"{where} is not a table of number series{_DAMAGED}")
+                yield r["controller"], r["condition"], r["scenario"], data
 
     def scenarios(self) -> list[dict[str, Any]]:
-        return [dict(r) for r in self.db.execute("SELECT * FROM scenarios ORDER BY condition, scenario")]
+        with _reading(self.path):
+            return [dict(r) for r in self.db.execute("SELECT * FROM scenarios ORDER BY condition, scenario")]
 
     def count(self) -> int:
-        return int(self.db.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
+        with _reading(self.path):
+            return int(self.db.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])

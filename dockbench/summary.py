@@ -129,27 +129,101 @@ def inference_stats(rows: list[dict[str, Any]], timings: dict[tuple[str, int], n
             "measurements": int(p50s.size), "decisions": None}
 
 
+_COUNT_MAX = 2**63 - 1
+
+
+def _number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _interval(v: Any) -> bool:
+    return isinstance(v, list) and len(v) == 2 and all(x is None or _number(x) for x in v)
+
+
+_KINDS: dict[str, Any] = {
+    "a number": _number,
+    "a number or null": lambda v: v is None or _number(v),
+    "a rate in [0, 1]": lambda v: _number(v) and 0 <= v <= 1,
+    "a count (an integer >= 0)": lambda v: type(v) is int and 0 <= v <= _COUNT_MAX,
+    "a count or null": lambda v: v is None or type(v) is int and 0 <= v <= _COUNT_MAX,
+    "true or false": lambda v: isinstance(v, bool),
+    "a string": lambda v: isinstance(v, str),
+    "a string or null": lambda v: v is None or isinstance(v, str),
+    "an interval [lo, hi] or null": lambda v: v is None or _interval(v),
+    "an interval [lo, hi]": _interval,
+}
+_STATS = {"n": "a count (an integer >= 0)", "ci95": "an interval [lo, hi] or null",
+          **{k: "a number or null" for k in ("median", "mean", "iqm", "p95")},
+          **{f"{k}_ci95": "an interval [lo, hi] or null" for k in ("median", "mean", "iqm", "p95")}}
+_INFERENCE = {"p50": "a number or null", "p99": "a number or null", "max": "a number or null",
+              "p50_ci95": "an interval [lo, hi] or null", "measurements": "a count (an integer >= 0)",
+              "decisions": "a count or null"}
+_GROUP = {"privileged": "true or false", "episodes": "a count (an integer >= 0)",
+          "success_rate": "a rate in [0, 1]", "success_ci95": "an interval [lo, hi]",
+          "landed_rate": "a rate in [0, 1]", "failures": {}, "solver_fallbacks": "a count (an integer >= 0)",
+          **{m: _STATS for m in _METRICS}, "inference_us": _INFERENCE}
+"""A GROUP of the module docstring: every key required; in a STATS or inference table the
+keys are optional (a reader takes a missing one as null) except inference_us p50 and p99."""
+_REQUIRED_INFERENCE = ("p50", "p99")
+_TOP = {"suite": "a string", "seed": "a count (an integer >= 0)", "reference": "a string or null",
+        "statistics": "a count (an integer >= 0)"}
+
+
 def check_summary(doc: Any, where: str) -> dict[str, Any]:
-    """``doc`` if it has the shape readers rely on (controllers and conditions of groups),
-    else RunDirectoryError naming what is wrong: a damaged file is one clear error, not a
-    traceback in whichever reader meets it first."""
+    """``doc`` if it has the shape and types readers rely on (the module docstring's schema:
+    controllers and conditions of GROUPs, their STATS, the paired table), else
+    RunDirectoryError naming the key and what it must be: a damaged file is one clear error,
+    not a traceback in whichever reader meets it first.
+
+    Args:
+        doc: the parsed summary.json.
+        where: the file, for the message.
+
+    Returns:
+        ``doc``, unchanged.
+
+    Raises:
+        RunDirectoryError: a key is missing or of the wrong type.
+    """
     from dockbench.errors import RunDirectoryError
 
     def bad(what: str) -> RunDirectoryError:
         return RunDirectoryError(f"{where} is not a dockbench summary ({what}); the run directory "
                                  "is damaged")
 
+    def table(name: str, t: Any, schema: dict[str, Any], required: Any) -> None:
+        if not isinstance(t, dict):
+            raise bad(f"{name} is not a statistics table")
+        for key in required:
+            if key not in t:
+                raise bad(f"{name or 'the summary'} has no {key!r}")
+        for key, v in t.items():
+            kind, path = schema.get(key), f"{name}.{key}" if name else key
+            if isinstance(kind, dict):
+                if kind:
+                    table(path, v, kind, _REQUIRED_INFERENCE if kind is _INFERENCE else ())
+                elif not (isinstance(v, dict) and all(_KINDS["a count (an integer >= 0)"](n) for n in v.values())):
+                    raise bad(f"{path} must be a table of counts")
+            elif kind is not None and not _KINDS[kind](v):
+                raise bad(f"{path} must be {kind}, got {type(v).__name__}")
+
     if not isinstance(doc, dict) or not isinstance(doc.get("controllers"), dict):
         raise bad("no 'controllers' table")
-    groups = [(f"controllers.{c}", g) for c, g in doc["controllers"].items()]
-    conditions = doc.get("conditions", {})
+    table("", {k: doc[k] for k in _TOP if k in doc}, _TOP, ("suite",))
+    conditions = doc.get("conditions")
     if not isinstance(conditions, dict) or not all(isinstance(v, dict) for v in conditions.values()):
         raise bad("'conditions' must map sea states to tables of controllers")
+    groups = [(f"controllers.{c}", g) for c, g in doc["controllers"].items()]
     groups += [(f"conditions.{k}.{c}", g) for k, v in conditions.items() for c, g in v.items()]
     for name, g in groups:
-        if not isinstance(g, dict) or not isinstance(g.get("success_rate"), (int, float)) \
-                or not isinstance(g.get("inference_us", {}), dict):
-            raise bad(f"{name} is not a statistics table")
+        table(name, g, _GROUP, _GROUP)
+    paired = doc.get("paired", {})
+    pooled = paired.get("all", {}) if isinstance(paired, dict) else None
+    if not isinstance(pooled, dict):
+        raise bad("'paired' must be a table like {\"all\": {ID: {...}}}")
+    for cid, p in pooled.items():
+        if not (isinstance(p, dict) and all(v is None or _number(v) or _interval(v) for v in p.values())):
+            raise bad(f"paired.all.{cid} must be a table of numbers")
     return doc
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from dockbench.errors import RunDirectoryError
-from dockbench.rundir import read_manifest
+from dockbench.rundir import DAMAGED, read_json_document, read_manifest, read_summary
 from dockbench.store import ResultStore
 
 __all__ = ["RunData", "load_run", "episode_key"]
@@ -98,43 +98,39 @@ class RunData:
 
 def _read_summary(run_dir: Path, store: ResultStore, manifest: dict[str, Any],
                   episodes: list[dict[str, Any]]) -> tuple[dict[str, Any], str]:
-    """summary.json when it describes this store; otherwise a summary rebuilt from the store."""
-    p = run_dir / "summary.json"
-    reason = "summary.json missing"
-    if p.is_file():
+    """summary.json when it describes this store; otherwise (missing, damaged -- any
+    ``read_summary`` error --, stale) a summary rebuilt from the store."""
+    from dockbench.summary import STATISTICS_VERSION, build_summary
+
+    if not (run_dir / "summary.json").exists():
+        reason = "summary.json missing"
+    else:
         try:
-            data = json.loads(p.read_text(encoding="utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError):
-            data, reason = None, "summary.json unreadable"
-        if isinstance(data, dict) and isinstance(data.get("controllers"), dict):
+            data = read_summary(run_dir)
+        except RunDirectoryError as exc:
+            data, reason = None, f"summary.json unusable: {exc}"
+        if data is not None:
             counts: dict[str, int] = defaultdict(int)
             for r in episodes:
                 counts[r["controller"]] += 1
-            stored = {cid: int(g.get("episodes", -1)) for cid, g in data["controllers"].items()
-                      if isinstance(g, dict)}
-            from dockbench.summary import STATISTICS_VERSION
-
+            stored = {cid: g["episodes"] for cid, g in data["controllers"].items()}
             if data.get("statistics") != STATISTICS_VERSION:
                 reason = "summary.json was made by an earlier version of the statistics"
             elif stored == dict(counts) and data.get("suite") == manifest["suite"]["suite"]["name"]:
                 return data, "summary.json"
             else:
                 reason = "summary.json does not match the store"
-        elif data is not None:
-            reason = "summary.json is not a dockbench summary"
-    from dockbench.summary import build_summary
-
     return build_summary(store, manifest), f"rebuilt from results.sqlite ({reason})"
 
 
 def _read_check(run_dir: Path) -> tuple[dict[str, Any] | None, str | None]:
     p = run_dir / "check.json"
-    if not p.is_file():
+    if not p.exists():
         return None, None
     try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        return None, f"check.json is not valid JSON ({exc})"
+        data = read_json_document(p, "check results file")
+    except (FileNotFoundError, RunDirectoryError) as exc:
+        return None, str(exc).replace(DAMAGED, "")
     if not isinstance(data, dict) or not isinstance(data.get("checks"), list):
         return None, "check.json has no 'checks' list"
     return data, None
@@ -148,13 +144,6 @@ def load_run(run_dir: str | Path, *, summary: bool = True, trajectories: bool = 
     """
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir)
-    suite = manifest.get("suite")
-    if not isinstance(suite, dict) or not isinstance(suite.get("suite"), dict) \
-            or not isinstance(suite.get("conditions"), list):
-        raise RunDirectoryError(f"{run_dir / 'manifest.json'}: 'suite' is not a resolved suite "
-                                "(needs [suite] and [[conditions]]); the run directory is damaged")
-    if not isinstance(manifest.get("controllers"), list):
-        raise RunDirectoryError(f"{run_dir / 'manifest.json'}: 'controllers' must be a list")
     store_path = run_dir / "results.sqlite"
     if not store_path.is_file():
         raise RunDirectoryError(f"{run_dir} has no results.sqlite: nothing to report "

@@ -110,7 +110,7 @@ def finished_run(tmp_path_factory):
 
 THRESHOLD_CASES = [
     ("empty", "", "has no bounds"),
-    ("garbage", b"\x89PNG\x00\x00", "is not a UTF-8 text file"),
+    ("garbage", b"\x89PNG\x00\x00", "is not UTF-8 text"),
     ("unknown-controller", "[lqr]\nsuccess_rate = { min = 0.9 }\n", "controller 'lqr' is not in this run"),
     ("unknown-metric", "[simple-pd]\nimpact = { max = 0.4 }\n", "unknown metric 'impact'"),
     ("nan-bound", "[simple-pd]\nsuccess_rate = { min = nan }\n", "success_rate.min must be a finite number"),
