@@ -276,7 +276,8 @@ def parse_suite(data: Any, source: str = "<mapping>") -> Suite:
                           f"got {len(raw_conditions)}")
     conditions = []
     for i, raw in enumerate(raw_conditions):
-        label = raw.get("name") if isinstance(raw, dict) and isinstance(raw.get("name"), str) else str(i)
+        name = raw.get("name") if isinstance(raw, dict) else None
+        label = name if isinstance(name, str) and len(name) <= 64 else str(i)  # the path of every message
         conditions.append(from_mapping(Condition, raw, f"conditions[{label}]"))
     seen: set[str] = set()
     for c in conditions:

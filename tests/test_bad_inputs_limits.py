@@ -134,6 +134,8 @@ TOML_SUITES = [
      "conditions[ss4].description must be at most 1000 characters, got 21000"),
     ("typo-key-1mb", _suite_with("hs_m = 2.0", "hs_m = 2.0\n" + "h" * 1_000_000 + " = 1"),
      "unknown key 'hhhhhhhhhhhh"),
+    ("condition-name-1mb", _suite_with('name = "ss4"', f'name = "{"s" * 1_000_000}"'),
+     "conditions[0].name must be at most 1000 characters, got 1000000"),
     ("257-conditions", _conditions(257, 1), "a suite may have at most 256 [[conditions]], got 257"),
     ("2e6-episodes-per-run", _conditions(200, 10_000),
      "suite.episodes 10000 x 200 conditions is 2000000 episodes per controller, above the 1000000 limit of a run"),
