@@ -137,7 +137,10 @@ def _resolve_suite(opts: RunOptions, manifest: dict[str, Any] | None) -> Suite:
         if manifest is None:
             raise ConfigError("--suite is required (a shipped name or a .toml path)")
         data = {k: v for k, v in manifest["suite"].items() if k != "source"}
-        suite = parse_suite(data, manifest["suite"].get("source", "manifest"))
+        try:  # the whole suite schema (names, relations): more than reading the manifest checked
+            suite = parse_suite(data, manifest["suite"].get("source", "manifest"))
+        except ConfigError as exc:
+            raise RunDirectoryError(f"{opts.out}/manifest.json: {exc}; the run directory is damaged") from None
     else:
         suite = load_suite(opts.suite)
     suite = suite.with_overrides(seed=opts.seed, episodes=opts.episodes)

@@ -147,9 +147,9 @@ _OPTIONAL_FIELDS: dict[str, tuple[type, ...]] = {
     "warnings": (list,), "trajectories": (int,),
 }
 _CONTROLLER_FIELDS: dict[str, tuple[type, ...]] = {
-    "target": (str,), "options": (dict,), "privileged": (bool,), "kind": (str,), "summary": (str,),
-    "config": (dict,),
+    "target": (str,), "privileged": (bool,), "kind": (str,), "summary": (str,), "config": (dict,),
 }
+"""(``options`` is --resume's to judge, with the controller it belongs to.)"""
 
 
 def check_manifest(data: Any, p: Path) -> None:

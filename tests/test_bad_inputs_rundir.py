@@ -20,7 +20,7 @@ from types import SimpleNamespace
 import pytest
 
 from tests import test_bad_inputs
-from tests.test_bad_inputs import ENV, assert_clean_failure, snapshot
+from tests.test_bad_inputs import ENV, UC, assert_clean_failure, snapshot
 from tests.test_bad_inputs_limits import _cap_memory
 
 finished_run = test_bad_inputs.finished_run  # its module-scoped run, a fixture here too
@@ -101,6 +101,19 @@ def _sql(*statements: str):
     return damage
 
 
+def _renamed_suite(name: str):
+    """The manifest's suite renamed, and the store's record of the suite following, so that
+    only the suite schema (which --resume applies) can object; anywhere else a name is a
+    string to show, escaped."""
+    def damage(d: Path) -> None:
+        _json("manifest.json", lambda m: m["suite"]["suite"].update(name=name))(d)
+        from dockbench.rundir import suite_fingerprint
+
+        fingerprint = suite_fingerprint(json.loads((d / "manifest.json").read_text())["suite"])
+        _sql(f"UPDATE meta SET value = '{fingerprint}' WHERE key = 'suite'")(d)
+    return damage
+
+
 DEEP = "[" * 100_000 + "]" * 100_000
 
 MANIFEST_CASES = [
@@ -111,8 +124,8 @@ MANIFEST_CASES = [
     ("nan", _replace("manifest.json", '"hs_m": 0.88', '"hs_m": NaN'), "manifest.json is not valid JSON: NaN"),
     ("no-target", _json("manifest.json", lambda m: m["controllers"][0].pop("target")),
      "manifest.json: 'controllers[0].target' is missing"),
-    ("options-a-list", _json("manifest.json", lambda m: m["controllers"][0].update(options=[1])),
-     "manifest.json: 'controllers[0].options' must be dict or null, got list"),
+    ("config-a-list", _json("manifest.json", lambda m: m["controllers"][0].update(config=[1])),
+     "manifest.json: 'controllers[0].config' must be dict or null, got list"),
     ("seed-a-string", _json("manifest.json", lambda m: m["suite"]["suite"].update(seed="7")),
      "manifest.json: suite.suite.seed must be an integer, got str '7'"),
     ("no-hs", _json("manifest.json", lambda m: m["suite"]["conditions"][0].pop("hs_m")),
@@ -145,7 +158,8 @@ STORE_CASES = [
     ("infinite-real", _sql("UPDATE scenarios SET tp_s = 9e999 WHERE rowid = 1"),
      "table 'scenarios' row 1 column 'tp_s' holds real inf, not a valid REAL value"),
 ]
-STORE_READ_BY_ONE = [  # what only one reader reads: the latencies (the summary), the trajectories (the report)
+READ_BY_ONE = [  # what one reader reads: the latencies (the summary), trajectories (the report), the suite
+    ("manifest-suite-name", _renamed_suite("../up"), "manifest.json: suite.name must be", "resume"),
     ("nan-timings", _sql("UPDATE timings SET decision_us = x'0000c07f0000c07f'"),
      "table 'timings' row 1 column 'decision_us' holds a latency that is not a finite number", "resume"),
     ("trajectory-a-list", _sql("UPDATE trajectories SET data = '[1, 2]'"),
@@ -180,7 +194,8 @@ def _readers(copy: Path, base: Path, tmp: Path) -> dict[str, list[str]]:
         "compare": ["compare", str(base), str(copy)],
         "check": ["check", str(copy), "--thresholds", str(tmp / "t.toml"), "--baseline", str(base)],
         "report": ["report", str(copy), "--format", "html"],
-        "resume": ["run", "--out", str(copy), "--resume", "--workers", "0", "--no-report", "--no-progress"],
+        "resume": ["run", "--out", str(copy), "--resume", "--controllers", f"{UC}:SimplePD", "--workers", "0",
+                   "--no-report", "--no-progress"],
     }
 
 
@@ -221,8 +236,8 @@ def test_damaged_store(finished_run, tmp_path, name, damage, message):
     _every_reader_fails(finished_run, tmp_path, damage, message, "results.sqlite")
 
 
-@pytest.mark.parametrize("name,damage,message,reader", STORE_READ_BY_ONE, ids=[c[0] for c in STORE_READ_BY_ONE])
-def test_damaged_store_records(finished_run, tmp_path, name, damage, message, reader):
+@pytest.mark.parametrize("name,damage,message,reader", READ_BY_ONE, ids=[c[0] for c in READ_BY_ONE])
+def test_damaged_records_read_by_one_reader(finished_run, tmp_path, name, damage, message, reader):
     _every_reader_fails(finished_run, tmp_path, damage, message, reader)
 
 
