@@ -430,7 +430,7 @@ def _md_cells(row: str) -> list[str]:
 
 def _md_text(cell: str) -> str:
     """The text a cell renders: inline code as it is (but ``\\|``), else backslash escapes undone."""
-    cell = cell.strip().removesuffix(" *(privileged bound)*")
+    cell = cell.strip().removesuffix("*(privileged bound)*").strip()  # (an id may be blank: data)
     if len(cell) > 1 and cell.startswith("`") and cell.endswith("`"):
         return cell[1:-1].replace("\\|", "|")
     return re.sub(r"\\(.)", r"\1", cell)
