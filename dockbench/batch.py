@@ -29,7 +29,14 @@ from typing import Any
 import numpy as np
 
 from dockbench.dynamics import ExactPlant
-from dockbench.episode import CONTROLLER_FAULTS, EpisodeResult, WallClock, finish_result, set_timing
+from dockbench.episode import (
+    CONTROLLER_FAULTS,
+    EpisodeResult,
+    WallClock,
+    finish_result,
+    not_a_thrust,
+    set_timing,
+)
 from dockbench.errors import EpisodeTimeoutError
 from dockbench.scenarios import Scenario
 from dockbench.simulation import DECK_BLOCK, Touchdown, deck_block, initial_state, plant_bounds
@@ -251,12 +258,12 @@ def run_batch(scenarios: list[Scenario], controller: Any, *, controller_id: str,
         with WallClock(limit):
             rows, times_ns = _run_batch(scenarios, controller, controller_id,
                                         shadow if shadow is not None else controller_factory(), record)
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the run stops
+        raise
     except CONTROLLER_FAULTS as exc:  # a batch fault: isolate it scenario by scenario
         if len(scenarios) > 1:
             return [row for sc, rec in zip(scenarios, record)
-                    for row in run_batch([sc], controller_factory(), controller_id=controller_id,
-                                         controller_factory=controller_factory, record_trajectory=[rec],
-                                         shadow=shadow)]
+                    for row in _alone(sc, rec, controller_id, controller_factory, shadow)]
         sc = scenarios[0]
         res = EpisodeResult(controller=controller_id, condition=sc.key.condition, scenario=sc.key.index,
                             split=sc.key.split)
@@ -275,6 +282,26 @@ def run_batch(scenarios: list[Scenario], controller: Any, *, controller_id: str,
     return rows
 
 
+def _alone(sc: Scenario, record: bool, controller_id: str, controller_factory, shadow) -> list[EpisodeResult]:
+    """One scenario of a failed batch, in a batch of one with a fresh controller (whose
+    building failing now is that episode's failure)."""
+    try:
+        fresh = controller_factory()
+    except KeyboardInterrupt:
+        raise
+    except CONTROLLER_FAULTS as exc:
+        res = EpisodeResult(controller=controller_id, condition=sc.key.condition, scenario=sc.key.index,
+                            split=sc.key.split, failure_reason="controller_error",
+                            error=f"building the controller failed: {_describe(exc)}")
+        return [res]
+    return run_batch([sc], fresh, controller_id=controller_id, controller_factory=controller_factory,
+                     record_trajectory=[record], shadow=shadow)
+
+
+class _NotNumbers(TypeError):
+    """``act_batch()`` returned no array of numbers (its message is the episode's error)."""
+
+
 def _describe(exc: BaseException) -> str:
     text = f"{type(exc).__name__}: {exc}"
     return text if len(text) <= 300 else text[:297] + "..."
@@ -289,7 +316,9 @@ def _run_batch(scenarios, controller, controller_id, shadow, record):
     controller.reset_batch(specs)
     try:
         shadow.reset(specs[0])
-    except Exception:  # noqa: BLE001 - it only measures time
+    except KeyboardInterrupt:
+        raise
+    except CONTROLLER_FAULTS:  # it only measures time
         shadow = None
     times_ns: list[int] = []
     errors: dict[int, tuple[str, str]] = {}
@@ -302,8 +331,10 @@ def _run_batch(scenarios, controller, controller_id, shadow, record):
             _loop(sim, obs, controller, shadow, times_ns, errors, trajs, record)
         except EpisodeTimeoutError as exc:
             errors[0] = ("wall_timeout", str(exc))
-        except CONTROLLER_FAULTS as exc:  # any controller fault fails only its episode
-            errors[0] = ("controller_error", _describe(exc))
+        except KeyboardInterrupt:
+            raise
+        except CONTROLLER_FAULTS as exc:  # any other controller fault fails only its episode
+            errors[0] = ("controller_error", str(exc) if isinstance(exc, _NotNumbers) else _describe(exc))
         if sim.active:  # the fault's episode ends where it stood
             sim.drop(np.arange(sim.active))
             _close(sim, trajs, [0])
@@ -331,11 +362,16 @@ def _loop(sim, obs, controller, shadow, times_ns, errors, trajs, record) -> None
             t0 = clock()
             try:
                 shadow.act(o)
-            except Exception:  # noqa: BLE001 - it only measures time
+            except KeyboardInterrupt:
+                raise
+            except CONTROLLER_FAULTS:  # it only measures time
                 shadow = None
             else:
                 times_ns.append(clock() - t0)
-        u = np.asarray(controller.act_batch(obs), dtype=float).reshape(-1)
+        u = np.asarray(controller.act_batch(obs))
+        if u.dtype.kind not in "iuf":  # numpy would take "9.81", True and None for numbers
+            raise _NotNumbers(not_a_thrust("act_batch()", u, obs.t_s))
+        u = u.astype(float, copy=False).reshape(-1)
         if u.shape != (obs.index.size,):
             raise ValueError(f"act_batch returned shape {u.shape}, expected ({obs.index.size},)")
         bad = ~np.isfinite(u)

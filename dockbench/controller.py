@@ -17,7 +17,8 @@ JSON-serializable description (gains, horizon, policy metadata, training curves)
 written to the run's manifest and shown in reports.
 
 Batched evaluation (optional): a controller may also provide ``reset_batch(specs)`` and
-``act_batch(obs: BatchObservation) -> np.ndarray``; the harness uses them when present and
+``act_batch(obs: BatchObservation) -> np.ndarray`` (one real number per row: an array of
+a float or integer dtype, not of bools or strings); the harness uses them when present and
 third-party controllers need nothing more than ``reset`` and ``act``.
 """
 
@@ -101,8 +102,11 @@ class EpisodeSpec:
 class Controller(Protocol):
     """A landing controller: told the episode, then asked for thrust at every step.
 
-    ``act`` returns U, thrust per nominal mass in m/s^2 (hover is about g). The harness clips
-    it to [u_min, u_max] and counts saturation; a NaN/inf return or an exception fails the
+    ``act`` returns U, thrust per nominal mass in m/s^2 (hover is about g): one real number
+    -- a float or int, a numpy number, or an array holding exactly one
+    (``dockbench.episode.thrust_value``); a bool, a string (even ``"9.81"``), None or an
+    array of another size fails the episode as ``controller_error``. The harness clips it to
+    [u_min, u_max] and counts saturation; a NaN/inf return or an exception fails the
     episode (``nonfinite_action`` / ``controller_error``), never the run. ``act`` is what is
     timed as inference time. ``reset`` must clear all per-episode state: the same scenario
     twice must give the same episode.

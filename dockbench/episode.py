@@ -24,13 +24,15 @@ from dockbench.scenarios import Scenario
 from dockbench.simulation import LandingSim
 
 __all__ = ["EpisodeResult", "run_episode", "finish_result", "set_timing", "FAILURE_REASONS",
-           "TIMING_FIELDS", "WallClock", "CONTROLLER_FAULTS"]
+           "TIMING_FIELDS", "WallClock", "CONTROLLER_FAULTS", "thrust_value", "not_a_thrust"]
 
 FAILURE_REASONS = ("timeout", "hard_impact", "out_of_bounds", "controller_error",
                    "nonfinite_action", "wall_timeout", "worker_crash")
-CONTROLLER_FAULTS = (Exception, SystemExit)
-"""What a controller may raise and fail only its episode with: any error, and sys.exit() too
-(KeyboardInterrupt still stops the run)."""
+CONTROLLER_FAULTS = BaseException
+"""What a controller may raise and fail only its episode with: anything -- an error,
+``sys.exit()``, a ``BaseException`` of its own, ``GeneratorExit`` -- but ``KeyboardInterrupt``
+(Ctrl-C; the CLI raises a subclass of it on SIGTERM), which stops the run. Every handler is
+written ``except KeyboardInterrupt: raise`` then ``except CONTROLLER_FAULTS``."""
 TIMING_FIELDS = ("inference_us_p50", "inference_us_p99", "inference_us_max", "inference_us_mean",
                  "wall_time_s")
 
@@ -91,6 +93,50 @@ class EpisodeResult:
 _ROW_FIELDS = tuple(f.name for f in fields(EpisodeResult)
                     if f.name not in ("trajectory", "decision_us", "scenario_facts"))
 
+_NOT_NUMBERS = (bool, np.bool_, str, bytes, complex, np.complexfloating, type(None))
+
+
+def thrust_value(u: Any) -> float | None:
+    """``act()``'s return value as a float, or None if it is not one real number.
+
+    Accepted: ``float`` and ``int``, numpy's floating and integer scalars, a numpy array
+    holding exactly one of those (shape ``()``, ``(1,)``, ``(1, 1)``, ...), and any other
+    object that converts itself with ``float()`` (a one-element torch tensor, a Fraction).
+    Refused: ``bool`` (also numpy's), ``str`` and ``bytes`` -- even ``"9.81"`` --, ``None``,
+    complex numbers, arrays of another size or of a non-numeric dtype. An int too large for
+    a float is ``inf`` (so ``nonfinite_action``, as NaN and inf are).
+    """
+    if isinstance(u, _NOT_NUMBERS):
+        return None
+    if isinstance(u, np.ndarray):
+        if u.size != 1 or u.dtype.kind not in "iuf":
+            return None
+        u = u.item()
+    try:
+        return float(u)
+    except OverflowError:
+        return math.inf
+    except (TypeError, ValueError):
+        return None
+
+
+def not_a_thrust(method: str, u: Any, t_s: float) -> str:
+    """The error of an episode whose controller's ``method`` (``"act()"`` or
+    ``"act_batch()"``) returned ``u``, which is not what it must return."""
+    if isinstance(u, np.ndarray):
+        shown = f"a {u.dtype} array of shape {u.shape}"
+    else:
+        try:
+            text = repr(u)
+        except KeyboardInterrupt:
+            raise
+        except CONTROLLER_FAULTS:
+            text = "(whose repr() failed)"
+        shown = f"{type(u).__name__} {text if len(text) <= 40 else text[:37] + '...'}"
+    must = ("one real number per row (an array of a float or integer dtype)" if method == "act_batch()" else
+            "one real number (a float or int, a numpy number, or an array holding exactly one)")
+    return f"{method} returned {shown} at t = {t_s:.2f} s; it must return {must}"
+
 
 class WallClock:
     """Raise :class:`EpisodeTimeoutError` in the main thread after ``limit_s`` (SIGALRM).
@@ -131,8 +177,10 @@ def run_episode(scenario: Scenario, controller: Controller, *, controller_id: st
                 wall_time_limit_s: float | None = None) -> EpisodeResult:
     """Run ``controller`` on ``scenario`` once and return its :class:`EpisodeResult`.
 
-    Never raises for controller faults: they become ``controller_error``,
-    ``nonfinite_action`` or ``wall_timeout`` failures of this episode.
+    Never raises for controller faults: they become ``controller_error`` (anything raised
+    but ``KeyboardInterrupt``, or an ``act()`` return value that is not one real number --
+    see :func:`thrust_value`), ``nonfinite_action`` (NaN or inf) or ``wall_timeout``
+    failures of this episode. ``KeyboardInterrupt`` propagates: the run stops.
     """
     key = scenario.key
     res = EpisodeResult(controller=controller_id or getattr(controller, "name", "controller"),
@@ -156,10 +204,14 @@ def run_episode(scenario: Scenario, controller: Controller, *, controller_id: st
                 t0 = clock()
                 u = controller.act(obs)
                 times_ns.append(clock() - t0)
-                try:
+                if isinstance(u, float):  # float and numpy's float64: the usual case, one check
                     u = float(u)
-                except (TypeError, ValueError):
-                    u = math.nan
+                else:
+                    value = thrust_value(u)
+                    if value is None:
+                        res.failure_reason, res.error = "controller_error", not_a_thrust("act()", u, obs.t_s)
+                        break
+                    u = value
                 if not math.isfinite(u):
                     res.failure_reason = "nonfinite_action"
                     res.error = f"act() returned {u!r} at t = {obs.t_s:.2f} s"
@@ -175,7 +227,9 @@ def run_episode(scenario: Scenario, controller: Controller, *, controller_id: st
                     break
     except EpisodeTimeoutError as exc:
         res.failure_reason, res.error = "wall_timeout", str(exc)
-    except CONTROLLER_FAULTS as exc:  # any controller fault fails only its episode
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: the run stops, this episode is not recorded
+        raise
+    except CONTROLLER_FAULTS as exc:  # any other controller fault fails only its episode
         res.failure_reason, res.error = "controller_error", _describe(exc)
     res.wall_time_s = time.perf_counter() - start
     set_timing(res, times_ns)
@@ -218,7 +272,9 @@ def _episode_info(controller: Any) -> dict[str, Any]:
     try:
         d = info()
         return d if isinstance(d, dict) else {}
-    except Exception:  # noqa: BLE001
+    except KeyboardInterrupt:
+        raise
+    except CONTROLLER_FAULTS:  # advisory: a failing report is no report
         return {}
 
 

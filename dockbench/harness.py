@@ -137,6 +137,8 @@ class _Runner:
         spec = self.specs[item.controller]
         try:
             controller = self._controller(item.controller)
+        except KeyboardInterrupt:
+            raise
         except CONTROLLER_FAULTS as exc:  # a broken controller fails its episodes
             return _failure(spec, item.key, "controller_error", f"building the controller failed: "
                                                                 f"{type(exc).__name__}: {exc}")
@@ -157,7 +159,9 @@ class _Runner:
             return None
         try:
             controller = self._controller(items[0].controller)
-        except Exception:  # noqa: BLE001 - reported per episode by run()
+        except KeyboardInterrupt:
+            raise
+        except CONTROLLER_FAULTS:  # reported per episode by run()
             return None
         scenarios = self.scenarios([it.key for it in items])
         if not supports_batch(controller, scenarios):
@@ -168,7 +172,12 @@ class _Runner:
 
         ci = items[0].controller
         if ci not in self._shadows:  # one per process and controller, so it is warm
-            self._shadows[ci] = factory()
+            try:
+                self._shadows[ci] = factory()
+            except KeyboardInterrupt:
+                raise
+            except CONTROLLER_FAULTS:  # built once already: run() reports what it raises now
+                return None
         groups = [list(range(len(items)))] if all(it.batch for it in items) else [[i] for i in range(len(items))]
         out: list[EpisodeResult] = []
         for g in groups:
