@@ -109,7 +109,8 @@ class Controller(Protocol):
     [u_min, u_max] and counts saturation; a NaN/inf return or an exception fails the
     episode (``nonfinite_action`` / ``controller_error``), never the run. ``act`` is what is
     timed as inference time. ``reset`` must clear all per-episode state: the same scenario
-    twice must give the same episode.
+    twice must give the same episode. What ``reset`` is handed is the episode's own copy:
+    changing it (even through ``object.__setattr__``) changes nothing another episode sees.
     """
 
     name: str

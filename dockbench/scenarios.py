@@ -325,11 +325,14 @@ class Scenario:
         return self.z0_m - self.deck.start_position_m
 
     def episode_spec(self, *, privileged: bool = False) -> EpisodeSpec:
-        """What a controller is told at reset (the deck only if ``privileged``)."""
+        """What a controller is told at reset (the deck only if ``privileged``): a spec of its
+        own each call, holding copies -- a controller that changes what it is handed (frozen
+        dataclasses yield to ``object.__setattr__``) changes neither the suite's nominal
+        plant and reference, which every scenario shares, nor this scenario's deck."""
         s = self.suite
         lo, hi = s.initial.height_m
         return EpisodeSpec(
-            dt_s=s.dynamics.dt_s, plant=self.nominal,
+            dt_s=s.dynamics.dt_s, plant=_copied(self.nominal),
             u_min_mps2=s.dynamics.u_min_mps2, u_max_mps2=s.dynamics.u_max_mps2,
             delta_u_mps2=s.dynamics.delta_u_mps2,
             time_limit_s=s.success.time_limit_s,
@@ -338,9 +341,9 @@ class Scenario:
             velocity_noise_mps=s.sensors.velocity_noise_mps, latency_steps=s.sensors.latency_steps,
             hs_m=self.condition.hs_m, tp_s=self.condition.tp_s, gamma=self.condition.gamma,
             initial_height_m=0.5 * (lo + hi),
-            reference=s.reference,
+            reference=_copied(s.reference),
             seed=self.controller_seed,
-            deck_oracle=self.deck if privileged else None,
+            deck_oracle=self.deck.copy() if privileged else None,
             rao_natural_period_s=s.waves.rao_natural_period_s, rao_damping_ratio=s.waves.rao_damping_ratio,
         )
 
@@ -351,6 +354,14 @@ class Scenario:
     def metadata(self) -> dict:
         """Scenario facts for the store (hidden draws included, for analysis after the run)."""
         return _metadata([self])[0]
+
+
+def _copied(value):
+    """A shallow copy of a dataclass of scalars (``copy.copy``'s result, at a tenth of its
+    cost: specs are made per episode)."""
+    new = object.__new__(type(value))
+    new.__dict__.update(value.__dict__)
+    return new
 
 
 def scenario_facts(scenarios: Sequence[Scenario]) -> list[dict]:

@@ -204,6 +204,14 @@ class DeckMotion:
         self._own(self.freqs_hz, self.amplitudes_m, self.phases_rad,
                   *_derived(self.freqs_hz, self.amplitudes_m), repeat_period_s)
 
+    def copy(self) -> DeckMotion:
+        """The same record with arrays of its own (read-only too): what a privileged controller
+        is handed, so that nothing it does to it reaches the record the simulation uses."""
+        new = object.__new__(type(self))
+        new._own(*(a.copy() for a in (self.freqs_hz, self.amplitudes_m, self.phases_rad, self._w, self._aw,
+                                      self._aw2)), self.repeat_period_s)
+        return new
+
     def _own(self, freqs, amplitudes, phases, w, aw, aw2, repeat_period_s: float, cos_phases=None) -> None:
         """Take arrays no one else holds: the record's, and its w = 2 pi f, a w and a w^2;
         ``cos_phases``, cos(phases) if the caller has it."""

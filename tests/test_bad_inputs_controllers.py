@@ -99,6 +99,40 @@ def test_real_numbers_of_any_numeric_type_are_flown(return_values_run):
             assert strip(rows) == strip(return_values_run["Plain"]), controller
 
 
+# -- what a controller is handed is its own --------------------------------------------------------
+def test_changing_the_nominal_plant_changes_no_other_episode(tmp_path):
+    """A controller that rewrote the shared nominal PlantParams (and the reference) through
+    object.__setattr__ changed the episodes of the controllers after it in the same worker."""
+    a, b = tmp_path / "with", tmp_path / "without"
+    others = f"{UC}:SimplePD,lqr"
+    r = run(["run", "--suite", "smoke", "--episodes", "3", "--controllers", f"{MC}:MutatesNominal,{others}",
+             "--workers", "1", "--out", str(a), *QUIET], tmp_path)
+    assert r.returncode == 0, r.stderr
+    r = run(["run", "--suite", "smoke", "--episodes", "3", "--controllers", others, "--workers", "1",
+             "--out", str(b), *QUIET], tmp_path)
+    assert r.returncode == 0, r.stderr
+    with_mutator, without = episodes(a), episodes(b)
+    assert len(with_mutator["mutates-nominal"]) == 6
+    assert with_mutator["simple-pd"] == without["simple-pd"]
+    assert with_mutator["lqr"] == without["lqr"]
+
+
+def test_a_privileged_controller_gets_a_deck_of_its_own():
+    """The exact deck handed to a privileged controller was the scenario's own record, which
+    the simulation and every later controller use: replacing its phases changed their sea."""
+    from dockbench.scenarios import make_scenario
+    from dockbench.suites import load_suite
+
+    suite = load_suite("smoke")
+    sc = make_scenario(suite, suite.conditions[0].name, 0)
+    before = sc.deck.state(2.0)
+    deck = sc.episode_spec(privileged=True).deck_oracle
+    assert deck.state(2.0) == before
+    deck.phases_rad = deck.phases_rad + 1.0
+    assert sc.deck.state(2.0) == before
+    assert sc.episode_spec(privileged=True).deck_oracle.state(2.0) == before
+
+
 # -- BaseException from act() in this process --------------------------------------------------------
 def test_a_base_exception_from_act_fails_only_its_episode(tmp_path):
     """With --workers 0 a BaseException that is no Exception (a class of the controller's own,

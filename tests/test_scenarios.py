@@ -61,7 +61,9 @@ def test_hidden_draws_are_hidden(offshore_suite):
     spec = sc.episode_spec()
     assert spec.plant.mass_kg == offshore_suite.dynamics.mass_kg != sc.plant.mass_kg
     assert spec.deck_oracle is None
-    assert sc.episode_spec(privileged=True).deck_oracle is sc.deck
+    oracle = sc.episode_spec(privileged=True).deck_oracle  # the exact deck, as a copy of its own
+    assert oracle is not sc.deck and oracle.state(3.7) == sc.deck.state(3.7)
+    assert oracle.start_position_m == sc.deck.start_position_m
     lo = offshore_suite.randomization.mass_rel
     assert abs(sc.plant.mass_kg / offshore_suite.dynamics.mass_kg - 1) <= lo
     assert 2.5 <= sc.h0_m <= 3.5
