@@ -18,6 +18,7 @@ from typing import Any
 
 from dockbench.errors import ConfigError, DockbenchError, RunDirectoryError
 from dockbench.registry import (
+    BUILTIN,
     ControllerSpec,
     available_controllers,
     build_controller,
@@ -76,19 +77,6 @@ def _spec_dict(spec: ControllerSpec) -> dict[str, Any]:
     return {"id": spec.id, "target": spec.target, "options": dict(spec.options),
             "privileged": spec.privileged, "kind": entry.kind if entry else "user",
             "summary": entry.summary if entry else "", "trust_model": spec.trust_model}
-
-
-def controller_config(controller: Any) -> dict[str, Any]:
-    """A controller's own description for the manifest: its optional ``config()`` dict."""
-    fn = getattr(controller, "config", None)
-    if not callable(fn):
-        return {}
-    try:
-        cfg = fn()
-        json.dumps(cfg, allow_nan=False)
-    except Exception:  # noqa: BLE001 - a description must not break a run
-        return {"error": "config() failed or is not JSON-serializable"}
-    return cfg if isinstance(cfg, dict) else {"value": cfg}
 
 
 def _specs_from_manifest(manifest: dict[str, Any], out: Path, *, trust_model: bool) -> list[ControllerSpec]:
@@ -230,27 +218,23 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
         out = default_out_dir(suite.name)
     if not opts.resume:
         check_out_dir(out, resume=False, force=opts.force)
+    from dockbench.harness import default_workers
+
+    workers = default_workers() if opts.workers is None else opts.workers
     if manifest is not None and opts.controllers is None:
-        specs = _specs_from_manifest(manifest, out, trust_model=opts.trust_model)
+        specs, facts = _controllers(suite, opts, workers, manifest=manifest, out=out)
     else:
-        specs = parse_controller_list(opts.controllers, trust_model=opts.trust_model)
+        specs, facts = _controllers(suite, opts, workers)
         if manifest is not None and [s.id for s in specs] != [c["id"] for c in manifest["controllers"]]:
             raise RunDirectoryError(
                 f"--resume: {out} was run with controllers {', '.join(c['id'] for c in manifest['controllers'])}; "
                 "leave out --controllers to resume it, or start a new --out")
     configs, batchable = {}, set()
-    for i, spec in enumerate(specs):  # fail now, not in a worker, if a controller cannot be built
-        try:
-            controller = build_controller(spec)
-            configs[spec.id] = controller_config(controller)
-            if callable(getattr(controller, "act_batch", None)) and not spec.privileged:
-                batchable.add(i)
-            opts.warnings += _trained_elsewhere(spec.id, controller, suite)
-        except DockbenchError:  # already one clear line (bad option, unsafe policy file, ...)
-            raise
-        except Exception as exc:  # noqa: BLE001
-            raise ConfigError(f"controller {spec.id!r} ({spec.target}) cannot be built: "
-                              f"{type(exc).__name__}: {exc}") from None
+    for i, spec in enumerate(specs):
+        configs[spec.id] = facts[i]["config"]
+        if facts[i]["act_batch"] and not spec.privileged:
+            batchable.add(i)
+        opts.warnings += _trained_elsewhere(spec.id, facts[i]["trained"], suite)
     opts._configs, opts._batchable = configs, batchable
     if manifest is not None:
         _same_controllers(out, manifest, specs, configs)
@@ -275,10 +259,78 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
                                               "conditions": {c.name: {} for c in suite.conditions}})
         except ConfigError as exc:
             raise ConfigError(f"--check: {exc}") from None
-    from dockbench.harness import default_workers
-
-    workers = default_workers() if opts.workers is None else opts.workers
     return suite, specs, out, manifest, workers
+
+
+def _controller_items(text: str | None) -> list[str]:
+    """The items of ``--controllers`` (None or "all": every registered id)."""
+    if text is None or text.strip() == "all":
+        return list(available_controllers())
+    return [t for t in (s.strip() for s in text.split(",")) if t]
+
+
+def _builtin_item(item: str) -> bool:
+    """Whether a ``--controllers`` item can only name dockbench's own code: a built-in id,
+    or ``ID=PATH`` of one (a built-in id cannot be shadowed by a plugin). Anything else --
+    ``module:attr``, a plugin's id -- is a user's code."""
+    return (item.partition("=")[0].strip() if "=" in item else item) in BUILTIN
+
+
+def _controllers(suite: Suite, opts: RunOptions, workers: int, *, manifest: dict[str, Any] | None = None,
+                 out: Path | None = None) -> tuple[list[ControllerSpec], dict[int, dict[str, Any]]]:
+    """The run's controllers -- resolved from ``opts.controllers``, or from the ``manifest``
+    of the run in ``out`` being resumed (:func:`_specs_from_manifest`) -- and what validation
+    needs of each (``dockbench.probe.describe``), failing now, not in a worker, if one cannot
+    be built.
+
+    Users' controllers are imported and built only in a probe process
+    (``dockbench.probe.probe_controllers``): what they print, a process they end, a hang or a
+    thread they leave cannot reach this process or its exit status. dockbench's own are
+    built here (no process start per built-in), their output sent to stderr too.
+
+    Raises:
+        ConfigError: a controller cannot be resolved or built, its probe died or overran,
+            or (with ``--workers 0``, which runs controllers in this process) it leaves a
+            non-daemon thread running, which would keep dockbench from exiting.
+    """
+    from dockbench.harness import _stdout_to_stderr
+    from dockbench.probe import describe, probe_controllers
+
+    facts: dict[int, dict[str, Any]] = {}
+    threads: list[str] = []
+    tm = {"trust_model": opts.trust_model}
+    if manifest is None:
+        items = _controller_items(opts.controllers)
+        resolve = (parse_controller_list, (opts.controllers,), tm)
+        builtin = all(_builtin_item(t) for t in items)
+    else:  # a resumed run's ids (its manifest's code references are checked in the resolving)
+        items = None
+        resolve = (_specs_from_manifest, (manifest, out), tm)
+        builtin = all(isinstance(c, dict) and _builtin_item(str(c.get("id", "")).partition("@")[0])
+                      for c in manifest["controllers"])
+    if builtin:  # only dockbench's own code is imported here
+        fn, args, kwargs = resolve
+        specs = fn(*args, **kwargs)
+    else:
+        specs, facts, threads = probe_controllers(suite, resolve, items=items, trust_model=opts.trust_model)
+    if threads and workers == 0:
+        users = [repr(s.id) for i, s in enumerate(specs) if i in facts]
+        raise ConfigError(f"--workers 0 runs controllers in this process, and {', '.join(users)} "
+                          f"{'leaves' if len(users) == 1 else 'leave'} a non-daemon thread running once imported "
+                          f"and built ({', '.join(map(repr, threads))}), which would keep dockbench from exiting; "
+                          "run it in worker processes (--workers 1 or more) or make the thread a daemon")
+    with _stdout_to_stderr():  # stdout is the leaderboard's
+        for i, spec in enumerate(specs):
+            if i in facts:
+                continue
+            try:
+                facts[i] = describe(build_controller(spec))
+            except DockbenchError:  # already one clear line (bad option, unsafe policy file, ...)
+                raise
+            except Exception as exc:  # noqa: BLE001
+                raise ConfigError(f"controller {spec.id!r} ({spec.target}) cannot be built: "
+                                  f"{type(exc).__name__}: {exc}") from None
+    return specs, facts
 
 
 def _same_controllers(out: Path, manifest: dict[str, Any], specs: list[ControllerSpec],
@@ -305,11 +357,10 @@ def _same_controllers(out: Path, manifest: dict[str, Any], specs: list[Controlle
                                         f"({what} differ); start a new --out")
 
 
-def _trained_elsewhere(cid: str, controller: Any, suite: Suite) -> list[str]:
+def _trained_elsewhere(cid: str, trained: dict[str, Any], suite: Suite) -> list[str]:
     """A learned policy run on dynamics other than those it was trained on (control period,
-    thrust step or range): allowed -- transfer is a question one may ask -- but said."""
-    policy = getattr(controller, "policy", None)
-    trained = (getattr(policy, "metadata", None) or {}).get("suite") or {}
+    thrust step or range): allowed -- transfer is a question one may ask -- but said.
+    ``trained``: the suite facts its policy records (``dockbench.probe.describe``)."""
     d = suite.dynamics
     diff = [f"{key} {trained[key]:g} vs {getattr(d, key):g}"
             for key in ("dt_s", "delta_u_mps2", "u_min_mps2", "u_max_mps2")

@@ -267,13 +267,44 @@ def _spare_from_collector() -> None:
     gc.freeze()
 
 
-def _worker_main(conn, suite: Suite, specs: list[ControllerSpec], facts: bool = False) -> None:
-    """Worker process: receive batches, send ("start", [i...]) / ("results", [(i, record), ...]) / ("idle",)."""
+def ignore_sigint() -> None:
+    """Make this process deaf to SIGINT (Ctrl-C is the driver's, which then ends its workers):
+    ignored, and blocked too -- a C library may install a handler of its own for a while
+    (OSQP does, around every solve, and stops the solve on SIGINT), and a blocked signal
+    reaches no handler. Threads started afterwards inherit the block."""
     import signal
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the driver handles Ctrl-C
-    with _stdout_to_stderr():
-        _serve(conn, suite, specs, facts)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _worker_main(conn, suite: Suite, specs: list[ControllerSpec], facts: bool = False) -> None:
+    """Worker process: receive batches, send ("start", [i...]) / ("results", [(i, record), ...]) / ("idle",).
+
+    Deaf to SIGINT (:func:`ignore_sigint`). Ends quietly when the driver has gone (its pipe
+    closed or broken: the driver was interrupted or killed), and ends at once when told to
+    (``None``) or on any of those: a non-daemon thread a controller left running does not
+    keep the process alive."""
+    ignore_sigint()
+    code = 0
+    try:
+        with _stdout_to_stderr():
+            _serve(conn, suite, specs, facts)
+    except (BrokenPipeError, ConnectionResetError, EOFError):  # the driver is gone: nothing to tell it
+        pass
+    except KeyboardInterrupt:  # raised by a controller or solver itself: the driver sees a crash and retries
+        code = 1
+    except BaseException:  # noqa: BLE001 - a bug: say where, then end as the driver expects
+        import traceback
+
+        traceback.print_exc()
+        code = 1
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(code)
 
 
 def _serve(conn, suite: Suite, specs: list[ControllerSpec], facts: bool) -> None:
@@ -407,8 +438,13 @@ def run_items(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem], 
     ``scenario_facts``: the first result of each scenario from a process carries the store's
     facts of that scenario (``EpisodeResult.scenario_facts``), made where it was built.
 
-    ``workers = 0`` runs in this process (no crash isolation; the in-episode alarm still
-    guards hangs). Otherwise ``workers`` processes share the items in tasks
+    ``workers = 0`` runs in this process, for trusted code and debugging: a controller's
+    exception, ``sys.exit()`` or NaN still fails only its episode and the in-episode alarm
+    still guards hangs, but a controller that ends the process (``os._exit``, a crash) or
+    hangs it in C code ends or stalls the run with it, and the process's exit status is then
+    the controller's. Run code you do not trust with ``workers >= 1``: there a dead or hung
+    worker is replaced and its episode recorded (``worker_crash``, ``wall_timeout``), and
+    the driver runs no controller code. Otherwise ``workers`` processes share the items in tasks
     (:func:`make_tasks`; ``batchable`` names the controllers with ``act_batch``). The
     objects that exist when it is called are spared the cyclic collector while it runs
     (:func:`_collector_spared`), in the workers those of their imports and earlier tasks.

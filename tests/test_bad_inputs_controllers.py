@@ -43,6 +43,100 @@ def episodes(out: Path) -> dict[str, list[dict]]:
     return by
 
 
+# -- what a controller prints is not the leaderboard's ----------------------------------------
+@pytest.mark.parametrize("controller,env,where", [
+    ("Plain", {"MISBEHAVE_AT_IMPORT": "print"}, "at import"),
+    ("PrintsInInit", {}, "in __init__"),
+    ("PrintsInConfig", {}, "in config()"),
+], ids=["import", "init", "config"])
+def test_what_a_controller_prints_goes_to_stderr(tmp_path, controller, env, where):
+    """`dockbench run ... > board.txt`: stdout holds the leaderboard and nothing a controller
+    printed while it was imported, built or described -- in the driver (--workers 0) too."""
+    r = run(["run", "--suite", fast_suite(tmp_path), "--controllers", f"{MC}:{controller}", "--workers", "0",
+             "--out", str(tmp_path / "out"), *QUIET], tmp_path, **env)
+    assert r.returncode == 0, r.stderr
+    assert MARKER not in r.stdout, r.stdout
+    assert f"{MARKER} {where}" in r.stderr
+    assert r.stdout.lstrip().startswith("dockbench - mini"), r.stdout[:200]
+
+
+# -- a controller that ends, hangs or keeps the process -----------------------------------------
+@pytest.mark.parametrize("controller,env,extra,message", [
+    ("Plain", {"MISBEHAVE_AT_IMPORT": "exit"}, ["--check", "gate.toml"],
+     f"controller {MC}:Plain: the process that loads it ended (exit status 0) while importing it"),
+    ("ExitsInAct", {}, ["--workers", "0"],
+     "the process that loads it ended (exit status 0) while calling reset() and act() on a first observation"),
+], ids=["exit-at-import-with-check", "exit-in-act-workers-0"])
+def test_a_controller_that_ends_its_process_is_bad_input(tmp_path, controller, env, extra, message):
+    """os._exit(0) at import made `dockbench run --check FILE` exit 0 with nothing written --
+    a pass, to a CI gate. It is probed in a process of its own: exit 2, nothing written."""
+    (tmp_path / "gate.toml").write_text("[plain-pd]\nsuccess_rate = { min = 0.0 }\n")
+    before = snapshot(tmp_path)
+    r = run(["run", "--suite", fast_suite(tmp_path), "--controllers", f"{MC}:{controller}", *extra,
+             "--out", str(tmp_path / "out"), *QUIET], tmp_path, **env)
+    assert_clean_failure(r, message)
+    assert not (tmp_path / "out").exists()
+    assert {k: v for k, v in snapshot(tmp_path).items() if k != "fast.toml"} == before
+
+
+def test_a_hanging_constructor_is_stopped_at_the_suites_deadline(tmp_path):
+    """A sleeping __init__ hung validation forever; now its probe is killed after the suite's
+    deadline for one episode (here 1.0 x 1.5 + 5 = 6.5 s), and the error says how to raise it."""
+    start = time.monotonic()
+    r = run(["run", "--suite", fast_suite(tmp_path), "--controllers", f"{MC}:SleepsInInit",
+             "--out", str(tmp_path / "out"), *QUIET], tmp_path, timeout=60)
+    assert_clean_failure(r, "controller 'sleeps-in-init' (tests.fixtures.misbehaving_controllers:SleepsInInit): "
+                            "building it took longer than 6.5 s")
+    assert "raise success.wall_time_limit_s" in r.stderr
+    assert time.monotonic() - start < 40
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_thread_left_running_does_not_keep_the_run_alive(tmp_path):
+    """A non-daemon thread started at import kept `dockbench run` from exiting after its
+    summary. In worker processes (which end without waiting for it) the run ends."""
+    out = tmp_path / "out"
+    start = time.monotonic()
+    r = run(["run", "--suite", fast_suite(tmp_path), "--controllers", f"{MC}:Plain", "--workers", "1",
+             "--out", str(out), *QUIET], tmp_path, timeout=60, MISBEHAVE_AT_IMPORT="thread")
+    assert r.returncode == 0, r.stderr
+    assert (out / "summary.json").exists() and len(comparable_rows(out)) == 2
+    assert time.monotonic() - start < 40
+
+
+def test_a_thread_left_running_is_refused_in_this_process(tmp_path):
+    """--workers 0 runs controllers in the driver, where such a thread would keep the process
+    alive: refused before anything is written, saying what to do."""
+    r = run(["run", "--suite", fast_suite(tmp_path), "--controllers", f"{MC}:Plain", "--workers", "0",
+             "--out", str(tmp_path / "out"), *QUIET], tmp_path, timeout=60, MISBEHAVE_AT_IMPORT="thread")
+    assert_clean_failure(r, "'plain-pd' leaves a non-daemon thread running once imported and built ('never-ends')")
+    assert "--workers 1 or more" in r.stderr
+    assert not (tmp_path / "out").exists()
+
+
+PROCESSES_STARTED = """
+import sys
+import multiprocessing.forkserver as forkserver
+from dockbench.cli import main
+
+status = main(["run", "--suite", "smoke", "--controllers", sys.argv[1], "--episodes", "1", "--workers", "0",
+               "--out", sys.argv[2], "--no-report", "--no-progress"])
+print(status, forkserver._forkserver._forkserver_pid is not None)
+"""
+
+
+@pytest.mark.parametrize("controllers,probed", [("pid,lqr", False), (f"{UC}:SimplePD,lqr", True)],
+                         ids=["built-ins", "user"])
+def test_only_users_controllers_are_probed_in_a_process_of_their_own(tmp_path, controllers, probed):
+    """dockbench's own controllers are built in the driver as before -- a run of built-ins in
+    this process (--workers 0) starts no process at all -- while a user's is probed in one
+    (forked from the harness's fork server)."""
+    r = subprocess.run([sys.executable, "-c", PROCESSES_STARTED, controllers, str(tmp_path / "out")],
+                       capture_output=True, text=True, env=ENV, cwd=tmp_path, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip().splitlines()[-1] == f"0 {probed}"
+
+
 # -- what act() returns --------------------------------------------------------------------------
 REFUSED = [  # (fixture, what the error says it returned)
     ("ReturnsNone", "act() returned NoneType None"),

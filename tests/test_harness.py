@@ -414,7 +414,9 @@ def test_resume_keeps_the_runs_trajectory_setting(tmp_path):
 def test_a_run_directory_in_use_is_refused(tmp_path):
     """A second run into a directory a run is writing -- with --force, or resuming it -- is
     refused while the first holds its lock; the first finishes with everything it wrote."""
-    args = ["run", "--suite", "smoke", "--controllers", f"{UC}:Slow", "--episodes", "5", "--workers", "1"]
+    # 12 episodes per sea state: the first run must outlast two refused ones, each of which
+    # probes the user's controller in a process of its own before it meets the lock
+    args = ["run", "--suite", "smoke", "--controllers", f"{UC}:Slow", "--episodes", "12", "--workers", "1"]
     out = tmp_path / "busy"
     proc = subprocess.Popen([sys.executable, "-m", "dockbench.cli", *args, "--out", str(out), "--no-report"],
                             env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -430,7 +432,7 @@ def test_a_run_directory_in_use_is_refused(tmp_path):
     finally:
         _, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
-    assert len(comparable_rows(out)) == 10 and (out / "summary.json").exists()
+    assert len(comparable_rows(out)) == 24 and (out / "summary.json").exists()
 
 
 def test_a_user_class_named_like_a_builtin_is_recorded_as_the_users():
