@@ -189,6 +189,7 @@ class LandingQP:
         q = np.zeros(self.nv)
         self.solver.setup(self.P, q, self.A, self._l.copy(), self._u.copy(), **self.settings)
         self._solved = osqp.SolverStatus.OSQP_SOLVED
+        self._interrupted = osqp.SolverStatus.OSQP_SIGINT
         self.fallbacks = self.refinements = 0
 
     def solve(self, r0: np.ndarray, deck_pos: np.ndarray, deck_vel: np.ndarray, d: float,
@@ -208,7 +209,7 @@ class LandingQP:
         q, lo, hi = self.vectors(r0, deck_pos, deck_vel, d, h_ref, v_ref, u_ff, u_prev,
                                  k_touch, v_touch)
         self.solver.update(q=q, l=lo, u=hi)
-        res = self.solver.solve(raise_error=False)
+        res = self._solve()
         if res.info.status_val == self._solved and res.info.status_polish == -1:
             res = self._refine(res)
         self.last_status, self.last_iter = res.info.status, res.info.iter
@@ -227,11 +228,21 @@ class LandingQP:
         eps_abs, eps_rel = self.settings["eps_abs"], self.settings["eps_rel"]
         self.solver.update_settings(eps_abs=min(eps_abs, self.REFINE_EPS), eps_rel=min(eps_rel, self.REFINE_EPS))
         try:
-            refined = self.solver.solve(raise_error=False)
+            refined = self._solve()
         finally:
             self.solver.update_settings(eps_abs=eps_abs, eps_rel=eps_rel)
         self.refinements += 1
         return refined if refined.info.status_val == self._solved else res
+
+    def _solve(self):
+        """OSQP's solve. OSQP catches SIGINT while it solves (a handler of its own) and returns
+        "interrupted": that is Ctrl-C, never a failed solve to fall back from, so it is raised
+        as ``KeyboardInterrupt`` -- the episode is not recorded and the run stops. (The
+        harness's workers block SIGINT, so only a run in the driver's process meets it.)"""
+        res = self.solver.solve(raise_error=False)
+        if res.info.status_val == self._interrupted:
+            raise KeyboardInterrupt("OSQP's solve was interrupted (SIGINT)")
+        return res
 
     def thrust(self, x: np.ndarray) -> np.ndarray:
         """The thrust plan U_0..U_(N-1) inside a solution vector."""

@@ -68,6 +68,9 @@ class RunOptions:
     _scenario_rows: list[dict[str, Any]] | None = field(default=None, repr=False)
     warnings: list[str] = field(default_factory=list, repr=False)
     """Filled by validation: things worth saying that are not errors (the CLI prints them)."""
+    claimed: Path | None = field(default=None, repr=False)
+    """Set by :func:`run_benchmark` once the run directory is claimed: the directory an
+    interrupted run is continued in (``--resume``)."""
 
 
 def _spec_dict(spec: ControllerSpec) -> dict[str, Any]:
@@ -441,12 +444,20 @@ def run_benchmark(opts: RunOptions, after: Callable[[Path, dict[str, Any]], Any]
 
     ``after(directory, summary)`` runs while the directory is still locked: what it writes
     there (the CLI's reports and check.json) cannot meet another run's ``--force`` or
-    ``--resume``."""
+    ``--resume``.
+
+    Raises:
+        DockbenchError: bad input (before anything is written) or a run directory that
+            cannot be written.
+        KeyboardInterrupt: Ctrl-C (or SIGTERM, as the CLI raises it); once the run
+            directory is claimed (``opts.claimed``), every episode stored so far is kept
+            there, and ``--resume`` continues the run."""
     suite, specs, out, manifest, workers = _validate(opts)
     for text in opts.warnings:
         print(f"dockbench: warning: {text}", file=sys.stderr)
     # -- from here on, files are written -------------------------------------------------
     out, lock = _claim(out, opts, suite.name)
+    opts.claimed = out
     try:
         out, summary = _run_in(out, opts, suite, specs, manifest, workers)
         if after is not None:

@@ -1,15 +1,18 @@
 """The ``dockbench`` command line.
 
 Owns: argument parsing, composing the library (suites -> harness -> store -> stats ->
-reports/check), exit statuses (0 done, 1 a check failed, 2 bad input) and one-line error
-messages. Does not own: any of the work itself. Heavy modules are imported inside the
-subcommand that needs them, so ``dockbench --help`` and ``dockbench suites`` stay fast.
+reports/check), exit statuses (0 done, 1 a check failed, 2 bad input, 130 / 143 interrupted
+by SIGINT / SIGTERM, the run resumable) and one-line error messages. Does not own: any of the
+work itself. Heavy modules are imported inside the subcommand that needs them, so
+``dockbench --help`` and ``dockbench suites`` stay fast.
 """
 
 from __future__ import annotations
 
 import argparse
 import re
+import shlex
+import signal
 import sys
 from collections.abc import Callable, Sequence
 
@@ -20,6 +23,34 @@ from dockbench.escape import terminal
 __all__ = ["main", "build_parser"]
 
 EXIT_OK, EXIT_FAILED_CHECK, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Ctrl-C raises KeyboardInterrupt, so both stop a run the same
+    orderly way: workers ended, every episode stored so far kept, the way to resume said."""
+
+
+def _raise_terminated(signum, frame):
+    raise _Terminated
+
+
+def _interrupted(opts, args: argparse.Namespace) -> str:
+    """The line an interrupted command ends with: for a run, how to continue it."""
+    if opts is None:
+        return "dockbench: interrupted"
+    out = opts.claimed
+    if out is None:
+        return "dockbench: interrupted before the run started; nothing was written"
+    if not (out / "manifest.json").is_file():
+        return f"dockbench: interrupted before the run started; remove {out} and start it again"
+    cmd = ["dockbench", "run", "--out", str(out), "--resume"]
+    if opts.controllers is not None:  # a module:attr is named again: a run directory never names code
+        cmd += ["--controllers", opts.controllers]
+    if opts.trust_model:  # nor does it carry --trust-model
+        cmd += ["--trust-model"]
+    if args.check is not None:
+        cmd += ["--check", args.check]
+    return f"dockbench: interrupted; continue with: {shlex.join(cmd)}"
 
 
 def _cmd_suites(args: argparse.Namespace) -> int:
@@ -72,12 +103,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from dockbench.benchmark import RunOptions, run_benchmark
     from dockbench.progress import print_leaderboard
 
-    opts = RunOptions(suite=args.suite, controllers=args.controllers, episodes=args.episodes,
-                      workers=args.workers, out=args.out, resume=args.resume, force=args.force,
-                      seed=args.seed, trust_model=args.trust_model, backend=args.backend,
-                      ray_address=args.ray_address, progress=not args.no_progress,
-                      trajectories=args.trajectories, argv=sys.argv[1:] if argv_is_cli() else None,
-                      thresholds=args.check)
+    opts = args.run_options = RunOptions(
+        suite=args.suite, controllers=args.controllers, episodes=args.episodes,
+        workers=args.workers, out=args.out, resume=args.resume, force=args.force,
+        seed=args.seed, trust_model=args.trust_model, backend=args.backend,
+        ray_address=args.ray_address, progress=not args.no_progress,
+        trajectories=args.trajectories, argv=sys.argv[1:] if argv_is_cli() else None,
+        thresholds=args.check)
     status = EXIT_OK
 
     def finish(out, summary) -> None:  # the run directory is still locked here
@@ -198,7 +230,9 @@ def _add_run_parser(sub) -> None:
                    help="registry ids, module:attr of your own controller, or ID=PATH of a trained "
                         "policy (default: every registered controller)")
     p.add_argument("--episodes", type=int, help="episodes per condition (default: the suite's)")
-    p.add_argument("--workers", type=int, help="worker processes (default: number of cores; 0 = in this process)")
+    p.add_argument("--workers", type=int,
+                   help="worker processes (default: number of cores; 0 = in this process, for trusted code: a "
+                        "controller that ends or hangs the process ends the run with it)")
     p.add_argument("--out", help="run directory (default runs/<suite>-<timestamp>)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out: no episode lost or repeated")
     p.add_argument("--force", action="store_true", help="replace an existing run in --out")
@@ -356,14 +390,28 @@ def _main(argv: Sequence[str] | None) -> int:
         from dockbench import pin_blas_threads
 
         pin_blas_threads()
+    restore = _on_sigterm(_raise_terminated) if args.command == "run" else None
     try:
         return int(args.func(args))
     except DockbenchError as exc:  # one line, whatever file names or values the message quotes
         print(f"dockbench: error: {terminal(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("dockbench: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        print(_interrupted(getattr(args, "run_options", None), args), file=sys.stderr)
+        return 128 + (signal.SIGTERM if isinstance(exc, _Terminated) else signal.SIGINT)
+    finally:
+        if restore is not None:
+            restore()
+
+
+def _on_sigterm(handler) -> Callable[[], None] | None:
+    """Install ``handler`` for SIGTERM; return what puts the previous one back (None where
+    none can be set: not the main thread, no SIGTERM)."""
+    try:
+        previous = signal.signal(signal.SIGTERM, handler)
+    except (ValueError, AttributeError, OSError):
+        return None
+    return lambda: signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -387,6 +387,15 @@ class _Pool:
         self.workers[self.workers.index(w)] = new
         return new
 
+    def kill(self) -> None:
+        """End every worker now (SIGKILL: no cleanup of theirs to wait for, no traceback)."""
+        for w in self.workers:
+            if w.proc.is_alive():
+                w.proc.kill()
+        for w in self.workers:
+            w.proc.join(timeout=5)
+            w.conn.close()
+
     def close(self) -> None:
         for w in self.workers:
             try:
@@ -474,6 +483,7 @@ def _run_tasks(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem],
     hard_limit = episode_deadline(suite)
     pool = _Pool(min(workers, len(queue)), suite, specs, facts=scenario_facts)
     remaining = len(items)
+    finished = False
     try:
         while remaining:
             for w in list(pool.workers):
@@ -497,8 +507,12 @@ def _run_tasks(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem],
                 overdue = bool(w.current) and now - w.started > hard_limit * len(w.current)
                 if crashed or overdue:
                     remaining -= _recover(pool, w, items, queue, retries, sink, overdue, hard_limit)
+        finished = True
     finally:
-        pool.close()
+        if finished:
+            pool.close()
+        else:  # interrupted (Ctrl-C, SIGTERM) or failed: what the workers do now is lost anyway
+            pool.kill()
 
 
 def _drain(w: _Worker, items: list[WorkItem], sink: ResultSink) -> int:

@@ -12,12 +12,21 @@ a worker's collections -- ``harness._spare_from_collector`` runs one as it start
 walk the ~130 000 objects of these imports nor write to their headers, which would copy
 every page holding one. One PID worker's 80-episode task (offshore, 20 per sea state) took
 0.07-0.10 s instead of 0.17-0.22 s from the pool's start to its last result.
+
+The server and every process it forks are deaf to SIGINT from the start
+(:func:`dockbench.harness.ignore_sigint`): Ctrl-C reaches the whole process group, and it is
+the driver's to handle.
 """
 
 import gc
+import signal
 
-import dockbench.harness  # noqa: F401 - loaded for the workers
-from dockbench.kernels import warm
+signal.signal(signal.SIGINT, signal.SIG_IGN)  # at once: Ctrl-C while the server loads is the driver's
+
+import dockbench.harness  # noqa: E402 - loaded for the workers
+from dockbench.kernels import warm  # noqa: E402
+
+dockbench.harness.ignore_sigint()  # blocked too, in the server and so in every process it forks
 
 try:
     warm()

@@ -6,6 +6,7 @@ leaderboard) or its exit status. Each case is a real ``dockbench`` process."""
 from __future__ import annotations
 
 import os
+import shlex
 import signal
 import sqlite3
 import subprocess
@@ -125,16 +126,15 @@ print(status, forkserver._forkserver._forkserver_pid is not None)
 """
 
 
-@pytest.mark.parametrize("controllers,probed", [("pid,lqr", False), (f"{UC}:SimplePD,lqr", True)],
-                         ids=["built-ins", "user"])
-def test_only_users_controllers_are_probed_in_a_process_of_their_own(tmp_path, controllers, probed):
+def test_only_users_controllers_are_probed_in_a_process_of_their_own(tmp_path):
     """dockbench's own controllers are built in the driver as before -- a run of built-ins in
     this process (--workers 0) starts no process at all -- while a user's is probed in one
     (forked from the harness's fork server)."""
-    r = subprocess.run([sys.executable, "-c", PROCESSES_STARTED, controllers, str(tmp_path / "out")],
-                       capture_output=True, text=True, env=ENV, cwd=tmp_path, timeout=120)
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.strip().splitlines()[-1] == f"0 {probed}"
+    for controllers, probed in (("pid,lqr", False), (f"{UC}:SimplePD,lqr", True)):
+        r = subprocess.run([sys.executable, "-c", PROCESSES_STARTED, controllers, str(tmp_path / controllers[:3])],
+                           capture_output=True, text=True, env=ENV, cwd=tmp_path, timeout=120)
+        assert r.returncode == 0, r.stderr
+        assert r.stdout.strip().splitlines()[-1] == f"0 {probed}", controllers
 
 
 # -- what act() returns --------------------------------------------------------------------------
@@ -241,3 +241,149 @@ def test_a_base_exception_from_act_fails_only_its_episode(tmp_path):
                        ("raises-generator-exit", "GeneratorExit: deliberately not an Exception")):
         assert [(x["failure_reason"], x["error"], x["steps"]) for x in rows[cid]] == [("controller_error", error, 2)] * 2
     assert len(rows["plain-pd"]) == 2 and (out / "summary.json").exists()
+
+
+# -- signals ------------------------------------------------------------------------------------------
+SLOW = ["run", "--suite", "smoke", "--controllers", f"{UC}:Slow", "--episodes", "5", "--workers", "2", *QUIET]
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("full") / "run"
+    r = run([*SLOW, "--out", str(out)], out.parent, timeout=300)
+    assert r.returncode == 0, r.stderr
+    return comparable_rows(out)
+
+
+def _stored(db: Path) -> int:
+    try:
+        with sqlite3.connect(db, timeout=1) as c:
+            return c.execute("SELECT COUNT(*) FROM episodes").fetchone()[0]
+    except sqlite3.Error:
+        return 0
+
+
+def _wait_for_episodes(proc, db: Path, n: int) -> None:
+    deadline = time.monotonic() + 120
+    while _stored(db) < n:
+        assert proc.poll() is None, "the run ended before it could be interrupted"
+        assert time.monotonic() < deadline, "no episodes stored"
+        time.sleep(0.02)
+
+
+@pytest.mark.parametrize("sig,to_group,status", [
+    (signal.SIGTERM, False, 143), (signal.SIGTERM, True, 143), (signal.SIGINT, True, 130),
+], ids=["sigterm-driver", "sigterm-group", "sigint-group"])
+def test_a_signalled_run_says_how_to_resume_it(tmp_path, uninterrupted, sig, to_group, status):
+    """SIGTERM (to the driver, or to the process group as a CI runner sends it) and Ctrl-C
+    (SIGINT to the group) end the run with 143 / 130, the command that continues it and no
+    worker's traceback; continued, its episodes are those of an uninterrupted run."""
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "dockbench.cli", *SLOW, "--out", str(out)], env=ENV, cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        _wait_for_episodes(proc, out / "results.sqlite", 2)
+        if to_group:
+            os.killpg(proc.pid, sig)
+        else:
+            proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == status, err
+    resume = f"dockbench run --out {out} --resume --controllers {UC}:Slow"  # (a run directory names no code)
+    assert err.strip().splitlines()[-1] == f"dockbench: interrupted; continue with: {resume}"
+    assert "Traceback" not in err and "Error" not in err, err
+    stored = _stored(out / "results.sqlite")
+    assert 2 <= stored < 10 and not (out / "summary.json").exists()
+    r = run([*shlex.split(resume)[1:], *QUIET], tmp_path, timeout=300)  # the command as printed
+    assert r.returncode == 0, r.stderr
+    assert comparable_rows(out) == uninterrupted
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                stat = Path(f"/proc/{d}/stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(d))
+    return out
+
+
+def test_sigint_to_workers_changes_no_mpc_episode(tmp_path):
+    """OSQP installs a SIGINT handler of its own around each solve, over the workers' SIG_IGN,
+    and stops the solve: SIGINTs sent to the workers of an MPC run (not to the driver, which
+    would stop) gave solver fallbacks and other landings. Workers block SIGINT now."""
+    args = ["run", "--suite", "smoke", "--controllers", "mpc", "--episodes", "6", "--workers", "1", *QUIET]
+    full = tmp_path / "full"
+    r = run([*args, "--out", str(full)], tmp_path, timeout=300)
+    assert r.returncode == 0, r.stderr
+    out = tmp_path / "signalled"
+    proc = subprocess.Popen([sys.executable, "-m", "dockbench.cli", *args, "--out", str(out)], env=ENV, cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    sent = 0
+    try:
+        _wait_for_episodes(proc, out / "results.sqlite", 1)
+        while proc.poll() is None:  # the fork server's children: the workers
+            for pid in (g for c in _children(proc.pid) for g in _children(c)):
+                try:
+                    os.kill(pid, signal.SIGINT)
+                    sent += 1
+                except OSError:
+                    pass
+            time.sleep(0.005)
+        _, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    assert sent > 20, "too few signals reached the workers for the test to mean anything"
+    assert "interrupted" not in err
+    assert comparable_rows(out) == comparable_rows(full)
+
+
+SOLVE_INTERRUPTED = """
+import sys
+from dockbench.baselines.mpc import MPCController
+from dockbench.episode import run_episode
+from dockbench.scenarios import make_scenario
+from dockbench.suites import load_suite
+
+suite = load_suite("smoke")
+scenario = make_scenario(suite, suite.conditions[0].name, 0)
+slow = MPCController(solver_settings={"eps_abs": 1e-14, "eps_rel": 1e-14, "max_iter": 2_000_000,
+                                      "polishing": False})  # one solve takes seconds
+slow.reset(scenario.episode_spec())  # its QP built and OSQP imported: the episode starts with a solve
+print("solving", flush=True)
+try:
+    res = run_episode(scenario, slow, wall_time_limit_s=2.0)
+except KeyboardInterrupt:
+    print("interrupted", flush=True)
+else:
+    print(f"recorded {res.failure_reason} with {res.solver_fallbacks} fallbacks", flush=True)
+"""
+
+
+def test_ctrl_c_during_an_osqp_solve_stops_the_episode():
+    """In the driver's own process (--workers 0) OSQP's handler took Ctrl-C for itself: the
+    solve came back "interrupted", the MPC fell back and the episode went on to be recorded.
+    An interrupted solve is Ctrl-C: KeyboardInterrupt, and the episode is not recorded."""
+    proc = subprocess.Popen([sys.executable, "-c", SOLVE_INTERRUPTED], env=ENV, cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "solving"
+        time.sleep(0.5)  # inside the first solve
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert out.strip().splitlines()[-1] == "interrupted", (out, err)  # (after OSQP's own "Solver interrupted")
