@@ -96,6 +96,7 @@ nav:
           - dockbench.harness: api/dockbench.harness.md
           - dockbench.ids: api/dockbench.ids.md
           - dockbench.kernels: api/dockbench.kernels.md
+          - dockbench.probe: api/dockbench.probe.md
           - dockbench.progress: api/dockbench.progress.md
           - dockbench.ranking: api/dockbench.ranking.md
           - dockbench.raybackend: api/dockbench.raybackend.md
