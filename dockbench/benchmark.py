@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from dockbench.errors import ConfigError, DockbenchError, RunDirectoryError
+from dockbench.escape import terminal
 from dockbench.registry import (
     BUILTIN,
     ControllerSpec,
@@ -36,7 +37,13 @@ from dockbench.rundir import (
 )
 from dockbench.scenarios import make_scenario, make_scenarios, scenario_facts, scenario_keys
 from dockbench.store import ResultStore
-from dockbench.suites import Suite, load_suite, parse_suite, suite_to_dict
+from dockbench.suites import (
+    MAX_EPISODES_ALL_CONTROLLERS,
+    Suite,
+    load_suite,
+    parse_suite,
+    suite_to_dict,
+)
 
 __all__ = ["RunOptions", "run_benchmark", "write_summary"]
 
@@ -232,6 +239,12 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
             raise RunDirectoryError(
                 f"--resume: {out} was run with controllers {', '.join(c['id'] for c in manifest['controllers'])}; "
                 "leave out --controllers to resume it, or start a new --out")
+    total = len(specs) * len(suite.conditions) * suite.episodes
+    if total > MAX_EPISODES_ALL_CONTROLLERS:
+        raise ConfigError(f"{len(specs)} controllers x {len(suite.conditions)} conditions x {suite.episodes} "
+                          f"episodes is {total} episodes, above the {MAX_EPISODES_ALL_CONTROLLERS} limit of a "
+                          "run (reading a run holds ~1.5 kB per episode); split it into runs of fewer "
+                          "controllers, sea states or episodes")
     configs, batchable = {}, set()
     for i, spec in enumerate(specs):
         configs[spec.id] = facts[i]["config"]
@@ -454,7 +467,7 @@ def run_benchmark(opts: RunOptions, after: Callable[[Path, dict[str, Any]], Any]
             there, and ``--resume`` continues the run."""
     suite, specs, out, manifest, workers = _validate(opts)
     for text in opts.warnings:
-        print(f"dockbench: warning: {text}", file=sys.stderr)
+        print(f"dockbench: warning: {terminal(text)}", file=sys.stderr)
     # -- from here on, files are written -------------------------------------------------
     out, lock = _claim(out, opts, suite.name)
     opts.claimed = out

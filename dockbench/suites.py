@@ -39,7 +39,7 @@ __all__ = [
     "Suite", "SuiteMeta", "Condition", "DynamicsConfig", "RandomizationConfig", "InitialConfig",
     "SensorConfig", "WaveConfig", "SuccessConfig", "ReferenceConfig", "RewardConfig",
     "load_suite", "parse_suite", "shipped_suites", "suite_to_dict", "check_suite_record",
-    "MAX_CONDITIONS", "MAX_EPISODES_PER_RUN",
+    "MAX_CONDITIONS", "MAX_EPISODES_PER_RUN", "MAX_EPISODES_ALL_CONTROLLERS",
 ]
 
 MAX_CONDITIONS = 256
@@ -49,6 +49,9 @@ MAX_EPISODES_PER_RUN = 1_000_000
 """Most evaluation episodes of a suite per controller (conditions x episodes): reading a run
 for its summary or report holds every stored episode, ~1.5 kB each in memory (so 1.5 GB per
 controller at this limit), and its store takes ~200 B per episode on disk."""
+MAX_EPISODES_ALL_CONTROLLERS = 2_000_000
+"""Most evaluation episodes of a run over all its controllers (controllers x conditions x
+episodes): ~3 GB in memory when the run is read for its summary."""
 MAX_STEPS = 1_000_000
 """Most control periods in an episode (success.time_limit_s / dynamics.dt_s)."""
 

@@ -14,6 +14,7 @@ import zlib
 from typing import Any
 
 import numpy as np
+
 from dockbench.reports.rundata import RunData, episode_key
 
 __all__ = ["impact_values", "profile_curves", "pareto_points", "paired_by_condition", "paired_row", "pooled_differences",

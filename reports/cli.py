@@ -24,9 +24,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from dockbench.reports.compare import compare_runs, comparison_document, format_comparison
-
     from dockbench.errors import ConfigError
+    from dockbench.reports.compare import compare_runs, comparison_document, format_comparison
 
     if args.html is not None:
         target = Path(args.html)

@@ -26,11 +26,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from dockbench.reports.analysis import impact_values
-from dockbench.reports.rundata import RunData, episode_key, load_run
 
 from dockbench.errors import ConfigError
 from dockbench.escape import terminal
+from dockbench.reports.analysis import impact_values
+from dockbench.reports.rundata import RunData, episode_key, load_run
 
 __all__ = ["Comparison", "compare_runs", "format_comparison", "comparison_document", "pairing_mode"]
 

@@ -11,9 +11,8 @@ from __future__ import annotations
 import re
 from typing import Any
 
-from dockbench.reports.document import Document, FigureBlock, KeyValues, Paragraph, Table
-
 from dockbench import __version__
+from dockbench.reports.document import Document, FigureBlock, KeyValues, Paragraph, Table
 
 __all__ = ["render_html", "figure_to_svg"]
 
@@ -46,6 +45,7 @@ def figure_to_svg(block: FigureBlock, id_prefix: str = "") -> str:
     """Draw a figure block into a new figure of its size and return the inline SVG (its ids
     prefixed with ``id_prefix``)."""
     import matplotlib.pyplot as plt
+
     from dockbench.reports import plots
 
     with plt.rc_context(plots.STYLE):

@@ -245,8 +245,9 @@ def _draw_page(page, flows: list[_Flow], footer: str) -> None:
 def render_pdf(doc: Document) -> bytes:
     """The document as PDF bytes (no creation date, so rebuilds differ only in their text)."""
     import matplotlib.pyplot as plt
-    from dockbench.reports import plots
     from matplotlib.backends.backend_pdf import PdfPages
+
+    from dockbench.reports import plots
 
     pages = _paginate(_flows(doc))
     buf = io.BytesIO()

@@ -165,6 +165,18 @@ def test_episodes_override_is_held_to_the_per_run_limit(tmp_path):
     assert snapshot(tmp_path) == before and not (tmp_path / "out").exists()
 
 
+def test_all_controllers_together_are_held_to_a_run_limit(tmp_path):
+    """4 controllers x 2 sea states x 300 000 episodes: each controller within its 1e6, but 2.4e6
+    episodes in all, which a run's summary would need ~3.6 GB to read: refused before anything
+    is written (validation used to pass it and start the run)."""
+    before = snapshot(tmp_path)
+    r = run(["run", "--suite", "smoke", "--controllers", "pid,lqr,kf-lqr,ppo", "--episodes", "300000",
+             "--out", str(tmp_path / "out")], tmp_path)
+    assert_clean_failure(r, "4 controllers x 2 conditions x 300000 episodes is 2400000 episodes, above the "
+                            "2000000 limit of a run")
+    assert snapshot(tmp_path) == before and not (tmp_path / "out").exists()
+
+
 @pytest.mark.parametrize("text,message", [
     ("[simple-pd]\nsuccess_rate = " + "[" * 5000 + "]" * 5000 + "\n", "nests lists or tables more than 64 levels deep"),
     ('[simple-pd]\n"impact_velocity.median" = { max = ' + "9" * 400 + " }\n",

@@ -8,11 +8,11 @@ import re
 
 import numpy as np
 import pytest
-from dockbench.reports.compare import compare_runs
-from dockbench.reports.synthetic import SyntheticController, make_synthetic_run
 from scipy import stats as sps
 
 from dockbench.cli import main
+from dockbench.reports.compare import compare_runs
+from dockbench.reports.synthetic import SyntheticController, make_synthetic_run
 from dockbench.store import ResultStore
 
 BASE = (SyntheticController("pid", 0.3, 5.0, 0.1), SyntheticController("lqr", 0.25, 5.0, 0.0))

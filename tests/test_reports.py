@@ -15,9 +15,9 @@ import sys
 from pathlib import Path
 
 import pytest
-from dockbench.reports.synthetic import SyntheticController, make_synthetic_run
 
 from dockbench.cli import main
+from dockbench.reports.synthetic import SyntheticController, make_synthetic_run
 
 ROOT = Path(__file__).resolve().parents[1]
 EVIL_ID = "<script>alert(1)</script>$x$"
@@ -264,9 +264,8 @@ def test_report_refuses_missing_and_corrupt_stores(tmp_path, capsys):
 def test_report_refuses_unknown_format(tmp_path, capsys):
     err = _error(capsys, ["report", str(tmp_path), "--format", "html,docx"])
     assert "unknown report format 'docx'; valid: html, pdf" in err
-    from dockbench.reports import build_reports
-
     from dockbench.errors import ConfigError
+    from dockbench.reports import build_reports
 
     with pytest.raises(ConfigError, match="no report format given"):
         build_reports(tmp_path, formats=())

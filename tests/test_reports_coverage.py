@@ -12,10 +12,10 @@ import math
 
 import numpy as np
 import pytest
-from dockbench.reports.compare import _median_diff_ci
 from scipy import stats as sps
 
 from dockbench import stats
+from dockbench.reports.compare import _median_diff_ci
 
 
 def test_wilson_interval_coverage():
