@@ -179,7 +179,7 @@ class BatchDescent:
         cfg = self.cfg
         vf = cfg.final_speed_mps
         if cfg.shape == "exponential":
-            # per row, compiled (~5 instead of ~12 us a call at 512 rows), the operations of
+            # per row, compiled (one pass instead of a dozen array temporaries), the operations of
             # c = (h0 + vf/lam) e^(-lam S); h = where(S <= S*, c - vf/lam, -vf (S - S*));
             # h' = where(., -s lam c, -s vf); h'' = where(., -ds lam c + (s lam)^2 c, -ds vf),
             # the scalar factors computed here as those expressions compute them

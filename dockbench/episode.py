@@ -3,7 +3,7 @@
 Owns: the loop controller.reset / act / sim.step, fault isolation inside an episode (a
 controller that raises, returns NaN/inf, or overruns the wall-time limit fails *its episode*
 with the reason recorded), per-decision timing (``time.perf_counter_ns`` around ``act``
-only), and the metrics of DESIGN.md. Does not own: scheduling, workers or storage
+only), and the metrics of docs/suites.md (episode outcomes). Does not own: scheduling, workers or storage
 (``dockbench.harness``, ``dockbench.store``).
 """
 

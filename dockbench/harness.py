@@ -309,8 +309,8 @@ def _worker_main(conn, suite: Suite, specs: list[ControllerSpec], facts: bool = 
 
 def _serve(conn, suite: Suite, specs: list[ControllerSpec], facts: bool) -> None:
     """The worker's loop (see :func:`_worker_main`)."""
-    # one thread per worker: on a 2-core machine two torch/OpenMP threads per process were
-    # measured several times slower under load (research/measurements.md)
+    # one thread per worker: the workers already use every core, and torch/OpenMP threads
+    # on top of them oversubscribe it (several times slower on a loaded 2-core machine)
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
     from dockbench import pin_blas_threads
@@ -343,9 +343,9 @@ def _serve(conn, suite: Suite, specs: list[ControllerSpec], facts: bool) -> None
 
 def _context():
     """Workers fork from a fork server that has loaded the harness and the compiled kernels
-    (:mod:`dockbench.workerinit`), so a worker does not load them itself: one PID worker's
-    first result of an 80-episode task came after ~0.13 s instead of 0.6-1.0 s (2-core VM).
-    Where there is no fork server, workers are spawned."""
+    (:mod:`dockbench.workerinit`), so a worker does not import numba and load the kernels
+    itself, which costs each new process more than a short task's episodes. Where there is
+    no fork server, workers are spawned."""
     methods = mp.get_all_start_methods()
     if "forkserver" in methods:
         ctx = mp.get_context("forkserver")

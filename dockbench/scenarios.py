@@ -53,7 +53,7 @@ def _key_words(suite: Suite, split: str, condition: str, index: int) -> list[int
 
     ``SeedSequence(words + [stream])`` has the identical pool, hence identical streams (numpy
     assembles exactly this array when a spawn key is given; tested against the spawn_key
-    form), at ~1.7 instead of ~8.5 us per stream: numpy coerces a spawn-key tuple in Python.
+    form), and cheaper: numpy coerces a spawn-key tuple element by element in Python.
     """
     seed = _uint32_words(suite.seed)
     seed += [0] * (4 - len(seed))

@@ -9,7 +9,7 @@ velocity and acceleration are analytic at any time. Does not own: where the deck
 Conventions: f in Hz, S(f) in m^2/Hz, moments m_n = integral f^n S(f) df, "Hs" means
 H_m0 = 4 sqrt(m0). The seed paper writes the Phillips prefactor as alpha g^2 / k_w^4 with
 "k_w = 0.016 (von Karman constant)": that is a garbled (2 pi)^4 -- read literally it makes S
-about 2.4e10 times too large (see ../shared/research/waves.md). We implement (2 pi)^-4.
+about 2.4e10 times too large (docs/suites.md, the spectrum). We implement (2 pi)^-4.
 """
 
 from __future__ import annotations
@@ -160,7 +160,7 @@ class HeaveRAO:
     H(s) = wn^2 / (s^2 + 2 zeta wn s + wn^2): unity gain on long waves (the platform corks),
     a resonance near the natural period, and roll-off as w^-2 on short waves. A small pad that
     follows the surface has no RAO (deck = wave elevation). Use zeta of 0.2-0.5 for hulls:
-    lightly damped heave near Tp is unphysical (research/waves.md section 5).
+    lightly damped heave near Tp is unphysical for a hull (docs/suites.md).
     """
 
     natural_period_s: float

@@ -10,8 +10,7 @@ What the server then holds is every worker's to share, so it is moved out of the
 collector's sight (``gc.freeze()`` before the forks, as Python's ``gc`` documentation advises):
 a worker's collections -- ``harness._spare_from_collector`` runs one as it starts -- neither
 walk the ~130 000 objects of these imports nor write to their headers, which would copy
-every page holding one. One PID worker's 80-episode task (offshore, 20 per sea state) took
-0.07-0.10 s instead of 0.17-0.22 s from the pool's start to its last result.
+every page holding one (``benchmarks/bench_gc.py`` measures what the collector costs).
 
 The server and every process it forks are deaf to SIGINT from the start
 (:func:`dockbench.harness.ignore_sigint`): Ctrl-C reaches the whole process group, and it is
