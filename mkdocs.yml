@@ -77,10 +77,12 @@ nav:
   - Gating CI: ci.md
   - Scaling out: scaling.md
   - Performance: performance.md
+  - Python API: python-api.md
   - Security: security.md
   - API reference:
       - Overview: api/index.md
       - Core (dockbench):
+          - dockbench.api: api/dockbench.api.md
           - dockbench.batch: api/dockbench.batch.md
           - dockbench.benchmark: api/dockbench.benchmark.md
           - dockbench.check: api/dockbench.check.md
@@ -104,6 +106,7 @@ nav:
           - dockbench.registry: api/dockbench.registry.md
           - dockbench.rowwise: api/dockbench.rowwise.md
           - dockbench.rundir: api/dockbench.rundir.md
+          - dockbench.safeio: api/dockbench.safeio.md
           - dockbench.scenarios: api/dockbench.scenarios.md
           - dockbench.seastate: api/dockbench.seastate.md
           - dockbench.simulation: api/dockbench.simulation.md

@@ -32,6 +32,22 @@ def pin_blas_threads() -> None:
 
 ENV_ID = "dockbench/DeckLanding-v0"
 
+_API = ("run", "load_run", "Run")
+
+
+def __getattr__(name: str):
+    """``dockbench.run``, ``dockbench.load_run`` and ``dockbench.Run`` (:mod:`dockbench.api`),
+    imported on first use so that ``import dockbench`` stays light."""
+    if name in _API:
+        from dockbench import api
+
+        return getattr(api, name)
+    raise AttributeError(f"module 'dockbench' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_API])
+
 
 def _register_env() -> None:
     try:

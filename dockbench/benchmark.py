@@ -11,7 +11,7 @@ import json
 import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -50,10 +50,15 @@ __all__ = ["RunOptions", "run_benchmark", "write_summary"]
 
 @dataclass
 class RunOptions:
-    """What ``dockbench run`` was asked to do (CLI flags, validated by :func:`run_benchmark`)."""
+    """What ``dockbench run`` (or :func:`dockbench.run`) was asked to do: the user's input
+    only, validated by :func:`run_benchmark`, which never changes it (what validation works
+    out is a private plan)."""
 
     suite: str | None
-    controllers: str | None = None
+    controllers: str | Sequence[str | ControllerSpec] | None = None
+    """``--controllers``' text (ids, ``module:attr``, ``ID=PATH``, comma-separated; None or
+    "all": every registered id), or a list of such items and specs of controller objects
+    (:func:`dockbench.registry.object_spec`), which run in this process (``workers=0``)."""
     episodes: int | None = None
     workers: int | None = None
     out: str | None = None
@@ -67,17 +72,32 @@ class RunOptions:
     trajectories: int | None = None
     """Scenarios per sea state whose trajectories are stored (None: 3, or the resumed run's)."""
     argv: list[str] | None = None
+    """The command line's arguments, recorded in the manifest (None: this process's)."""
+    command: str | None = None
+    """What the manifest records as the command instead of ``dockbench`` + ``argv`` (the
+    Python API records its call)."""
     thresholds: str | None = None
     """``--check FILE``: validated against the run's controllers and sea states before any
     episode runs (the gate itself is judged after the summary, by ``dockbench.check``)."""
-    _configs: dict[str, Any] = field(default_factory=dict, repr=False)
-    _batchable: set[int] = field(default_factory=set, repr=False)
-    _scenario_rows: list[dict[str, Any]] | None = field(default=None, repr=False)
-    warnings: list[str] = field(default_factory=list, repr=False)
-    """Filled by validation: things worth saying that are not errors (the CLI prints them)."""
-    claimed: Path | None = field(default=None, repr=False)
-    """Set by :func:`run_benchmark` once the run directory is claimed: the directory an
-    interrupted run is continued in (``--resume``)."""
+
+
+@dataclass
+class _Plan:
+    """What validation worked out from a :class:`RunOptions`: the run as it will be made."""
+
+    suite: Suite
+    specs: list[ControllerSpec]
+    out: Path
+    manifest: dict[str, Any] | None
+    workers: int
+    trajectories: int = 3
+    configs: dict[str, Any] = field(default_factory=dict)
+    batchable: set[int] = field(default_factory=set)
+    scenario_rows: list[dict[str, Any]] | None = None
+    """The store's facts of every scenario, made by validation (where building a scenario can
+    refuse the suite); None: each comes with its scenario's first episode."""
+    warnings: list[str] = field(default_factory=list)
+    """Things worth saying that are not errors (printed before the run, kept in the manifest)."""
 
 
 def _spec_dict(spec: ControllerSpec) -> dict[str, Any]:
@@ -190,7 +210,7 @@ def _differences(a: Any, b: Any, path: str = "") -> list[tuple[str, Any, Any]]:
         else [(path, a, b)]
 
 
-def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict[str, Any] | None, int]:
+def _validate(opts: RunOptions) -> _Plan:
     if opts.workers is not None and not 0 <= opts.workers <= 256:
         raise ConfigError(f"--workers must be in [0, 256] (0 = in this process), got {opts.workers}")
     if opts.trajectories is not None and not 0 <= opts.trajectories <= 1000:
@@ -245,15 +265,14 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
                           f"episodes is {total} episodes, above the {MAX_EPISODES_ALL_CONTROLLERS} limit of a "
                           "run (reading a run holds ~1.5 kB per episode); split it into runs of fewer "
                           "controllers, sea states or episodes")
-    configs, batchable = {}, set()
+    plan = _Plan(suite, specs, out, manifest, workers)
     for i, spec in enumerate(specs):
-        configs[spec.id] = facts[i]["config"]
+        plan.configs[spec.id] = facts[i]["config"]
         if facts[i]["act_batch"] and not spec.privileged:
-            batchable.add(i)
-        opts.warnings += _trained_elsewhere(spec.id, facts[i]["trained"], suite)
-    opts._configs, opts._batchable = configs, batchable
+            plan.batchable.add(i)
+        plan.warnings += _trained_elsewhere(spec.id, facts[i]["trained"], suite)
     if manifest is not None:
-        _same_controllers(out, manifest, specs, configs)
+        _same_controllers(out, manifest, specs, plan.configs)
         kept = manifest.get("trajectories")  # absent in runs made before it was recorded
         if kept is not None and (isinstance(kept, bool) or not isinstance(kept, int) or not 0 <= kept <= 1000):
             raise RunDirectoryError(f"--resume: {out / 'manifest.json'}: trajectories must be an integer in "
@@ -261,12 +280,11 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
         if opts.trajectories is not None and kept is not None and opts.trajectories != kept:
             raise RunDirectoryError(f"--resume: {out} stores trajectories of {kept} scenarios per sea state; "
                                     "leave out --trajectories to resume it")
-        if opts.trajectories is None:
-            opts.trajectories = kept if kept is not None else 3
-    elif opts.trajectories is None:
-        opts.trajectories = 3
+        plan.trajectories = kept if opts.trajectories is None and kept is not None else plan.trajectories
+    if opts.trajectories is not None:
+        plan.trajectories = opts.trajectories
     if suite.initial.reference != "deck":  # a start below a wave crest is bad input: before writing
-        opts._scenario_rows = _scenario_rows(suite)  # (kept: the store needs these facts anyway)
+        plan.scenario_rows = _scenario_rows(suite)  # (kept: the store needs these facts anyway)
     if opts.thresholds is not None:  # a bad gate file is bad input: say so before the run, not after
         from dockbench.check import load_thresholds
 
@@ -275,14 +293,15 @@ def _validate(opts: RunOptions) -> tuple[Suite, list[ControllerSpec], Path, dict
                                               "conditions": {c.name: {} for c in suite.conditions}})
         except ConfigError as exc:
             raise ConfigError(f"--check: {exc}") from None
-    return suite, specs, out, manifest, workers
+    return plan
 
 
-def _controller_items(text: str | None) -> list[str]:
-    """The items of ``--controllers`` (None or "all": every registered id)."""
-    if text is None or text.strip() == "all":
+def _controller_items(text: str | Sequence[str | ControllerSpec] | None) -> list[str | ControllerSpec]:
+    """The items of ``--controllers`` (None or "all": every registered id), or of a list."""
+    if text is None or (isinstance(text, str) and text.strip() == "all"):
         return list(available_controllers())
-    return [t for t in (s.strip() for s in text.split(",")) if t]
+    parts = text.split(",") if isinstance(text, str) else text
+    return [t for t in (p.strip() if isinstance(p, str) else p for p in parts) if t]
 
 
 def _builtin_item(item: str) -> bool:
@@ -318,7 +337,13 @@ def _controllers(suite: Suite, opts: RunOptions, workers: int, *, manifest: dict
     if manifest is None:
         items = _controller_items(opts.controllers)
         resolve = (parse_controller_list, (opts.controllers,), tm)
-        builtin = all(_builtin_item(t) for t in items)
+        objects = [t.id for t in items if isinstance(t, ControllerSpec)]
+        if objects and (workers != 0 or opts.backend != "local"):
+            raise ConfigError(f"controller objects ({', '.join(map(repr, objects))}) run in the process that "
+                              "made them: run with workers=0 and the local backend, or name their class as "
+                              "'module:attr' to run them in worker processes")
+        # objects come with workers=0, which runs every controller in this process (trusted code)
+        builtin = bool(objects) or all(_builtin_item(t) for t in items)
     else:  # a resumed run's ids (its manifest's code references are checked in the resolving)
         items = None
         resolve = (_specs_from_manifest, (manifest, out), tm)
@@ -462,34 +487,40 @@ def run_benchmark(opts: RunOptions, after: Callable[[Path, dict[str, Any]], Any]
     Raises:
         DockbenchError: bad input (before anything is written) or a run directory that
             cannot be written.
-        KeyboardInterrupt: Ctrl-C (or SIGTERM, as the CLI raises it); once the run
-            directory is claimed (``opts.claimed``), every episode stored so far is kept
-            there, and ``--resume`` continues the run."""
-    suite, specs, out, manifest, workers = _validate(opts)
-    for text in opts.warnings:
+        KeyboardInterrupt: Ctrl-C (or SIGTERM, as the CLI raises it). Once the run directory
+            is claimed, the exception carries it as ``run_dir`` (else None): every episode
+            stored so far is kept there, and ``--resume`` continues the run."""
+    plan = _validate(opts)
+    for text in plan.warnings:
         print(f"dockbench: warning: {terminal(text)}", file=sys.stderr)
     # -- from here on, files are written -------------------------------------------------
-    out, lock = _claim(out, opts, suite.name)
-    opts.claimed = out
+    out, lock = None, None
     try:
-        out, summary = _run_in(out, opts, suite, specs, manifest, workers)
+        out, lock = _claim(plan.out, opts, plan.suite.name)
+        plan.out = out
+        summary = _run_in(plan, opts)
         if after is not None:
             after(out, summary)
         return out, summary
+    except KeyboardInterrupt as exc:
+        exc.run_dir = out  # where the episodes stored so far are (None: nothing claimed yet)
+        raise
     finally:
         if lock is not None:
             lock.close()
 
 
-def _run_in(out: Path, opts: RunOptions, suite: Suite, specs: list[ControllerSpec],
-            manifest: dict[str, Any] | None, workers: int) -> tuple[Path, dict[str, Any]]:
+def _run_in(plan: _Plan, opts: RunOptions) -> dict[str, Any]:
+    out, manifest, workers = plan.out, plan.manifest, plan.workers
     if manifest is None:
-        controllers = [{**_spec_dict(s), "config": opts._configs.get(s.id, {})} for s in specs]
-        manifest = make_manifest(suite_dict=suite_to_dict(suite), controllers=controllers,
+        controllers = [{**_spec_dict(s), "config": plan.configs.get(s.id, {})} for s in plan.specs]
+        manifest = make_manifest(suite_dict=suite_to_dict(plan.suite), controllers=controllers,
                                  workers=workers, backend=opts.backend, argv=opts.argv)
-        manifest["trajectories"] = opts.trajectories
-        if opts.warnings:
-            manifest["warnings"] = list(opts.warnings)
+        if opts.command is not None:
+            manifest["command"] = opts.command
+        manifest["trajectories"] = plan.trajectories
+        if plan.warnings:
+            manifest["warnings"] = list(plan.warnings)
     else:
         manifest.setdefault("resumed", []).append(
             {"at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "workers": workers, "backend": opts.backend})
@@ -501,11 +532,10 @@ def _run_in(out: Path, opts: RunOptions, suite: Suite, specs: list[ControllerSpe
         elif stored_fp != fp:
             raise RunDirectoryError(f"{out}/results.sqlite belongs to another suite than its manifest")
         write_json(out / "manifest.json", manifest)
-        if opts._scenario_rows is not None:  # made by validation; else each comes with its first episode
-            _store_scenarios(store, opts._scenario_rows)
-        _run(store, suite, specs, workers, opts)
-        summary = write_summary(out, store, manifest)
-    return out, summary
+        if plan.scenario_rows is not None:  # made by validation; else each comes with its first episode
+            _store_scenarios(store, plan.scenario_rows)
+        _run(store, plan, opts)
+        return write_summary(out, store, manifest)
 
 
 def _scenario_rows(suite: Suite) -> list[dict[str, Any]]:
@@ -528,12 +558,13 @@ def _store_scenarios(store: ResultStore, rows: list[dict[str, Any]]) -> None:
         store.add_scenarios(rows)
 
 
-def _run(store: ResultStore, suite: Suite, specs: list[ControllerSpec], workers: int, opts: RunOptions) -> None:
+def _run(store: ResultStore, plan: _Plan, opts: RunOptions) -> None:
     from dockbench.harness import plan_work, run_items
     from dockbench.progress import RunProgress
 
+    suite, specs, workers = plan.suite, plan.specs, plan.workers
     done = store.done_keys()
-    items = plan_work(suite, specs, done, trajectories_per_condition=opts.trajectories)
+    items = plan_work(suite, specs, done, trajectories_per_condition=plan.trajectories)
     total = len(items) + sum(1 for d in done if d[0] in {s.id for s in specs})
     progress = RunProgress(total, total - len(items), enabled=opts.progress)
 
@@ -557,7 +588,7 @@ def _run(store: ResultStore, suite: Suite, specs: list[ControllerSpec], workers:
             from dockbench.raybackend import run_items_ray
 
             run_items_ray(suite, specs, items, sink, workers=workers, address=opts.ray_address,
-                          batchable=opts._batchable, scenario_facts=opts._scenario_rows is None)
+                          batchable=plan.batchable, scenario_facts=plan.scenario_rows is None)
         else:
-            run_items(suite, specs, items, sink, workers=workers, batchable=opts._batchable,
-                      scenario_facts=opts._scenario_rows is None)
+            run_items(suite, specs, items, sink, workers=workers, batchable=plan.batchable,
+                      scenario_facts=plan.scenario_rows is None)

@@ -34,11 +34,12 @@ def _raise_terminated(signum, frame):
     raise _Terminated
 
 
-def _interrupted(opts, args: argparse.Namespace) -> str:
-    """The line an interrupted command ends with: for a run, how to continue it."""
+def _interrupted(opts, args: argparse.Namespace, exc: KeyboardInterrupt) -> str:
+    """The line an interrupted command ends with: for a run, how to continue it (``exc``
+    carries the run directory once :func:`~dockbench.benchmark.run_benchmark` claimed one)."""
     if opts is None:
         return "dockbench: interrupted"
-    out = opts.claimed
+    out = getattr(exc, "run_dir", None)
     if out is None:
         return "dockbench: interrupted before the run started; nothing was written"
     if not (out / "manifest.json").is_file():
@@ -397,7 +398,7 @@ def _main(argv: Sequence[str] | None) -> int:
         print(f"dockbench: error: {terminal(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt as exc:
-        print(_interrupted(getattr(args, "run_options", None), args), file=sys.stderr)
+        print(_interrupted(getattr(args, "run_options", None), args, exc), file=sys.stderr)
         return 128 + (signal.SIGTERM if isinstance(exc, _Terminated) else signal.SIGINT)
     finally:
         if restore is not None:

@@ -10,9 +10,11 @@ imported only when a controller is built.
 
 from __future__ import annotations
 
+import copy
 import importlib
 import inspect
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from importlib.metadata import entry_points
 from pathlib import Path
@@ -26,11 +28,13 @@ from dockbench.ids import (
     controller_label,
     id_rule,
     is_controller_id,
+    suggest_id,
     suggest_name,
 )
 
 __all__ = ["ControllerEntry", "ControllerSpec", "available_controllers", "resolve_controller",
-           "build_controller", "check_target", "parse_controller_list", "ENTRY_POINT_GROUP"]
+           "build_controller", "check_target", "object_spec", "parse_controller_list", "ENTRY_POINT_GROUP",
+           "OBJECT_TARGET"]
 
 ENTRY_POINT_GROUP = "dockbench.controllers"
 
@@ -82,6 +86,8 @@ class ControllerSpec:
     target: str
     options: tuple[tuple[str, Any], ...] = field(default_factory=tuple)
     privileged: bool = False
+    instance: Any = field(default=None, compare=False, repr=False)
+    """A controller object (:func:`object_spec`): built as a copy of it, in this process only."""
     trust_model: bool = False
     """``--trust-model`` on this command line: passed to the factory, never stored as an option
     (a run directory records it for provenance only; nothing reads it back from a file)."""
@@ -207,15 +213,28 @@ def _unknown(name: str, registry: dict[str, ControllerEntry], *, usage: str = ""
         "or give module:attr of your own controller")
 
 
-def parse_controller_list(text: str | None, *, trust_model: bool = False) -> list[ControllerSpec]:
-    """``--controllers`` -> specs (default: every registered controller). Ids must be unique."""
-    if text is None or text.strip() == "all":
-        items = list(available_controllers())
+def parse_controller_list(text: str | Sequence[str | ControllerSpec] | None, *,
+                          trust_model: bool = False) -> list[ControllerSpec]:
+    """``--controllers`` -> specs (default: every registered controller). Ids must be unique.
+
+    Args:
+        text: the comma-separated text of ``--controllers`` (None or "all": every registered
+            id), or a list of its items, where a :class:`ControllerSpec` (an object's,
+            :func:`object_spec`) stands for itself.
+        trust_model: as ``--trust-model``.
+
+    Raises:
+        ConfigError: an item does not resolve, the list is empty, or an id is named twice.
+    """
+    if text is None or (isinstance(text, str) and text.strip() == "all"):
+        items: list[str | ControllerSpec] = list(available_controllers())
     else:
-        items = [t for t in (s.strip() for s in text.split(",")) if t]
+        parts = text.split(",") if isinstance(text, str) else text
+        items = [t for t in (p.strip() if isinstance(p, str) else p for p in parts) if t]
         if not items:
             raise ConfigError("--controllers is empty; give ids like lqr,mpc or 'all'")
-    specs = [resolve_controller(t, trust_model=trust_model) for t in items]
+    specs = [t if isinstance(t, ControllerSpec) else resolve_controller(t, trust_model=trust_model)
+             for t in items]
     seen: set[str] = set()
     for s in specs:
         if s.id in seen:
@@ -247,6 +266,35 @@ def check_target(obj: Any, target: str) -> None:
                                       "class with reset() and act(), or a Python function that returns one")
 
 
+OBJECT_TARGET = "object:"
+"""How a manifest records a controller object: ``object:module:qualname`` of its class (a
+record for the reader, never imported)."""
+
+
+def object_spec(controller: Any) -> ControllerSpec:
+    """A spec for a controller object made in this process (a notebook cell, a script).
+
+    Its id is its ``name`` if it has one (checked as an id), else its class name made
+    kebab-case (``HoverThenDrop`` -> ``hover-then-drop``). It runs in the process that made
+    it (``workers=0``): each process that runs it builds a deep copy, so the object itself is
+    never changed by a run. ``privileged = True`` on it gets it the exact deck, as on a class.
+
+    Raises:
+        ControllerNotFoundError: the object has no callable ``reset`` and ``act``.
+        ConfigError: its ``name`` is not a controller id.
+    """
+    cls = type(controller)
+    target = f"{OBJECT_TARGET}{cls.__module__}:{cls.__qualname__}"
+    for method in ("reset", "act"):
+        if not callable(getattr(controller, method, None)):
+            raise ControllerNotFoundError(f"{cls.__qualname__} object has no callable {method}(); a controller "
+                                          "needs name, reset(spec) and act(obs) (see dockbench.controller.Controller)")
+    name = getattr(controller, "name", None)
+    cid = check_controller_id(name, f"{cls.__qualname__} object: name") if isinstance(name, str) \
+        else suggest_id(cls.__name__)
+    return ControllerSpec(cid, target, (), bool(getattr(controller, "privileged", False)), instance=controller)
+
+
 def build_controller(spec: ControllerSpec) -> Any:
     """Instantiate the controller a spec names (in whatever process runs it).
 
@@ -258,6 +306,8 @@ def build_controller(spec: ControllerSpec) -> Any:
         ControllerNotFoundError: the target is not a controller class or factory, or it
             built an object without callable ``reset``/``act``.
     """
+    if spec.instance is not None:
+        return copy.deepcopy(spec.instance)
     obj = _import_target(spec.target)
     check_target(obj, spec.target)
     kwargs = spec.kwargs

@@ -414,22 +414,27 @@ def test_resume_keeps_the_runs_trajectory_setting(tmp_path):
 def test_a_run_directory_in_use_is_refused(tmp_path):
     """A second run into a directory a run is writing -- with --force, or resuming it -- is
     refused while the first holds its lock; the first finishes with everything it wrote."""
-    # 12 episodes per sea state: the first run must outlast two refused ones, each of which
-    # probes the user's controller in a process of its own before it meets the lock
-    args = ["run", "--suite", "smoke", "--controllers", f"{UC}:Slow", "--episodes", "12", "--workers", "1"]
+    # the first run's controller waits at its second decision until the test opens the gate: it
+    # holds the directory while two other runs are refused, however slow the machine
+    gate = tmp_path / "gate"
+    gate.touch()
+    args = ["run", "--suite", "smoke", "--controllers", f"{UC}:Gated", "--episodes", "12", "--workers", "1"]
     out = tmp_path / "busy"
     proc = subprocess.Popen([sys.executable, "-m", "dockbench.cli", *args, "--out", str(out), "--no-report"],
-                            env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                            env={**ENV, "DOCKBENCH_TEST_GATE": str(gate)}, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120
         while not (out / "manifest.json").exists() and time.monotonic() < deadline:
             time.sleep(0.05)
         assert proc.poll() is None, "the first run ended before the test could race it"
         for extra in (["--force"], ["--resume"]):
-            r = cli(*(args if extra == ["--force"] else ["run", "--controllers", f"{UC}:Slow"]), "--out", str(out),
+            r = cli(*(args if extra == ["--force"] else ["run", "--controllers", f"{UC}:Gated"]), "--out", str(out),
                     *extra)
             assert r.returncode == 2 and "is in use by another dockbench run" in r.stderr, (extra, r.stderr)
+        assert proc.poll() is None  # it was still running, holding the lock, throughout
     finally:
+        gate.unlink(missing_ok=True)
         _, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
     assert len(comparable_rows(out)) == 24 and (out / "summary.json").exists()
