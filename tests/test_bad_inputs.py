@@ -292,12 +292,17 @@ POLICY_CASES = [
 ]
 
 
+def run_with_policy(tmp_path: Path, policy: Path, run=run):
+    """``dockbench run`` of ``ppo=policy`` on one smoke episode per sea state, in this process."""
+    return run(["run", "--suite", "smoke", "--controllers", f"ppo={policy}", "--episodes", "1", "--workers", "0",
+                "--out", str(tmp_path / "out"), "--no-report", "--no-progress"], tmp_path)
+
+
 @pytest.mark.parametrize("name,make,messages", POLICY_CASES, ids=[c[0] for c in POLICY_CASES])
 def test_bad_policy_files(tmp_path, name, make, messages):
     policy = make(tmp_path / "policy")
     before = snapshot(tmp_path)
-    r = run(["run", "--suite", "smoke", "--controllers", f"ppo={policy}", "--episodes", "1", "--workers", "0",
-             "--out", str(tmp_path / "out"), "--no-report", "--no-progress"], tmp_path)
+    r = run_with_policy(tmp_path, policy)
     for message in messages:
         assert_clean_failure(r, message)
     assert not (tmp_path / "policy" / MARKER).exists()  # nothing was unpickled

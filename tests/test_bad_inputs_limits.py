@@ -296,8 +296,7 @@ POLICY_CASES = [
 def test_policy_files_beyond_the_limits(tmp_path, name, make, message):
     policy = make(tmp_path / "policy")
     before = snapshot(tmp_path)
-    r = run(["run", "--suite", "smoke", "--controllers", f"ppo={policy}", "--episodes", "1", "--workers", "0",
-             "--out", str(tmp_path / "out"), "--no-report", "--no-progress"], tmp_path)
+    r = test_bad_inputs.run_with_policy(tmp_path, policy, run=run)  # this module's run: memory-capped
     assert_clean_failure(r, message)
     assert snapshot(tmp_path) == before and not (tmp_path / "out").exists()
 
