@@ -35,7 +35,19 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
     """Wilson score interval for a binomial proportion (Wilson 1927). (0, 1) when n = 0.
 
     It always contains k/n: at k = 0 (k = n) its lower (upper) end is exactly 0 (1), where the
-    formula's rounding gives ~1e-17 (0.9999999999999999), which drew negative error bars."""
+    formula's rounding gives ~1e-17 (0.9999999999999999), which drew negative error bars.
+
+    Args:
+        successes: Number of successes k, an integer in ``[0, n]``.
+        n: Number of trials; ``n <= 0`` gives the vacuous interval (0, 1).
+        confidence: Two-sided confidence level in (0, 1).
+
+    Returns:
+        The interval ``(lo, hi)``, with ``0 <= lo <= k/n <= hi <= 1``.
+
+    Raises:
+        ValueError: If ``successes`` is outside ``[0, n]`` (for ``n > 0``).
+    """
     if n <= 0:
         return (0.0, 1.0)
     if not 0 <= successes <= n:
@@ -51,7 +63,16 @@ def wilson_interval(successes: int, n: int, confidence: float = 0.95) -> tuple[f
 
 
 def iqm(x, axis: int = -1) -> np.ndarray | float:
-    """Interquartile mean: the mean of the middle 50 % (scipy's trim_mean with 25 % cut)."""
+    """Interquartile mean: the mean of the middle 50 % (scipy's trim_mean with 25 % cut).
+
+    Args:
+        x: Array-like of values, any shape.
+        axis: Axis along which the IQM is taken.
+
+    Returns:
+        The IQM in the units of ``x``: a float for 1-D input, otherwise an array with
+            ``axis`` removed.
+    """
     return sps.trim_mean(x, 0.25, axis=axis)
 
 
@@ -65,6 +86,7 @@ STATISTICS = {
     "iqm": iqm,
     "p95": _p95,
 }
+"""The location/tail statistics :func:`describe` reports, name to ``f(a, axis=-1)``."""
 
 
 BOOTSTRAPPED = ("mean", "iqm")
@@ -100,7 +122,17 @@ def quantile_interval(a: Sequence[float], p: float, confidence: float = 0.95) ->
 
     An end the sample is too small to give is None: the median needs 6 values, a p95's upper
     end 72 (below, even the sample maximum exceeds the p95 with probability < 97.5 %). Returns
-    None when neither end exists."""
+    None when neither end exists.
+
+    Args:
+        a: Sample values, shape ``(n,)``, assumed finite.
+        p: Quantile level in (0, 1), e.g. 0.5 for the median.
+        confidence: Two-sided confidence level in (0, 1).
+
+    Returns:
+        ``[lo, hi]`` in the units of ``a``, either end None where the sample is too small
+            to give it; None when ``a`` is empty or neither end exists.
+    """
     s = np.sort(np.asarray(a, dtype=float))
     if s.size == 0:
         return None
@@ -120,6 +152,19 @@ def describe(x: Sequence[float], *, seed: int = 0, n_resamples: int = 2000,
 
     Returns ``{"n", "median", "median_ci95": [lo, hi] | None, "mean", ..., "ci95"}`` where
     ``ci95`` repeats the median's interval (the headline statistic); with no data all are None.
+
+    Args:
+        x: Sample values, shape ``(n,)``; None and non-finite entries (no landing) are
+            dropped before anything is computed.
+        seed: Seed of the bootstrap's random generator, so intervals are reproducible.
+        n_resamples: Number of bootstrap resamples for the mean's and the IQM's interval.
+        confidence: Two-sided confidence level in (0, 1) of every interval.
+
+    Returns:
+        A dict with ``"n"`` (the number of finite values), for each name in
+            :data:`STATISTICS` its point value and its ``"<name>_ci95"`` interval
+            (``[lo, hi]``, an end None where the sample cannot give it, or None), and
+            ``"ci95"``; values are in the units of ``x``.
     """
     a = np.asarray([v for v in x if v is not None and math.isfinite(v)], dtype=float)
     out: dict[str, object] = {"n": int(a.size)}
@@ -172,7 +217,15 @@ def describe(x: Sequence[float], *, seed: int = 0, n_resamples: int = 2000,
 
 def penalized(*samples: np.ndarray) -> list[np.ndarray]:
     """Non-finite values (no landing) become one common value larger than any observation
-    in any of ``samples``, so failures rank worst and two failures tie."""
+    in any of ``samples``, so failures rank worst and two failures tie.
+
+    Args:
+        *samples: Array-likes of values (any shapes); NaN or inf marks a failure.
+
+    Returns:
+        One float array per sample, same shape, with every non-finite entry replaced by
+            the common penalty value.
+    """
     arrays = [np.asarray(x, dtype=float) for x in samples]
     finite = [a[np.isfinite(a)] for a in arrays]
     top = max((f.max() for f in finite if f.size), default=0.0)
@@ -186,6 +239,17 @@ def paired_wilcoxon(a: Sequence[float], b: Sequence[float]) -> tuple[float, floa
     Non-finite entries (no landing) rank worst. Pairs where both failed carry no information
     and are dropped (zero differences, Wilcoxon's zero_method). Returns (statistic, p, n_used);
     p = 1 when no pair differs.
+
+    Args:
+        a: Values of the first controller, shape ``(n,)``, one per scenario.
+        b: Values of the second controller on the same scenarios, shape ``(n,)``.
+
+    Returns:
+        ``(statistic, p, n_used)``: the Wilcoxon statistic, the two-sided p-value and the
+            number of pairs that differ.
+
+    Raises:
+        ValueError: If ``a`` and ``b`` differ in shape.
     """
     x, y = penalized(np.asarray(a, float), np.asarray(b, float))
     if x.shape != y.shape:
@@ -203,7 +267,15 @@ def paired_wilcoxon(a: Sequence[float], b: Sequence[float]) -> tuple[float, floa
 def paired_direction(a: Sequence[float], b: Sequence[float]) -> int:
     """Which way :func:`paired_wilcoxon` leans: +1 if ``a`` is the lower (better) sample, -1
     if ``b`` is, 0 on a tie -- from the signed-rank sums of the same penalized differences the
-    test uses (failures worst), so a significant test and its direction always agree."""
+    test uses (failures worst), so a significant test and its direction always agree.
+
+    Args:
+        a: Values of the first controller, shape ``(n,)``, one per scenario.
+        b: Values of the second controller on the same scenarios, shape ``(n,)``.
+
+    Returns:
+        +1, -1 or 0 as above.
+    """
     x, y = penalized(np.asarray(a, float), np.asarray(b, float))
     d = x - y
     d = d[d != 0]
@@ -216,7 +288,14 @@ def paired_direction(a: Sequence[float], b: Sequence[float]) -> int:
 
 def holm(pvalues: Sequence[float]) -> list[float]:
     """Holm-Bonferroni adjusted p-values (step-down, monotone, capped at 1). A NaN (no test
-    possible) stays NaN and is not counted in the family."""
+    possible) stays NaN and is not counted in the family.
+
+    Args:
+        pvalues: Raw p-values of the family, shape ``(m,)``; NaN for no test.
+
+    Returns:
+        The adjusted p-values, in the order of ``pvalues``.
+    """
     p = np.asarray(pvalues, dtype=float)
     valid = np.flatnonzero(~np.isnan(p))
     m = valid.size
@@ -234,7 +313,15 @@ def holm_apart(pvalues: dict[str, float], apart: set[str]) -> dict[str, float]:
     The privileged bound (the oracle) is shown, never ranked, so it is no member of the family
     that corrects the real controllers' tests. (Holm being step-down, an oracle with the
     smallest p, the usual case, would not change their adjusted values; one with a larger p
-    would raise them.)"""
+    would raise them.)
+
+    Args:
+        pvalues: Raw p-value per controller id; NaN for no test.
+        apart: Ids corrected as a family of their own (e.g. the oracle).
+
+    Returns:
+        The adjusted p-value per id, keys in the order of ``pvalues``.
+    """
     out: dict[str, float] = {}
     for family in ([c for c in pvalues if c not in apart], [c for c in pvalues if c in apart]):
         out.update(zip(family, holm([pvalues[c] for c in family]) if family else []))
@@ -258,6 +345,21 @@ def probability_of_improvement(a_by_task: Sequence[Sequence[float]], b_by_task: 
     P(A > B) = (1/K) sum_k P(X_k < Y_k), X_k and Y_k the per-episode values of A and B on task
     (sea state) k; failures rank worst. CI: stratified bootstrap, resampling episodes within
     each task, seeded.
+
+    Args:
+        a_by_task: Per-task samples of A, one sequence of per-episode values per task.
+        b_by_task: Per-task samples of B, the same tasks in the same order.
+        seed: Seed of the bootstrap's random generator.
+        n_resamples: Number of stratified bootstrap resamples.
+        confidence: Two-sided confidence level in (0, 1) of the interval.
+
+    Returns:
+        ``{"poi": P(A > B), "ci95": [lo, hi]}``, probabilities in [0, 1]; the interval
+            always contains the point value.
+
+    Raises:
+        ValueError: If there are no tasks, the two lists differ in length, or a task has
+            an empty sample.
     """
     if not a_by_task or len(a_by_task) != len(b_by_task) or any(
             len(a) == 0 or len(b) == 0 for a, b in zip(a_by_task, b_by_task)):
@@ -276,7 +378,16 @@ def probability_of_improvement(a_by_task: Sequence[Sequence[float]], b_by_task: 
 
 
 def performance_profile(x: Sequence[float], taus: Sequence[float]) -> list[float]:
-    """Share of episodes with value <= tau, for each tau (failures never count)."""
+    """Share of episodes with value <= tau, for each tau (failures never count).
+
+    Args:
+        x: Per-episode values, shape ``(n,)``; None (or NaN) marks a failure.
+        taus: Thresholds, in the units of ``x``.
+
+    Returns:
+        The share in [0, 1] for each tau, in the order of ``taus``; all 0 when ``x`` is
+            empty.
+    """
     a = np.asarray([v if v is not None else math.inf for v in x], dtype=float)
     if a.size == 0:
         return [0.0 for _ in taus]
@@ -284,7 +395,15 @@ def performance_profile(x: Sequence[float], taus: Sequence[float]) -> list[float
 
 
 def pareto_front(points: dict[str, tuple[float, float]]) -> list[str]:
-    """Names whose (impact, time) is not dominated (both lower-is-better)."""
+    """Names whose (impact, time) is not dominated (both lower-is-better).
+
+    Args:
+        points: ``(impact velocity, time to land)`` per controller name; a pair with a
+            non-finite member is never on the front.
+
+    Returns:
+        The non-dominated names, in the order of ``points``.
+    """
     front = []
     for name, (v, t) in points.items():
         if not (math.isfinite(v) and math.isfinite(t)):
