@@ -32,6 +32,7 @@ __all__ = ["atomic_write_text", "atomic_write_bytes", "write_json", "read_manife
            "suite_fingerprint"]
 
 RUN_FILES = ("manifest.json", "results.sqlite", "summary.json", "report.html", "report.pdf")
+"""The main files of a run directory: its manifest, results, summary and reports."""
 RUN_DIR_FILES = (*RUN_FILES, "results.sqlite-wal", "results.sqlite-shm", "check.json", "leaderboard.md",
                  "episodes.csv", "episodes.parquet", ".lock")
 """Everything dockbench itself puts in a run directory (``--force`` removes exactly these)."""
@@ -45,7 +46,14 @@ _OWN_TEMPORARY = re.compile(rf"\.(?:{_OWN_NAMES})\.(?:[a-z0-9_]{{8}}\.)?tmp")
 def own_files(out: Path) -> list[Path]:
     """The files in ``out`` that dockbench wrote and ``--force`` may remove: regular files (not
     directories, links or special files) named as dockbench names them (``RUN_DIR_FILES`` and
-    its temporary files), the lock excepted."""
+    its temporary files), the lock excepted.
+
+    Args:
+        out: An existing run directory.
+
+    Returns:
+        The paths of those files, sorted.
+    """
     return sorted(p for p in out.iterdir() if p.name != ".lock" and _is_own(p))
 
 
@@ -60,7 +68,14 @@ def _is_own(p: Path) -> bool:
 
 def foreign_files(out: Path) -> list[str]:
     """Names in ``out`` that dockbench did not write: anything but :func:`own_files` and the lock
-    (a directory or link under one of dockbench's names counts as foreign)."""
+    (a directory or link under one of dockbench's names counts as foreign).
+
+    Args:
+        out: An existing directory, typically an ``--out`` about to be replaced.
+
+    Returns:
+        The names (not paths) of those entries, sorted.
+    """
     own = {p.name for p in own_files(out)}
     return sorted(p.name for p in out.iterdir() if p.name not in own and not (p.name == ".lock" and _is_own(p)))
 
@@ -70,7 +85,18 @@ _DEPENDENCIES = ("numpy", "scipy", "gymnasium", "control", "casadi", "osqp", "fi
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
-    """Replace ``path`` with ``data`` atomically: readers see the old file or the new one."""
+    """Replace ``path`` with ``data`` atomically: readers see the old file or the new one.
+
+    The data is written to a temporary file beside ``path``, fsynced, then renamed over it; on
+    failure the temporary file is removed and ``path`` is left as it was.
+
+    Args:
+        path: The file to create or replace; its directory must exist.
+        data: The complete new content.
+
+    Raises:
+        RunDirectoryError: The file cannot be written (an ``OSError``), naming ``path``.
+    """
     path = Path(path)
     try:
         _atomic_write(path, data)
@@ -98,10 +124,30 @@ def _atomic_write(path: Path, data: bytes) -> None:
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
+    """Replace ``path`` with ``text`` (UTF-8) atomically, as :func:`atomic_write_bytes`.
+
+    Args:
+        path: The file to create or replace; its directory must exist.
+        text: The complete new content.
+
+    Raises:
+        RunDirectoryError: The file cannot be written, naming ``path``.
+    """
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def write_json(path: str | Path, data: Any) -> None:
+    """Write ``data`` as indented JSON (and a final newline) to ``path`` atomically.
+
+    Args:
+        path: The file to create or replace; its directory must exist.
+        data: A JSON-serializable value; NaN and infinities are not allowed.
+
+    Raises:
+        ValueError: ``data`` holds a NaN or an infinity (nothing is written).
+        TypeError: ``data`` holds a value JSON cannot represent (nothing is written).
+        RunDirectoryError: The file cannot be written, naming ``path``.
+    """
     atomic_write_text(path, json.dumps(data, indent=2, sort_keys=False, allow_nan=False) + "\n")
 
 
@@ -114,6 +160,13 @@ def read_json_document(path: str | Path, what: str) -> Any:
     ``dockbench.safeio.LIMITS_MB``), nested at most ``safeio.MAX_DEPTH`` deep, its numbers
     finite. What it must contain is the caller's (:func:`read_manifest`, :func:`read_summary`).
 
+    Args:
+        path: The JSON file to read.
+        what: Which kind of file it is; selects the size limit and names it in messages.
+
+    Returns:
+        The parsed JSON value (not yet checked against any schema).
+
     Raises:
         FileNotFoundError: ``path`` does not exist (callers say what that means).
         RunDirectoryError: anything else, naming the file.
@@ -125,6 +178,12 @@ def read_json_document(path: str | Path, what: str) -> Any:
 
 def read_manifest(run_dir: str | Path) -> dict[str, Any]:
     """``DIR/manifest.json``, checked against the manifest's schema (:func:`check_manifest`).
+
+    Args:
+        run_dir: The run directory.
+
+    Returns:
+        The manifest as a dict (see :func:`make_manifest` for its keys).
 
     Raises:
         RunDirectoryError: ``run_dir`` is no run directory, or its manifest is damaged.
@@ -156,6 +215,10 @@ def check_manifest(data: Any, p: Path) -> None:
     """What readers of a manifest rely on: a resolved suite (``dockbench.suites.check_suite_record``:
     every field of its type and range), controllers with an id and a target, and the optional
     fields (versions, platform, resumed, ...) of their types, null allowed.
+
+    Args:
+        data: The parsed manifest.
+        p: The manifest's path, named in messages.
 
     Raises:
         RunDirectoryError: naming ``p`` and the key.
@@ -201,6 +264,12 @@ def _check_types(p: Path, where: str, table: dict[str, Any], fields: dict[str, t
 def read_summary(run_dir: str | Path) -> dict[str, Any]:
     """``DIR/summary.json``, checked against the summary's schema (``dockbench.summary.check_summary``).
 
+    Args:
+        run_dir: The run directory.
+
+    Returns:
+        The summary as returned by ``dockbench.summary.check_summary``.
+
     Raises:
         RunDirectoryError: there is none (the run did not finish), or it is damaged.
     """
@@ -216,7 +285,15 @@ def read_summary(run_dir: str | Path) -> dict[str, Any]:
 
 
 def suite_fingerprint(suite_dict: dict[str, Any]) -> str:
-    """A stable text of the resolved suite, without where it was loaded from."""
+    """A stable text of the resolved suite, without where it was loaded from.
+
+    Args:
+        suite_dict: The resolved suite as stored in the manifest; its ``"source"`` key is
+            ignored.
+
+    Returns:
+        JSON text with sorted keys: two suites resolve alike exactly when their texts are equal.
+    """
     d = {k: v for k, v in suite_dict.items() if k != "source"}
     return json.dumps(d, sort_keys=True)
 
@@ -243,6 +320,21 @@ def _versions() -> dict[str, str | None]:
 
 def make_manifest(*, suite_dict: dict[str, Any], controllers: list[dict[str, Any]], workers: int,
                   backend: str, argv: list[str] | None = None) -> dict[str, Any]:
+    """The manifest of a new run: what was run, with which versions, where and how.
+
+    Args:
+        suite_dict: The resolved suite.
+        controllers: One table per controller, each with an ``"id"`` and a ``"target"``.
+        workers: Number of worker processes.
+        backend: Name of the execution backend.
+        argv: The command's arguments after ``dockbench``; None takes ``sys.argv[1:]``.
+
+    Returns:
+        A dict with ``dockbench_version``, ``created`` (local time, ISO 8601), ``command``,
+            ``suite``, ``controllers``, ``workers``, ``backend``, ``versions`` (of dockbench,
+            Python and the dependencies, None where not installed), ``platform`` and
+            ``git_revision`` (None outside a git checkout).
+    """
     return {
         "dockbench_version": __version__,
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
@@ -260,7 +352,14 @@ def make_manifest(*, suite_dict: dict[str, Any], controllers: list[dict[str, Any
 
 
 def default_out_dir(suite_name: str) -> Path:
-    """``runs/<suite>-<timestamp>``, with a -2, -3, ... suffix if a run of that second exists."""
+    """``runs/<suite>-<timestamp>``, with a -2, -3, ... suffix if a run of that second exists.
+
+    Args:
+        suite_name: The suite's name, the first part of the directory's name.
+
+    Returns:
+        A path, relative to the working directory, that does not exist yet.
+    """
     base = Path("runs") / f"{suite_name}-{time.strftime('%Y%m%d-%H%M%S')}"
     out, n = base, 1
     while out.exists():
@@ -270,7 +369,20 @@ def default_out_dir(suite_name: str) -> Path:
 
 
 def check_out_dir(out: Path, *, resume: bool, force: bool) -> None:
-    """Refuse an --out that would mix runs or cannot be written (before writing anything)."""
+    """Refuse an --out that would mix runs or cannot be written (before writing anything).
+
+    Args:
+        out: The ``--out`` directory; it need not exist.
+        resume: ``--resume`` was given: ``out`` must hold a run.
+        force: ``--force`` was given: a non-empty ``out`` may be replaced if it is a dockbench
+            run holding only dockbench's files.
+
+    Raises:
+        RunDirectoryError: ``out`` is not a directory; ``--resume`` and it holds no run; it is
+            not empty and neither ``--resume`` nor ``--force`` was given; ``--force`` and it is
+            no dockbench run or holds other files; or it (or its nearest existing parent) is
+            not writable.
+    """
     if out.exists() and not out.is_dir():
         raise RunDirectoryError(f"--out {out} exists and is not a directory")
     non_empty = out.is_dir() and any(p.name != ".lock" for p in out.iterdir())  # a lock alone is no run
