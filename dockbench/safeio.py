@@ -53,6 +53,7 @@ LIMITS_MB: dict[str, float] = {
 }
 """The size limit of each kind of file, in MB (see the module docstring)."""
 ENV_LIMIT = "DOCKBENCH_MAX_FILE_MB"
+"""The environment variable that, set to a number of MB, replaces every size limit."""
 MAX_DEPTH = 64
 """Deepest nesting of lists and tables accepted in a TOML or JSON file (dockbench's own files
 nest at most 6 levels)."""
@@ -63,6 +64,13 @@ _KINDS = {stat.S_IFDIR: "a directory", stat.S_IFIFO: "a FIFO (named pipe)", stat
 
 def limit_bytes(what: str) -> int:
     """The size limit of a kind of file (a key of :data:`LIMITS_MB`), in bytes.
+
+    Args:
+        what: The kind of file, a key of :data:`LIMITS_MB`.
+
+    Returns:
+        The limit in bytes: ``DOCKBENCH_MAX_FILE_MB`` MB when that is set (for every kind),
+            else the kind's entry of :data:`LIMITS_MB`.
 
     Raises:
         ConfigError: ``DOCKBENCH_MAX_FILE_MB`` is set but is not a number > 0.
@@ -85,7 +93,18 @@ def _mb(n: int) -> str:
 
 def too_large(path: str | Path, what: str, size: int, limit: int, *, unpacked: bool = False) -> str:
     """The message for a ``what`` of ``size`` bytes above its ``limit``: names the file, both sizes
-    and how to raise the limit."""
+    and how to raise the limit.
+
+    Args:
+        path: The file, named in the message.
+        what: Its kind (a key of :data:`LIMITS_MB`), the noun of the message.
+        size: Its size, in bytes.
+        limit: The limit it exceeds, in bytes.
+        unpacked: ``size`` is what the file unpacks to, not its size on disk.
+
+    Returns:
+        The one-line message (without the ``dockbench: error:`` prefix).
+    """
     noun = "unpacks to" if unpacked else "is"
     return (f"{what} {path} {noun} {_mb(size)}, above the {_mb(limit)} limit for a {what}; "
             f"set {ENV_LIMIT} to raise it if the file is genuine")
@@ -111,6 +130,7 @@ def read_limited(path: str | Path, *, what: str, error: type[DockbenchError] = C
     Raises:
         FileNotFoundError: ``path`` does not exist (callers word this themselves).
         error: ``path`` is not a regular file, is above the limit, or cannot be read.
+        ConfigError: ``DOCKBENCH_MAX_FILE_MB`` is set but is not a number > 0.
     """
     p = Path(path)
     limit = limit_bytes(what)
@@ -151,7 +171,16 @@ def _regular(p: Path, what: str, mode: int, error: type[DockbenchError]) -> None
 
 def check_depth(doc: Any, where: str, error: type[DockbenchError] = ConfigError) -> None:
     """Raise ``error`` if lists and tables in ``doc`` nest deeper than :data:`MAX_DEPTH` (walked
-    without recursion, so any depth is safe to check)."""
+    without recursion, so any depth is safe to check).
+
+    Args:
+        doc: A parsed TOML or JSON document.
+        where: What the message calls the document (e.g. ``"suite file PATH"``).
+        error: The DockbenchError subclass to raise.
+
+    Raises:
+        error: ``doc`` nests lists or tables more than :data:`MAX_DEPTH` levels deep.
+    """
     stack = [(doc, 1)]
     while stack:
         node, depth = stack.pop()
@@ -170,10 +199,17 @@ def _deep(where: str) -> str:
 def load_toml(path: str | Path, *, what: str) -> dict[str, Any]:
     """Read and parse the TOML file ``path`` (a ``what``: "suite file" or "thresholds file").
 
+    Args:
+        path: The TOML file.
+        what: Its kind, a key of :data:`LIMITS_MB` (also the noun of the messages).
+
+    Returns:
+        The parsed document, its top-level table as a dict.
+
     Raises:
         ConfigError: the file is missing, not a regular file, above its size limit, not UTF-8,
             not valid TOML, nested deeper than :data:`MAX_DEPTH`, or holds an integer with more
-            digits than Python converts (4300).
+            digits than Python converts (4300); or ``DOCKBENCH_MAX_FILE_MB`` is invalid.
     """
     p = Path(path)
     try:
@@ -220,6 +256,9 @@ def parse_json(data: bytes, where: str, *, error: type[DockbenchError] = ConfigE
         finite: refuse NaN, Infinity and numbers beyond float range (dockbench writes its run
             files with ``allow_nan=False``); False lets them through as floats.
 
+    Returns:
+        The parsed JSON value (dict, list, str, int, float, bool or None).
+
     Raises:
         error: the document is not UTF-8, not JSON, nests too deeply, has NaN or Infinity or a
             number out of float range, or an integer of more than 4300 digits.
@@ -241,9 +280,20 @@ def load_json(path: str | Path, *, what: str, error: type[DockbenchError] = Conf
               finite: bool = True) -> Any:
     """:func:`read_limited` then :func:`parse_json` (``where`` is "WHAT PATH").
 
+    Args:
+        path: The JSON file.
+        what: Its kind, a key of :data:`LIMITS_MB` (also the noun of the messages).
+        error: The DockbenchError subclass to raise.
+        hint: Appended to a message about a malformed document, as in :func:`parse_json`.
+        finite: Refuse NaN, Infinity and out-of-range numbers, as in :func:`parse_json`.
+
+    Returns:
+        The parsed JSON value.
+
     Raises:
         FileNotFoundError: ``path`` does not exist (callers word this themselves).
         error: as :func:`read_limited` and :func:`parse_json`.
+        ConfigError: ``DOCKBENCH_MAX_FILE_MB`` is set but is not a number > 0.
     """
     return parse_json(read_limited(path, what=what, error=error), f"{what} {path}", error=error, hint=hint,
                       finite=finite)
