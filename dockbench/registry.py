@@ -37,6 +37,7 @@ __all__ = ["ControllerEntry", "ControllerSpec", "available_controllers", "resolv
            "OBJECT_TARGET"]
 
 ENTRY_POINT_GROUP = "dockbench.controllers"
+"""The entry-point group through which installed packages register controller ids."""
 
 
 @dataclass(frozen=True)
@@ -44,12 +45,15 @@ class ControllerEntry:
     """A registered controller id."""
 
     id: str
+    """The controller id (grammar in :mod:`dockbench.ids`)."""
     target: str
     """``module:attr`` of a class (instantiated with keyword options) or a factory."""
     kind: str = "user"
     """"baseline", "agent", "oracle" or "user"."""
     summary: str = ""
+    """One line describing the controller, for listings."""
     privileged: bool = False
+    """The controller is told the exact future deck (a bound, shown but never ranked)."""
 
 
 _BUILTIN = [
@@ -83,9 +87,13 @@ class ControllerSpec:
     """What a worker needs to build a controller: picklable, no live objects."""
 
     id: str
+    """The id (or ``ID@STEM`` label) the run records the controller under."""
     target: str
+    """``module:attr`` of the class or factory to build, or ``object:...`` for an object."""
     options: tuple[tuple[str, Any], ...] = field(default_factory=tuple)
+    """Keyword options passed to the target, as ``(name, value)`` pairs."""
     privileged: bool = False
+    """The controller is told the exact future deck."""
     instance: Any = field(default=None, compare=False, repr=False)
     """A controller object (:func:`object_spec`): built as a copy of it, in this process only."""
     trust_model: bool = False
@@ -94,6 +102,11 @@ class ControllerSpec:
 
     @property
     def kwargs(self) -> dict[str, Any]:
+        """The keyword arguments the target is called with.
+
+        Returns:
+            :attr:`options` as a dict, plus ``trust_model=True`` when :attr:`trust_model` is set.
+        """
         kwargs = dict(self.options)
         if self.trust_model:
             kwargs["trust_model"] = True
@@ -104,7 +117,14 @@ _WARNED: set[str] = set()  # plugin names already warned about in this process
 
 
 def available_controllers() -> dict[str, ControllerEntry]:
-    """Built-in ids plus those registered by installed packages (entry points)."""
+    """Built-in ids plus those registered by installed packages (entry points).
+
+    A plugin cannot shadow a built-in id; a plugin name that is not a controller id is
+    ignored, with one warning on stderr per process.
+
+    Returns:
+        Entry per id: the built-ins first, then the plugins' in entry-point order.
+    """
     out = dict(BUILTIN)
     for ep in entry_points(group=ENTRY_POINT_GROUP):
         if ep.name in out:
@@ -155,9 +175,18 @@ def resolve_controller(text: str, *, trust_model: bool = False) -> ControllerSpe
     ``ID=PATH`` runs as the label ``ID@<file stem>``, and a stem that is not a name is refused
     with a suggested file name.
 
+    Args:
+        text: One item of ``--controllers``: ``ID``, ``module:attr`` or ``ID=PATH``.
+        trust_model: As ``--trust-model``; recorded on an ``ID=PATH`` spec for its factory.
+
+    Returns:
+        The validated spec; nothing is built or instantiated (a ``module:attr`` target is
+            imported to check it).
+
     Raises:
-        ControllerNotFoundError: the id, module, attribute or policy file does not resolve.
-        ConfigError: the id or label it gives is not one.
+        ControllerNotFoundError: the id, module, attribute or policy file does not resolve,
+            or ``module:attr`` names neither a controller class nor a Python function.
+        ConfigError: the id or label it gives is not one, or the module fails to import.
     """
     text = text.strip()
     registry = available_controllers()
@@ -223,6 +252,9 @@ def parse_controller_list(text: str | Sequence[str | ControllerSpec] | None, *,
             :func:`object_spec`) stands for itself.
         trust_model: as ``--trust-model``.
 
+    Returns:
+        One spec per item, in the order given.
+
     Raises:
         ConfigError: an item does not resolve, the list is empty, or an id is named twice.
     """
@@ -250,6 +282,10 @@ def check_target(obj: Any, target: str) -> None:
     written in Python (``def``), not a builtin or another callable object (``os:system``
     and its like are refused here, so a misnamed reference never runs). What a factory
     returns is checked by :func:`build_controller` after the call.
+
+    Args:
+        obj: The imported object a reference names.
+        target: The reference (``module:attr``), named in messages.
 
     Raises:
         ControllerNotFoundError: ``obj`` is neither such a class nor a Python function.
@@ -279,6 +315,14 @@ def object_spec(controller: Any) -> ControllerSpec:
     it (``workers=0``): each process that runs it builds a deep copy, so the object itself is
     never changed by a run. ``privileged = True`` on it gets it the exact deck, as on a class.
 
+    Args:
+        controller: An object with callable ``reset`` and ``act`` (and optionally ``name``
+            and ``privileged``).
+
+    Returns:
+        A spec whose ``instance`` is ``controller`` and whose target is
+            ``object:module:qualname`` of its class (:data:`OBJECT_TARGET`).
+
     Raises:
         ControllerNotFoundError: the object has no callable ``reset`` and ``act``.
         ConfigError: its ``name`` is not a controller id.
@@ -302,9 +346,18 @@ def build_controller(spec: ControllerSpec) -> Any:
     after. Specs come only from the registry and the command line (:func:`resolve_controller`),
     never from a file.
 
+    Args:
+        spec: The spec to build.
+
+    Returns:
+        The controller: a deep copy of ``spec.instance`` if set, else what the target
+            builds with ``spec.kwargs`` (a class returned by a factory is instantiated); one
+            without a string ``name`` is given ``spec.id`` where it accepts it.
+
     Raises:
         ControllerNotFoundError: the target is not a controller class or factory, or it
-            built an object without callable ``reset``/``act``.
+            built an object without callable ``reset``/``act``, or it does not resolve.
+        ConfigError: the target's module fails to import.
     """
     if spec.instance is not None:
         return copy.deepcopy(spec.instance)
