@@ -28,6 +28,7 @@ __all__ = ["EpisodeResult", "run_episode", "finish_result", "set_timing", "FAILU
 
 FAILURE_REASONS = ("timeout", "hard_impact", "out_of_bounds", "controller_error",
                    "nonfinite_action", "wall_timeout", "worker_crash")
+"""Every value ``EpisodeResult.failure_reason`` can take (None: the episode succeeded)."""
 CONTROLLER_FAULTS = BaseException
 """What a controller may raise and fail only its episode with: anything -- an error,
 ``sys.exit()``, a ``BaseException`` of its own, ``GeneratorExit`` -- but ``KeyboardInterrupt``
@@ -35,6 +36,8 @@ CONTROLLER_FAULTS = BaseException
 written ``except KeyboardInterrupt: raise`` then ``except CONTROLLER_FAULTS``."""
 TIMING_FIELDS = ("inference_us_p50", "inference_us_p99", "inference_us_max", "inference_us_mean",
                  "wall_time_s")
+"""The columns that measure time (decision latencies in us, the episode's wall time in s):
+they differ between runs, so determinism comparisons leave them out."""
 
 
 @dataclass
@@ -79,11 +82,20 @@ class EpisodeResult:
 
     def row(self) -> dict[str, Any]:
         """The store's columns (every field but the trajectory); the values are scalars, so no
-        deep copy (``dataclasses.asdict`` would copy a recorded trajectory only to drop it)."""
+        deep copy (``dataclasses.asdict`` would copy a recorded trajectory only to drop it).
+
+        Returns:
+            Column name to value, for every field but ``trajectory``, ``decision_us`` and
+                ``scenario_facts``.
+        """
         return {name: getattr(self, name) for name in _ROW_FIELDS}
 
     def comparable(self) -> dict[str, Any]:
-        """The row without timing columns (what determinism tests compare)."""
+        """The row without timing columns (what determinism tests compare).
+
+        Returns:
+            :meth:`row` without the :data:`TIMING_FIELDS`.
+        """
         d = self.row()
         for k in TIMING_FIELDS:
             d.pop(k)
@@ -105,6 +117,12 @@ def thrust_value(u: Any) -> float | None:
     Refused: ``bool`` (also numpy's), ``str`` and ``bytes`` -- even ``"9.81"`` --, ``None``,
     complex numbers, arrays of another size or of a non-numeric dtype. An int too large for
     a float is ``inf`` (so ``nonfinite_action``, as NaN and inf are).
+
+    Args:
+        u: What ``act()`` returned.
+
+    Returns:
+        The thrust command as a float (possibly NaN or inf), or None if ``u`` is refused.
     """
     if isinstance(u, _NOT_NUMBERS):
         return None
@@ -122,7 +140,17 @@ def thrust_value(u: Any) -> float | None:
 
 def not_a_thrust(method: str, u: Any, t_s: float) -> str:
     """The error of an episode whose controller's ``method`` (``"act()"`` or
-    ``"act_batch()"``) returned ``u``, which is not what it must return."""
+    ``"act_batch()"``) returned ``u``, which is not what it must return.
+
+    Args:
+        method: ``"act()"`` or ``"act_batch()"``; selects what the message says is required.
+        u: The refused return value (shown as its type and a repr cut to 40 characters, or
+            an array's dtype and shape).
+        t_s: Simulation time of the decision, in s.
+
+    Returns:
+        The one-line error recorded for the episode.
+    """
     if isinstance(u, np.ndarray):
         shown = f"a {u.dtype} array of shape {u.shape}"
     else:
@@ -143,6 +171,15 @@ class WallClock:
 
     Only armed in the main thread of a process with SIGALRM; elsewhere the harness's
     process-level deadline is the guard.
+
+    Use as a context manager around the episode; leaving it disarms the timer and restores the
+    previous SIGALRM handler.
+
+    Args:
+        limit_s: Wall-time limit, in s; None or 0 never arms.
+
+    Raises:
+        EpisodeTimeoutError: Inside the ``with`` block, when ``limit_s`` has elapsed.
     """
 
     def __init__(self, limit_s: float | None):
@@ -181,6 +218,25 @@ def run_episode(scenario: Scenario, controller: Controller, *, controller_id: st
     but ``KeyboardInterrupt``, or an ``act()`` return value that is not one real number --
     see :func:`thrust_value`), ``nonfinite_action`` (NaN or inf) or ``wall_timeout``
     failures of this episode. ``KeyboardInterrupt`` propagates: the run stops.
+
+    Args:
+        scenario: The scenario to fly.
+        controller: The controller; ``reset`` is called with the scenario's episode spec, then
+            ``act`` once per control step.
+        controller_id: The id recorded in the result; None takes the controller's ``name``.
+        privileged: Tell the controller the exact future deck (an oracle).
+        record_trajectory: Record ``t`` (s), ``z`` (m), ``deck`` (m), ``h`` (relative
+            height, m) and ``u`` (applied command, m/s^2; NaN at the last sample) per step in
+            ``EpisodeResult.trajectory``.
+        wall_time_limit_s: Wall-time limit of the episode, in s; None takes the suite's
+            ``success.wall_time_limit_s``.
+
+    Returns:
+        The episode's row: outcome, failure reason and error, touchdown metrics, effort,
+            saturation share and decision timing.
+
+    Raises:
+        KeyboardInterrupt: Ctrl-C or SIGTERM during the episode (it is not recorded).
     """
     key = scenario.key
     res = EpisodeResult(controller=controller_id or getattr(controller, "name", "controller"),
@@ -279,7 +335,13 @@ def _episode_info(controller: Any) -> dict[str, Any]:
 
 
 def set_timing(res: EpisodeResult, times_ns: list[int]) -> None:
-    """Inference-time columns from per-decision times (ns)."""
+    """Inference-time columns from per-decision times (ns).
+
+    Args:
+        res: The result to fill in place (``inference_us_*`` in us, and ``decision_us``);
+            left unchanged when ``times_ns`` is empty.
+        times_ns: Wall time of each decision, in ns.
+    """
     if times_ns:
         us = np.asarray(times_ns, dtype=float) / 1e3
         res.inference_us_p50 = float(np.percentile(us, 50))
@@ -291,7 +353,22 @@ def set_timing(res: EpisodeResult, times_ns: list[int]) -> None:
 
 def finish_result(res: EpisodeResult, *, steps: int, effort_sq: float, saturated: int,
                   touchdown, end_reason: str | None, impact_limit_mps: float) -> None:
-    """Metrics and verdict of an episode from its accumulated totals (shared with the batch)."""
+    """Metrics and verdict of an episode from its accumulated totals (shared with the batch).
+
+    A failure reason already set (a controller fault) is kept; otherwise a touchdown above the
+    impact limit is ``hard_impact`` and an episode that ended by ``timeout`` or
+    ``out_of_bounds`` fails with that reason.
+
+    Args:
+        res: The result to fill in place.
+        steps: Number of control steps taken.
+        effort_sq: Sum over steps of (applied U - nominal hover)^2, in (m/s^2)^2.
+        saturated: Number of steps whose applied command was at a thrust limit.
+        touchdown: The simulation's ``Touchdown``, or None if the UAV did not land.
+        end_reason: How the simulation ended (``"landed"``, ``"timeout"``,
+            ``"out_of_bounds"``), or None if it did not end.
+        impact_limit_mps: Largest impact velocity of a successful landing, in m/s.
+    """
     res.steps = steps
     if steps:
         res.control_effort_mps2 = math.sqrt(effort_sq / steps)
