@@ -34,7 +34,9 @@ __all__ = ["ScenarioKey", "Scenario", "SensorNoise", "make_scenario", "make_scen
            "scenario_keys", "STREAMS", "SPLITS"]
 
 SPLITS = {"eval": 0, "train": 1}
+"""The splits and their number in a scenario's spawn key (so their seeds never overlap)."""
 STREAMS = {"waves": 0, "sensors": 1, "initial": 2, "dynamics": 3, "controller": 4}
+"""The named random streams of a scenario and their fixed numbers (a new source takes a new one)."""
 
 
 def _uint32_words(n: int) -> list[int]:
@@ -219,8 +221,11 @@ class ScenarioKey:
     """Identifies a scenario within a suite."""
 
     condition: str
+    """Name of the suite's condition (sea state)."""
     index: int
+    """Index of the scenario within the condition, >= 0."""
     split: str = "eval"
+    """``"eval"`` or ``"train"`` (a key of :data:`SPLITS`)."""
 
     def __str__(self) -> str:
         base = f"{self.condition}/{self.index}"
@@ -240,16 +245,31 @@ class SensorNoise:
 
     def __init__(self, rng: np.random.Generator | dict, sigma: np.ndarray, rows: int,
                  flat_sigma: np.ndarray | None = None):
-        """``rng``: the sensors stream, as a generator or as its ``bit_generator.state`` (then
-        drawn through this thread's scratch generator from that state, which is kept as it is).
-        ``flat_sigma``: ``np.tile(sigma, rows)``, if the caller shares one among scenarios."""
+        """Hold the scenario's sensors stream; nothing is drawn until :meth:`head` asks.
+
+        Args:
+            rng: the sensors stream, as a generator or as its ``bit_generator.state`` (then
+                drawn through this thread's scratch generator from that state, which is kept
+                as it is).
+            sigma: Standard deviations of the [height (m), altitude (m), velocity (m/s)]
+                errors, shape ``(3,)``.
+            rows: Number of rows of the record (max_steps + 1).
+            flat_sigma: ``np.tile(sigma, rows)``, if the caller shares one among scenarios.
+        """
         self.rows, self._sigma = int(rows), sigma
         self._flat_sigma = np.tile(sigma, self.rows) if flat_sigma is None else flat_sigma
         self._rng, self._state = (None, rng) if isinstance(rng, dict) else (rng, None)
         self._drawn = np.empty((0, 3))
 
     def head(self, n: int) -> np.ndarray:
-        """Rows 0 .. min(n, rows) - 1 (read-only)."""
+        """Rows 0 .. min(n, rows) - 1 (read-only).
+
+        Args:
+            n: Number of rows wanted from the start.
+
+        Returns:
+            Read-only array of shape ``(min(n, rows), 3)``: errors in m, m, m/s.
+        """
         n = min(int(n), self.rows)
         have = self._drawn.shape[0]
         if n > have:
@@ -280,7 +300,15 @@ class SensorNoise:
         return self._drawn[:n]
 
     def block(self, start: int, n: int) -> np.ndarray:
-        """Rows start .. start + n - 1, NaN past the last row: shape (n, 3)."""
+        """Rows start .. start + n - 1, NaN past the last row: shape (n, 3).
+
+        Args:
+            start: First row (step index).
+            n: Number of rows.
+
+        Returns:
+            Array of shape ``(n, 3)``: errors in m, m, m/s, NaN past the last row.
+        """
         if start + n <= self._drawn.shape[0]:  # drawn already (the batched core's every other block)
             return self._drawn[start:start + n]
         rows = self.head(start + n)[start:]
@@ -303,11 +331,15 @@ class Scenario:
     nominal: PlantParams
     """What controllers are told."""
     z0_m: float
+    """UAV altitude at t = 0, in m above mean sea level."""
     vz0_mps: float
+    """UAV vertical velocity at t = 0, in m/s."""
     deck: DeckMotion
+    """The deck's heave record (hidden from controllers unless privileged)."""
     sensor_noise: SensorNoise
     """The measurement errors, drawn as the episode reaches them (see :attr:`noise`)."""
     controller_seed: int
+    """Seed handed to the controller in its episode spec, in [0, 2^31 - 1)."""
 
     @property
     def noise(self) -> np.ndarray:
@@ -317,18 +349,28 @@ class Scenario:
 
     @property
     def dt_s(self) -> float:
+        """The control period, in s (the suite's ``dynamics.dt_s``)."""
         return self.suite.dynamics.dt_s
 
     @cached_property
     def h0_m(self) -> float:
-        """Relative height at t = 0."""
+        """Relative height at t = 0, in m (UAV altitude minus deck position)."""
         return self.z0_m - self.deck.start_position_m
 
     def episode_spec(self, *, privileged: bool = False) -> EpisodeSpec:
         """What a controller is told at reset (the deck only if ``privileged``): a spec of its
         own each call, holding copies -- a controller that changes what it is handed (frozen
         dataclasses yield to ``object.__setattr__``) changes neither the suite's nominal
-        plant and reference, which every scenario shares, nor this scenario's deck."""
+        plant and reference, which every scenario shares, nor this scenario's deck.
+
+        Args:
+            privileged: Include a copy of the exact deck motion (``deck_oracle``).
+
+        Returns:
+            A new spec: the nominal plant, limits, sensor noise levels, sea state, initial
+                height (middle of the suite's range), reference, controller seed and, if
+                privileged, the deck.
+        """
         s = self.suite
         lo, hi = s.initial.height_m
         return EpisodeSpec(
@@ -348,11 +390,22 @@ class Scenario:
         )
 
     def facts(self) -> dict:
-        """The store's row of this scenario: its key and :meth:`metadata`."""
+        """The store's row of this scenario: its key and :meth:`metadata`.
+
+        Returns:
+            ``{"condition", "scenario", "split", **metadata}``.
+        """
         return scenario_facts([self])[0]
 
     def metadata(self) -> dict:
-        """Scenario facts for the store (hidden draws included, for analysis after the run)."""
+        """Scenario facts for the store (hidden draws included, for analysis after the run).
+
+        Returns:
+            ``hs_m``, ``tp_s``, ``gamma``, ``mass_kg``, ``drag_coeff``, ``h0_m``, and the
+                standard deviations of the deck's position (``deck_sigma_m``, m) and rate
+                (``deck_rate_sigma_mps``, m/s) sampled about every second over the episode's
+                time limit.
+        """
         return _metadata([self])[0]
 
 
@@ -367,7 +420,14 @@ def _copied(value):
 def scenario_facts(scenarios: Sequence[Scenario]) -> list[dict]:
     """``[sc.facts() for sc in scenarios]``, bit for bit, the deck statistics computed
     together (~10x faster than one at a time: the harness makes the facts of every scenario
-    it builds)."""
+    it builds).
+
+    Args:
+        scenarios: The scenarios, of any suites.
+
+    Returns:
+        One dict per scenario, in order, as :meth:`Scenario.facts`.
+    """
     return [{"condition": sc.key.condition, "scenario": sc.key.index, "split": sc.key.split, **meta}
             for sc, meta in zip(scenarios, _metadata(scenarios))]
 
@@ -402,7 +462,22 @@ def _checked_key(suite: Suite, condition: str, index, split: str) -> tuple[Condi
 
 
 def make_scenario(suite: Suite, condition: str, index: int, split: str = "eval") -> Scenario:
-    """The scenario ``index`` of ``condition`` in ``suite`` (``split`` "eval" or "train")."""
+    """The scenario ``index`` of ``condition`` in ``suite`` (``split`` "eval" or "train").
+
+    Args:
+        suite: The suite.
+        condition: Name of one of its conditions.
+        index: Scenario index, an integer >= 0.
+        split: ``"eval"`` or ``"train"``.
+
+    Returns:
+        The scenario, a pure function of the arguments.
+
+    Raises:
+        ConfigError: ``split`` is unknown, ``index`` is not an integer >= 0, ``condition``
+            is not one of the suite's, or (with ``initial.reference = "mean_sea_level"``)
+            the drawn start height is not above the deck at t = 0.
+    """
     cond, index = _checked_key(suite, condition, index, split)
     words = _key_words(suite, split, cond.name, index)
 
@@ -420,7 +495,18 @@ def make_scenarios(suite: Suite, keys: Sequence[ScenarioKey]) -> list[Scenario]:
     and each sea state's spectrum is evaluated once for all its records. ~2x faster than one
     at a time from a few dozen keys on; below ``_TOGETHER_MIN`` keys, where the vectorised
     seeding's fixed cost (~0.25 ms) dominates, they are built one at a time. The harness
-    builds its scenarios this way."""
+    builds its scenarios this way.
+
+    Args:
+        suite: The suite.
+        keys: The scenarios to build.
+
+    Returns:
+        One scenario per key, in order.
+
+    Raises:
+        ConfigError: as :func:`make_scenario`, for any key.
+    """
     if len(keys) < _TOGETHER_MIN:
         return [make_scenario(suite, k.condition, k.index, k.split) for k in keys]
     checked = [_checked_key(suite, k.condition, k.index, k.split) for k in keys]
@@ -526,7 +612,19 @@ def _assemble(suite: Suite, cond: Condition, key: ScenarioKey, draws: Callable[[
 
 
 def scenario_keys(suite: Suite, split: str = "eval", episodes: int | None = None) -> list[ScenarioKey]:
-    """Every scenario key of a suite, condition by condition."""
+    """Every scenario key of a suite, condition by condition.
+
+    Args:
+        suite: The suite.
+        split: ``"eval"`` or ``"train"``, recorded in each key.
+        episodes: Scenarios per condition; None takes ``suite.episodes``.
+
+    Returns:
+        ``len(conditions) * episodes`` keys, indices 0 .. episodes - 1 per condition.
+
+    Raises:
+        ConfigError: ``episodes`` is below 1.
+    """
     n = suite.episodes if episodes is None else episodes
     if n < 1:
         raise ConfigError(f"episodes must be >= 1, got {n}")
