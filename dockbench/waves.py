@@ -67,7 +67,16 @@ def _check_gamma(gamma: float) -> None:
 
 
 def check_sea_state(hs_m: float, tp_s: float, gamma: float) -> None:
-    """Raise :class:`ConfigError` naming the first invalid sea-state parameter."""
+    """Raise :class:`ConfigError` naming the first invalid sea-state parameter.
+
+    Args:
+        hs_m: Significant wave height, m; must be finite and > 0.
+        tp_s: Peak period, s; must be finite and > 0.
+        gamma: Peak enhancement factor; must be in :data:`GAMMA_RANGE`.
+
+    Raises:
+        ConfigError: A parameter is out of its range or not finite.
+    """
     _require("hs_m", hs_m, hs_m > 0, "> 0", "m")
     _require("tp_s", tp_s, tp_s > 0, "> 0", "s")
     _check_gamma(gamma)
@@ -87,6 +96,12 @@ def jonswap_spectrum(f_hz, hs_m: float, tp_s: float, gamma: float = 3.3) -> np.n
         tp_s: peak period, s, > 0.
         gamma: peak enhancement factor, 1 <= gamma <= 7 (DNV-RP-C205's range; beyond it A_g
             leaves Hs short, 3.5 % at gamma = 10).
+
+    Returns:
+        S(f) in m^2/Hz, the shape of ``f_hz``; 0 where f <= 0.
+
+    Raises:
+        ConfigError: ``hs_m``, ``tp_s`` or ``gamma`` is out of range (:func:`check_sea_state`).
     """
     check_sea_state(hs_m, tp_s, gamma)
     f = np.asarray(f_hz, dtype=float)
@@ -105,6 +120,18 @@ def jonswap_alpha_spectrum(f_hz, alpha: float, fp_hz: float, gamma: float = 3.3)
     S(f) = alpha g^2 (2 pi)^-4 f^-5 exp(-5/4 (fp/f)^4) gamma^r. With a fixed alpha (0.0081)
     Hs is tied to Tp (Pierson-Moskowitz: Hs = 0.04 Tp^2); prefer :func:`jonswap_spectrum`.
     The seed paper's ``k_w^4`` with ``k_w = 0.016`` is a typo for ``(2 pi)^4``.
+
+    Args:
+        f_hz: frequencies, Hz, any shape, >= 0.
+        alpha: Phillips constant, > 0 (0.0081 for Pierson-Moskowitz).
+        fp_hz: peak frequency, Hz, > 0.
+        gamma: peak enhancement factor, in :data:`GAMMA_RANGE`.
+
+    Returns:
+        S(f) in m^2/Hz, the shape of ``f_hz``; 0 where f <= 0.
+
+    Raises:
+        ConfigError: ``alpha``, ``fp_hz`` or ``gamma`` is out of range or not finite.
     """
     _require("alpha", alpha, alpha > 0, "> 0")
     _require("fp_hz", fp_hz, fp_hz > 0, "> 0", "Hz")
@@ -119,7 +146,16 @@ def jonswap_alpha_spectrum(f_hz, alpha: float, fp_hz: float, gamma: float = 3.3)
 
 
 def spectral_moment(f_hz: np.ndarray, s: np.ndarray, n: int) -> float:
-    """m_n = integral f^n S(f) df (trapezoidal rule on the given grid), in m^2 Hz^n."""
+    """m_n = integral f^n S(f) df (trapezoidal rule on the given grid), in m^2 Hz^n.
+
+    Args:
+        f_hz: Frequency grid, Hz, shape ``(k,)``, increasing.
+        s: S(f) on that grid, m^2/Hz, shape ``(k,)``.
+        n: Order of the moment.
+
+    Returns:
+        The moment m_n, in m^2 Hz^n.
+    """
     f = np.asarray(f_hz, dtype=float)
     return float(np.trapezoid(f**n * np.asarray(s, dtype=float), f))
 
@@ -141,7 +177,16 @@ class SpectrumStats:
 
 
 def spectrum_stats(f_hz: np.ndarray, s: np.ndarray) -> SpectrumStats:
-    """Hs, Tp, Tz and heave-rate/acceleration sigmas of a one-sided spectrum S(f)."""
+    """Hs, Tp, Tz and heave-rate/acceleration sigmas of a one-sided spectrum S(f).
+
+    Args:
+        f_hz: Frequency grid, Hz, shape ``(k,)``, increasing.
+        s: S(f) on that grid, m^2/Hz, shape ``(k,)``.
+
+    Returns:
+        The statistics from the moments m0, m2, m4 (trapezoidal rule); Tp is 1/f of the
+            grid's largest S (inf if that is at f = 0), Tz inf if m2 = 0.
+    """
     m0, m2, m4 = (spectral_moment(f_hz, s, n) for n in (0, 2, 4))
     fpk = float(np.asarray(f_hz)[int(np.argmax(s))])
     return SpectrumStats(
@@ -161,17 +206,29 @@ class HeaveRAO:
     a resonance near the natural period, and roll-off as w^-2 on short waves. A small pad that
     follows the surface has no RAO (deck = wave elevation). Use zeta of 0.2-0.5 for hulls:
     lightly damped heave near Tp is unphysical for a hull (docs/suites.md).
+
+    Raises:
+        ConfigError: ``natural_period_s`` is not > 0 or ``damping_ratio`` not in (0, 2].
     """
 
     natural_period_s: float
+    """Natural heave period 2 pi / wn, s, > 0."""
     damping_ratio: float
+    """Damping ratio zeta, in (0, 2]."""
 
     def __post_init__(self) -> None:
         _require("rao.natural_period_s", self.natural_period_s, self.natural_period_s > 0, "> 0", "s")
         _require("rao.damping_ratio", self.damping_ratio, 0 < self.damping_ratio <= 2, "in (0, 2]")
 
     def response(self, f_hz: np.ndarray) -> np.ndarray:
-        """Complex transfer function H(i 2 pi f) from wave elevation to deck heave."""
+        """Complex transfer function H(i 2 pi f) from wave elevation to deck heave.
+
+        Args:
+            f_hz: Frequencies, Hz, any shape.
+
+        Returns:
+            Complex array of the shape of ``f_hz`` (dimensionless: m of heave per m of wave).
+        """
         wn = 2 * math.pi / self.natural_period_s
         s = 2j * math.pi * np.asarray(f_hz, dtype=float)
         return wn**2 / (s**2 + 2 * self.damping_ratio * wn * s + wn**2)
@@ -187,6 +244,18 @@ class DeckMotion:
     inside its bin, so the record has no period at all; without it the record repeats only
     after 1/df, which :meth:`from_spectrum` keeps longer than the requested duration.
     Velocity and acceleration are the exact derivatives of position.
+
+    The arrays are copied and made read-only. Build records with :meth:`from_spectrum` or
+    :meth:`from_jonswap`.
+
+    Args:
+        freqs_hz: Component frequencies f_k, Hz, shape ``(K,)``.
+        amplitudes_m: Component amplitudes a_k, m, shape ``(K,)``.
+        phases_rad: Component phases phi_k, rad, shape ``(K,)``.
+        repeat_period_s: Period after which the record repeats, s (inf: never).
+
+    Raises:
+        ConfigError: The three arrays are not 1-D of one length.
     """
 
     __slots__ = ("freqs_hz", "amplitudes_m", "phases_rad", "repeat_period_s", "start_position_m", "_w", "_aw",
@@ -206,7 +275,11 @@ class DeckMotion:
 
     def copy(self) -> DeckMotion:
         """The same record with arrays of its own (read-only too): what a privileged controller
-        is handed, so that nothing it does to it reaches the record the simulation uses."""
+        is handed, so that nothing it does to it reaches the record the simulation uses.
+
+        Returns:
+            A new record equal to this one.
+        """
         new = object.__new__(type(self))
         new._own(*(a.copy() for a in (self.freqs_hz, self.amplitudes_m, self.phases_rad, self._w, self._aw,
                                       self._aw2)), self.repeat_period_s)
@@ -249,8 +322,20 @@ class DeckMotion:
             duration_s: the record must not repeat within this time.
             rng: the generator of the wave stream (phases, jitter, Rayleigh draws).
             n_components: number of sines; raised automatically so that df <= 1/duration_s.
+            f_min_factor: lower band edge as a multiple of ``fp_hz``, in [0, f_max_factor).
+            f_max_factor: upper band edge as a multiple of ``fp_hz``.
+            jitter: draw each frequency uniformly inside its bin (the record has no period);
+                False puts them at integer multiples of df (it repeats after 1/df).
             amplitudes: "deterministic" (sqrt(2 S df)) or "rayleigh".
             rao: optional platform heave response applied to each component.
+
+        Returns:
+            The record.
+
+        Raises:
+            ConfigError: ``duration_s`` is not > 0, ``f_min_factor`` is out of range,
+                ``amplitudes`` is neither name, or ``spectrum`` does not return one value per
+                frequency.
         """
         return cls.many_from_spectrum(
             spectrum, fp_hz=fp_hz, duration_s=duration_s, rngs=[rng], n_components=n_components,
@@ -281,6 +366,24 @@ class DeckMotion:
         2-D array when there is more than one generator): they are elementwise, and numpy
         computes an element the same whatever the array's shape (``tests/test_scenarios.py``
         holds the records of a batch to the one-at-a-time ones).
+
+        Args:
+            spectrum: callable mapping frequencies (Hz) to S(f) (m^2/Hz), elementwise.
+            fp_hz: peak frequency, Hz, as in :meth:`from_spectrum`.
+            duration_s: the records must not repeat within this time, s.
+            rngs: one generator per record, taken one at a time.
+            n_components: as in :meth:`from_spectrum`.
+            f_min_factor: as in :meth:`from_spectrum`.
+            f_max_factor: as in :meth:`from_spectrum`.
+            jitter: as in :meth:`from_spectrum`.
+            amplitudes: as in :meth:`from_spectrum`.
+            rao: as in :meth:`from_spectrum`.
+
+        Returns:
+            One record per generator, in order (empty if ``rngs`` is).
+
+        Raises:
+            ConfigError: as :meth:`from_spectrum`.
         """
         _require("duration_s", duration_s, duration_s > 0, "> 0", "s")
         _require("f_min_factor", f_min_factor, 0 <= f_min_factor < f_max_factor, f"in [0, {f_max_factor})")
@@ -345,7 +448,23 @@ class DeckMotion:
         seed: int | np.random.SeedSequence | np.random.Generator,
         **kwargs,
     ) -> DeckMotion:
-        """A deck record from a JONSWAP sea state (DNV form); ``kwargs`` as :meth:`from_spectrum`."""
+        """A deck record from a JONSWAP sea state (DNV form); ``kwargs`` as :meth:`from_spectrum`.
+
+        Args:
+            hs_m: significant wave height, m, > 0.
+            tp_s: peak period, s, > 0.
+            gamma: peak enhancement factor, in :data:`GAMMA_RANGE`.
+            duration_s: the record must not repeat within this time, s.
+            seed: a generator (used as is), or a seed for ``np.random.default_rng``.
+            **kwargs: further options of :meth:`from_spectrum`.
+
+        Returns:
+            The record.
+
+        Raises:
+            ConfigError: the sea state is invalid (:func:`check_sea_state`), or as
+                :meth:`from_spectrum`.
+        """
         check_sea_state(hs_m, tp_s, gamma)
         rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         return cls.from_spectrum(
@@ -364,19 +483,47 @@ class DeckMotion:
         return sign * out.reshape(t.shape)
 
     def position(self, t):
-        """Deck heave z_w(t), m; ``t`` scalar or array (s)."""
+        """Deck heave z_w(t), m; ``t`` scalar or array (s).
+
+        Args:
+            t: Time, s: a scalar or an array of any shape.
+
+        Returns:
+            A float for a scalar ``t``, else an array of the shape of ``t``, m.
+        """
         return self._sum(t, np.cos, self.amplitudes_m, 1.0)
 
     def velocity(self, t):
-        """Deck heave rate dz_w/dt, m/s."""
+        """Deck heave rate dz_w/dt, m/s.
+
+        Args:
+            t: Time, s: a scalar or an array of any shape.
+
+        Returns:
+            A float for a scalar ``t``, else an array of the shape of ``t``, m/s.
+        """
         return self._sum(t, np.sin, self._aw, -1.0)
 
     def acceleration(self, t):
-        """Deck heave acceleration d2z_w/dt2, m/s^2."""
+        """Deck heave acceleration d2z_w/dt2, m/s^2.
+
+        Args:
+            t: Time, s: a scalar or an array of any shape.
+
+        Returns:
+            A float for a scalar ``t``, else an array of the shape of ``t``, m/s^2.
+        """
         return self._sum(t, np.cos, self._aw2, -1.0)
 
     def state(self, t: float) -> tuple[float, float]:
-        """(position, velocity) at a scalar t, computed with one pass of the phases."""
+        """(position, velocity) at a scalar t, computed with one pass of the phases.
+
+        Args:
+            t: Time, s.
+
+        Returns:
+            ``(z_w, dz_w/dt)`` in m and m/s.
+        """
         arg = self._w * t + self.phases_rad
         return float(np.dot(self.amplitudes_m, np.cos(arg))), float(-np.dot(self._aw, np.sin(arg)))
 
@@ -386,20 +533,43 @@ class DeckMotion:
         See :func:`dockbench.kernels.deck_grid`: two cosines and sines per component and
         ~2 sqrt(n) rotations instead of n x K cosines; the start is exact, the rotations add
         ~n x 1e-16 relative error.
+
+        Args:
+            t0: Time of the first point, s.
+            dt: Spacing of the grid, s.
+            n: Number of points, >= 0.
+
+        Returns:
+            ``(z, v, a)``, each of shape ``(n,)``, in m, m/s and m/s^2.
+
+        Raises:
+            ValueError: ``n`` is negative.
         """
         z, v, a = decks_on_grid([self], t0, dt, n)[0]
         return z, v, a
 
     def jerk_bound(self) -> float:
-        """An upper bound on |d3 z_w / dt3| at any time: sum a_k (2 pi f_k)^3, m/s^3."""
+        """An upper bound on |d3 z_w / dt3| at any time: sum a_k (2 pi f_k)^3, m/s^3.
+
+        Returns:
+            The bound, m/s^3.
+        """
         return float(np.sum(np.abs(self._aw2 * self._w)))
 
     def acceleration_bound(self) -> float:
-        """An upper bound on |acceleration| at any time: sum a_k (2 pi f_k)^2, m/s^2."""
+        """An upper bound on |acceleration| at any time: sum a_k (2 pi f_k)^2, m/s^2.
+
+        Returns:
+            The bound, m/s^2.
+        """
         return float(np.sum(np.abs(self._aw2)))
 
     def variance_m2(self) -> float:
-        """Ensemble variance of the heave, sum a_k^2 / 2, m^2."""
+        """Ensemble variance of the heave, sum a_k^2 / 2, m^2.
+
+        Returns:
+            The variance, m^2.
+        """
         return float(0.5 * np.sum(self.amplitudes_m**2))
 
 
@@ -461,6 +631,13 @@ class DeckBatch:
     :meth:`DeckMotion.on_grid`: both are the compiled :func:`dockbench.kernels.deck_grid`,
     whose arithmetic per record does not depend on the other records of the call
     (``tests/test_batch.py`` holds the two paths to identical rows).
+
+    Args:
+        decks: The records, all with the same number of components.
+        dt: Spacing of every grid, s.
+
+    Raises:
+        ValueError: The records differ in component count (or there are none).
     """
 
     def __init__(self, decks: list[DeckMotion], dt: float):
@@ -474,6 +651,15 @@ class DeckBatch:
         self._rot = _rotations(self._w, self.dt)  # once for every block
 
     def on_grid(self, rows: np.ndarray, t0: float, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """(position, acceleration) of records ``rows`` at t0 + k dt, k = 0..n-1: (rows, n) each."""
+        """(position, acceleration) of records ``rows`` at t0 + k dt, k = 0..n-1: (rows, n) each.
+
+        Args:
+            rows: Indices of the records (in the order given to the constructor), shape ``(r,)``.
+            t0: Time of the first point, s.
+            n: Number of points.
+
+        Returns:
+            ``(z, a)``, each of shape ``(r, n)``, in m and m/s^2.
+        """
         g = _deck_grid(self._w, self._ph, self._amp, self._rot, np.asarray(rows, dtype=np.intp), t0, n, False)
         return g[:, 0], g[:, 2]
