@@ -38,6 +38,7 @@ __all__ = ["PlantParams", "ExactPlant", "LsodaPlant", "make_plant", "zoh_step", 
            "TOUCHDOWN_SUBSAMPLES"]
 
 TOUCHDOWN_SUBSAMPLES = 8
+"""Fewest instants at which a searched step samples h for a sign change (see the module docstring)."""
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,7 @@ class PlantParams:
     """True (or nominal) parameters of the vertical dynamics."""
 
     mass_kg: float
+    """Mass of the UAV, kg."""
     drag_coeff: float
     """k_d in N s/m (drag on velocity) or k_fdz in N/m (the paper's drag on position)."""
     drag_model: str = "velocity"
@@ -54,21 +56,29 @@ class PlantParams:
     actuator_tau_s: float = 0.0
     """First-order actuator lag time constant; 0 means no lag."""
     g_mps2: float = 9.81
+    """Gravitational acceleration, m/s^2."""
 
     @property
     def c_v(self) -> float:
+        """Velocity drag coefficient k_d / m, 1/s (0 with the paper's model)."""
         return self.drag_coeff / self.mass_kg if self.drag_model == "velocity" else 0.0
 
     @property
     def c_z(self) -> float:
+        """Position drag coefficient k_fdz / m, 1/s^2 (0 unless ``drag_model = "paper"``)."""
         return self.drag_coeff / self.mass_kg if self.drag_model == "paper" else 0.0
 
     @property
     def n_states(self) -> int:
+        """Length of the state vector: 3 with actuator lag ([z, z', U_a]), else 2 ([z, z'])."""
         return 3 if self.actuator_tau_s > 0 else 2
 
     def continuous(self) -> tuple[np.ndarray, np.ndarray]:
-        """(A, B) of x' = A x + B [U, 1]; x = [z, z'] or [z, z', U_a] with lag."""
+        """(A, B) of x' = A x + B [U, 1]; x = [z, z'] or [z, z', U_a] with lag.
+
+        Returns:
+            ``A`` of shape ``(n, n)`` and ``B`` of shape ``(n, 2)``, n = :attr:`n_states`.
+        """
         a, bm = self._continuous_rows()
         return np.array(a), np.array(bm)
 
@@ -82,11 +92,27 @@ class PlantParams:
         return [[0.0, 1.0], [-self.c_z, -self.c_v]], [[0.0, 0.0], [b, -g]]
 
     def hover_thrust(self, z_m: float = 0.0) -> float:
-        """U that holds the UAV still at height z: (g + c_z z) / b."""
+        """U that holds the UAV still at height z: (g + c_z z) / b.
+
+        Args:
+            z_m: Height, m (matters only with the paper's drag on position).
+
+        Returns:
+            The hover command U, m/s^2.
+        """
         return (self.g_mps2 + self.c_z * z_m) / self.thrust_gain
 
     def initial_state(self, z_m: float, vz_mps: float, u_init: float) -> np.ndarray:
-        """State vector at rest-or-moving start; the actuator starts at ``u_init``."""
+        """State vector at rest-or-moving start; the actuator starts at ``u_init``.
+
+        Args:
+            z_m: Initial height, m.
+            vz_mps: Initial vertical velocity, m/s (up positive).
+            u_init: Initial actuator state U_a, m/s^2 (ignored without lag).
+
+        Returns:
+            ``[z, z']`` or, with lag, ``[z, z', U_a]``: shape ``(n_states,)``.
+        """
         if self.actuator_tau_s > 0:
             return np.array([z_m, vz_mps, u_init])
         return np.array([z_m, vz_mps])
@@ -98,6 +124,15 @@ def zoh_step(phi, gam, x, u):
     Works alike on floats (one episode: ``phi`` nested lists, ``x`` a list) and on arrays
     (a batch: ``phi[i][j]`` and ``x[j]`` of shape (N,)): IEEE arithmetic in the same order
     gives the same bits, which a matrix product (BLAS, possibly FMA) would not promise.
+
+    Args:
+        phi: Phi, ``(n, n)`` as nested rows, n = 2 or 3.
+        gam: Gamma, ``(n, 2)`` as nested rows (columns: U, then the constant 1).
+        x: The state, length n (floats or arrays of shape ``(N,)``).
+        u: The command U held over the step, m/s^2 (a float or an array of shape ``(N,)``).
+
+    Returns:
+        The next state as a list of n entries, of the type of ``x``'s entries.
     """
     n = len(x)
     if n == 2:
@@ -188,7 +223,16 @@ def _expm(a: np.ndarray) -> np.ndarray:
 
 
 def discretize(a: np.ndarray, b: np.ndarray, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact ZOH of x' = A x + B u: Phi = e^(A dt), Gamma = integral_0^dt e^(A s) ds B."""
+    """Exact ZOH of x' = A x + B u: Phi = e^(A dt), Gamma = integral_0^dt e^(A s) ds B.
+
+    Args:
+        a: A, shape ``(n, n)``.
+        b: B, shape ``(n, m)``.
+        dt_s: Sampling period, s.
+
+    Returns:
+        ``(Phi, Gamma)`` of shapes ``(n, n)`` and ``(n, m)``.
+    """
     n, m = a.shape[0], b.shape[1]
     aug = np.zeros((n + m, n + m))
     aug[:n, :n], aug[:n, n:] = a, b
@@ -209,8 +253,15 @@ class ExactPlant:
     _TAYLOR_TERMS = 12
 
     def __init__(self, params: PlantParams, dt_s: float, *, deck_jerk_max: float = 0.0):
-        """``deck_jerk_max`` bounds the deck's |d3z/dt3| (``DeckMotion.jerk_bound``); it only
-        sizes the contact-search guard (see the module docstring)."""
+        """Discretize ``params`` at ``dt_s`` (one matrix exponential).
+
+        Args:
+            params: The plant.
+            dt_s: Control period, s.
+            deck_jerk_max: ``deck_jerk_max`` bounds the deck's |d3z/dt3|
+                (``DeckMotion.jerk_bound``), m/s^3; it only sizes the contact-search guard
+                (see the module docstring).
+        """
         self._build([self], [params], dt_s, [deck_jerk_max], taylor=False)
 
     @classmethod
@@ -223,6 +274,17 @@ class ExactPlant:
         single one (the same BLAS call), so every plant equals its one-at-a-time construction
         (``tests/test_dynamics.py``) at a fraction of the cost -- the batched core builds
         hundreds at once. The plants of a call share their stacks (rows of them).
+
+        Args:
+            params: One set of parameters per plant.
+            dt_s: Control period of every plant, s.
+            deck_jerk_max: Bound on each deck's |d3z/dt3|, m/s^3, one per plant; None: 0 for all.
+
+        Returns:
+            One plant per entry of ``params``, in order.
+
+        Raises:
+            ValueError: ``deck_jerk_max`` does not have one value per plant.
         """
         jerks = [0.0] * len(params) if deck_jerk_max is None else list(deck_jerk_max)
         if len(jerks) != len(params):
@@ -289,7 +351,17 @@ class ExactPlant:
 
         |z''| <= |b U - g| (U between the actuator's state and the command) + drag terms;
         |z_w''| <= max(|z_w''| at the ends) + jerk_max dt/2 (mean value theorem). The batched
-        core evaluates the same bound row by row (``kernels.batch_step``)."""
+        core evaluates the same bound row by row (``kernels.batch_step``).
+
+        Args:
+            x: State at the step's start, ``[z, z']`` or ``[z, z', U_a]`` (m, m/s, m/s^2).
+            u: Command held over the step, m/s^2.
+            aw0: Deck acceleration at the step's start, m/s^2.
+            aw1: Deck acceleration at the step's end, m/s^2.
+
+        Returns:
+            The guard, m: a step whose relative heights at both ends exceed it cannot touch.
+        """
         dt, cv = self.dt_s, self._cv
         b, g = self._b, self._g
         a_thrust = abs(b * u - g)
@@ -309,6 +381,13 @@ class ExactPlant:
 
         The arithmetic is :func:`zoh_step`'s fixed order, shared with the batched core, so the
         one-episode and the batched paths give bit-identical states.
+
+        Args:
+            x: State at the step's start, length :attr:`PlantParams.n_states`.
+            u: Command held over the step, m/s^2.
+
+        Returns:
+            The state one control period later.
         """
         return zoh_step(self._phi_rows, self._gam_rows, [float(v) for v in x], float(u))
 
@@ -328,7 +407,16 @@ class ExactPlant:
         return j, tau - j * self._h
 
     def state_at(self, x, u: float, tau: float) -> np.ndarray:
-        """State ``tau`` seconds (0 <= tau <= dt) into a step that started at ``x``."""
+        """State ``tau`` seconds (0 <= tau <= dt) into a step that started at ``x``.
+
+        Args:
+            x: State at the step's start.
+            u: Command held over the step, m/s^2.
+            tau: Time into the step, s.
+
+        Returns:
+            The state, shape ``(n_states,)``.
+        """
         y = np.concatenate([np.asarray(x, dtype=float), [float(u), 1.0]])
         j, s = self._split(float(tau))
         coef = self._taylor(self._powers[j] @ y)
@@ -342,6 +430,20 @@ class ExactPlant:
         ``zw0``/``zw1`` (``aw0``/``aw1``) are the deck's heave (acceleration) at the step's
         start and end, which the caller has; without the accelerations every step is searched
         (an infinite bound).
+
+        Args:
+            x: State at the step's start.
+            u: Command held over the step, m/s^2.
+            t0: Time of the step's start, s.
+            deck: The deck record.
+            zw0: Deck heave at the step's start, m.
+            zw1: Deck heave at the step's end, m.
+            aw0: Deck acceleration at the step's start, m/s^2.
+            aw1: Deck acceleration at the step's end, m/s^2.
+
+        Returns:
+            ``(x_next, tau)``: the state at the step's end (a list of floats) and the
+                touchdown's offset into the step in s, or None if the UAV does not meet the deck.
         """
         if type(x) is not list:  # the harness passes lists of floats; others may pass arrays
             x = [float(v) for v in x]
@@ -359,6 +461,16 @@ class ExactPlant:
         scipy's Brent algorithm to 1e-9 s -- compiled, with the deck as its Taylor
         polynomial about the step's start (exact to ~1e-17 x sum |a_k|; summed directly for
         waves too short for that) (:func:`dockbench.kernels.locate_touchdown`).
+
+        Args:
+            x: State at the step's start.
+            u: Command held over the step, m/s^2.
+            t0: Time of the step's start, s.
+            deck: The deck record.
+            h0: Relative height z - z_w at the step's start, m.
+
+        Returns:
+            The touchdown's offset into the step, s, or None.
         """
         from dockbench.kernels import locate_touchdown
 
@@ -373,6 +485,12 @@ class LsodaPlant:
 
     A terminal event on h = z - z_w(t) = 0 locates touchdown. Present to reproduce the paper
     and to check :class:`ExactPlant` against an independent integrator; ~50x slower.
+
+    Args:
+        params: The plant.
+        dt_s: Control period, s.
+        rtol: Relative tolerance of ``solve_ivp``.
+        atol: Absolute tolerance of ``solve_ivp``.
     """
 
     def __init__(self, params: PlantParams, dt_s: float, *, rtol: float = 1e-8, atol: float = 1e-10):
@@ -381,6 +499,15 @@ class LsodaPlant:
         self.rtol, self.atol = rtol, atol
 
     def step(self, x: np.ndarray, u: float) -> np.ndarray:
+        """State after one control period with U held at ``u``, integrated by LSODA.
+
+        Args:
+            x: State at the step's start, shape ``(n_states,)``.
+            u: Command held over the step, m/s^2.
+
+        Returns:
+            The state one control period later, shape ``(n_states,)``.
+        """
         a, b = self._a, self._b
         sol = solve_ivp(lambda _t, y: a @ y + b[:, 0] * u + b[:, 1], (0.0, self.dt_s), x,
                         method="LSODA", rtol=self.rtol, atol=self.atol)
@@ -388,6 +515,22 @@ class LsodaPlant:
 
     def advance(self, x: np.ndarray, u: float, t0: float, deck: DeckMotion,
                 zw0: float, zw1: float, aw0: float = 0.0, aw1: float = 0.0) -> tuple[np.ndarray, float | None]:
+        """Step once, with a terminal event locating touchdown (as :meth:`ExactPlant.advance`).
+
+        Args:
+            x: State at the step's start, shape ``(n_states,)``.
+            u: Command held over the step, m/s^2.
+            t0: Time of the step's start, s.
+            deck: The deck record.
+            zw0: Deck heave at the step's start, m.
+            zw1: Deck heave at the step's end, m (unused: the event reads the deck).
+            aw0: Unused (the signature of :meth:`ExactPlant.advance`).
+            aw1: Unused (the signature of :meth:`ExactPlant.advance`).
+
+        Returns:
+            ``(x_next, tau)``: the state at the step's end and the touchdown's offset into the
+                step in s (0 if the UAV starts at or below the deck), or None.
+        """
         a, b = self._a, self._b
 
         def rhs(_t, y):
@@ -412,6 +555,16 @@ class LsodaPlant:
         return x_end, None
 
     def state_at(self, x: np.ndarray, u: float, tau: float) -> np.ndarray:
+        """State ``tau`` seconds into a step that started at ``x``, integrated by LSODA.
+
+        Args:
+            x: State at the step's start, shape ``(n_states,)``.
+            u: Command held over the step, m/s^2.
+            tau: Time into the step, s; <= 0 gives a copy of ``x``.
+
+        Returns:
+            The state, shape ``(n_states,)``.
+        """
         if tau <= 0.0:
             return np.asarray(x, dtype=float).copy()
         a, b = self._a, self._b
@@ -422,7 +575,20 @@ class LsodaPlant:
 
 def make_plant(params: PlantParams, dt_s: float, integrator: str = "exact", *,
                deck_jerk_max: float = 0.0):
-    """The plant stepping object for ``integrator`` ("exact" or "lsoda")."""
+    """The plant stepping object for ``integrator`` ("exact" or "lsoda").
+
+    Args:
+        params: The plant.
+        dt_s: Control period, s.
+        integrator: ``"exact"`` (:class:`ExactPlant`) or ``"lsoda"`` (:class:`LsodaPlant`).
+        deck_jerk_max: Bound on the deck's |d3z/dt3|, m/s^3 (exact integrator only).
+
+    Returns:
+        An :class:`ExactPlant` or a :class:`LsodaPlant`.
+
+    Raises:
+        ValueError: ``integrator`` is neither name.
+    """
     if integrator == "exact":
         return ExactPlant(params, dt_s, deck_jerk_max=deck_jerk_max)
     if integrator == "lsoda":
