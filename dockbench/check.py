@@ -37,6 +37,7 @@ __all__ = ["Bound", "CheckResult", "load_thresholds", "evaluate", "compare_to_ba
 
 HIGHER_IS_BETTER = {"success_rate", "landed_rate"}
 REGRESSION_METRICS = ("success_rate", "impact_velocity.median", "impact_velocity.p95", "time_to_land.median")
+"""The metrics every controller is compared on against a baseline run (:func:`compare_to_baseline`)."""
 _CI_KEY = {"success_rate": "success_ci95", "inference_us.p50": "p50_ci95"}
 
 
@@ -45,43 +46,76 @@ class Bound:
     """One bound from a threshold file."""
 
     controller: str
+    """The controller id it applies to."""
     condition: str | None
+    """The sea state it applies to; None for the controller's pooled statistics."""
     metric: str
+    """The metric path (``"success_rate"``, ``"impact_velocity.median"``, ...)."""
     kind: str
     """"min" or "max"."""
     bound: float
+    """The limit, in the metric's units."""
     use_ci: bool = False
+    """Judge the pessimistic end of the 95 % CI instead of the point value."""
 
 
 @dataclass
 class CheckResult:
+    """The verdict on one bound, from a threshold file or from a baseline run."""
+
     controller: str
+    """The controller id."""
     condition: str | None
+    """The sea state; None for the pooled statistics."""
     metric: str
+    """The metric path (``"episodes"`` for a controller or sea state missing from this run)."""
     kind: str
+    """"min" or "max"."""
     bound: float
+    """The limit judged against, in the metric's units (from a baseline: derived from its value
+    and the tolerance)."""
     value: float | None
+    """The run's value; None where it has none."""
     ci95: list[float] | None
+    """The value's 95 % CI ``[lo, hi]``, or None."""
     use_ci: bool
+    """The pessimistic CI end, not the value, was judged."""
     verdict: str
+    """"pass" or "fail"."""
     note: str = ""
+    """Why it failed without a value, or the baseline and test details."""
     source: str = "thresholds"
     """"thresholds" (a bound from the file) or "baseline" (relative regression)."""
 
     @property
     def judged(self) -> float | None:
-        """The number compared with the bound: the value, or its pessimistic CI end."""
+        """The number compared with the bound: the value, or its pessimistic CI end.
+
+        Returns:
+            The CI's upper end for a max (lower for a min) with ``use_ci`` and a CI, else the
+                value (None if there is none).
+        """
         if self.use_ci and self.ci95:
             return self.ci95[1] if self.kind == "max" else self.ci95[0]
         return self.value
 
     def describe(self) -> str:
+        """What was required, as a sentence: ``"METRIC VALUE must be <= BOUND (NOTE)"``.
+
+        Returns:
+            The one-line description (not escaped: callers escape for their output).
+        """
         what = f"{self.metric} {'CI end ' if self.use_ci else ''}{_fmt(self.judged)}"
         rel = ">=" if self.kind == "min" else "<="
         return f"{what} must be {rel} {self.bound:.4g}" + (f" ({self.note})" if self.note else "")
 
     @property
     def name(self) -> str:
+        """The check's name: ``"CONTROLLER[CONDITION] METRIC KIND BOUND"``.
+
+        Returns:
+            The name (not escaped), as the JUnit testcase and GitHub annotation use it.
+        """
         where = f"[{self.condition}]" if self.condition else ""
         return f"{self.controller}{where} {self.metric} {self.kind} {self.bound:g}"
 
@@ -165,7 +199,23 @@ def _finite(v: float) -> bool:
 
 
 def load_thresholds(path: str | Path, summary: dict[str, Any]) -> list[Bound]:
-    """Parse and validate a threshold file against the run it will judge."""
+    """Parse and validate a threshold file against the run it will judge.
+
+    Args:
+        path: The threshold file (TOML; schema in the module docstring).
+        summary: The run's summary (``dockbench.rundir.read_summary``): its controllers and
+            conditions are the only ones a bound may name.
+
+    Returns:
+        Every bound, controller by controller, pooled bounds before per-condition ones.
+
+    Raises:
+        ConfigError: the file cannot be read or parsed (``dockbench.safeio.load_toml``), has
+            no bounds, names a controller or condition not in the run or an unknown metric,
+            has a table with no bounds, a bound that is not a finite number in the metric's
+            range, a one-sided bound no regression could fail, or ``use_ci`` on a metric
+            without a CI.
+    """
     from dockbench.safeio import load_toml
 
     p = Path(path)
@@ -239,6 +289,19 @@ def _judge(bound: Bound, value: float | None, ci: list[float] | None) -> tuple[s
 
 
 def evaluate(summary: dict[str, Any], bounds: list[Bound]) -> list[CheckResult]:
+    """Judge each bound against the run's summary.
+
+    A bound fails when the run has no value for it (no episode landed, no latency measured),
+    when ``use_ci`` is set and the needed CI end is missing, or when its controller has no
+    episodes in its condition.
+
+    Args:
+        summary: The run's summary.
+        bounds: The bounds, as :func:`load_thresholds` returns them.
+
+    Returns:
+        One result per bound, in order.
+    """
     out = []
     for b in bounds:
         group = _group_of(summary, b)
@@ -291,6 +354,22 @@ def compare_to_baseline(current: dict[str, Any], baseline: dict[str, Any], toler
     pass the gate by failing them instead. The test keeps the gate from failing on a new
     failure or two, which a baseline without failures would otherwise allow none of. A sea
     state of the baseline that this run lacks fails.
+
+    Args:
+        current: The summary of the run being judged.
+        baseline: The summary of the earlier run.
+        tolerance: Relative slack, a fraction >= 0 (as :func:`parse_tolerance` gives).
+        metrics: Further metric paths per controller id, beyond :data:`REGRESSION_METRICS`.
+        paired: Per controller id, paired results between the runs: ``"wilcoxon_p"`` (noted
+            on impact-velocity rows) and ``"success"``, the discordant counts per sea state
+            (None: pooled) for McNemar's test.
+
+    Returns:
+        The results (``source = "baseline"``): missing controllers first, then per common
+            controller its metrics and its per-sea-state success.
+
+    Raises:
+        ConfigError: the two runs have no controller in common.
     """
     common = [c for c in current["controllers"] if c in baseline["controllers"]]
     if not common:
@@ -384,6 +463,12 @@ def format_text(results: list[CheckResult]) -> str:
 
     Every cell goes through :func:`dockbench.escape.terminal` (ids and names come from a run
     directory, which is data): no control character reaches the terminal, no cell spans lines.
+
+    Args:
+        results: The results to show.
+
+    Returns:
+        The table and a final ``"N passed, M failed"`` line, joined by newlines.
     """
     rows = sorted(results, key=lambda r: (r.verdict == "pass", r.controller, r.condition or "", r.metric))
     head = ("verdict", "controller", "condition", "metric", "value", "95% CI", "bound")
@@ -403,7 +488,14 @@ def format_text(results: list[CheckResult]) -> str:
 def format_github(results: list[CheckResult]) -> str:
     """One GitHub workflow command per result (``::error`` for a failure, ``::notice`` for a
     pass), the title and message escaped as GitHub's spec says (``dockbench.escape``): a name
-    holding a newline and ``::error ...`` stays inside its own annotation."""
+    holding a newline and ``::error ...`` stays inside its own annotation.
+
+    Args:
+        results: The results to annotate.
+
+    Returns:
+        The workflow commands, one per line, in the order of ``results``.
+    """
     lines = []
     for r in results:
         level = "error" if r.verdict == "fail" else "notice"
@@ -415,7 +507,15 @@ def format_github(results: list[CheckResult]) -> str:
 def write_junit(results: list[CheckResult], path: str | Path) -> None:
     """JUnit XML, one testcase per result, written atomically; characters XML 1.0 cannot
     carry (controls, lone surrogates) are replaced by their escapes (:func:`xml_chars`), so
-    the file parses whatever the names hold."""
+    the file parses whatever the names hold.
+
+    Args:
+        results: The results, one testcase each (a failure element for each ``"fail"``).
+        path: The XML file to create or replace.
+
+    Raises:
+        RunDirectoryError: the file cannot be written.
+    """
     from dockbench.rundir import atomic_write_bytes
 
     suite = ET.Element("testsuite", name="dockbench check", tests=str(len(results)),
