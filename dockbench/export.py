@@ -27,6 +27,10 @@ def _us(v: float) -> str:
 def leaderboard_markdown(summary: dict) -> str:
     """The pooled leaderboard as a Markdown table, values with their 95 % CIs.
 
+    Args:
+        summary: A run's summary (``dockbench.rundir.read_summary``); its pooled
+            ``controllers`` groups are ranked as the terminal and the reports rank them.
+
     Returns:
         A header, a delimiter row and one row per controller, each of six cells: an id is
         written by :func:`dockbench.escape.markdown_cell`, so a ``|``, a newline or markup in
@@ -55,6 +59,13 @@ def episodes_csv(rows: list[dict]) -> str:
     line terminator, so a CR in an error message is quoted too and cannot end a record. A text
     cell a spreadsheet would run as a formula gets a leading ``'``
     (:func:`dockbench.escape.csv_cell`); numbers are left as they are.
+
+    Args:
+        rows: Episode rows as ``ResultStore.episodes`` returns them, keys among
+            :data:`EPISODE_COLUMNS`.
+
+    Returns:
+        The CSV text, header first.
     """
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(EPISODE_COLUMNS), lineterminator="\r\n")
@@ -70,12 +81,18 @@ def export_episodes(run_dir: str | Path, *, fmt: str = "csv", out: str | Path | 
     error message) is neutralised by :func:`dockbench.escape.csv_cell`; numbers are written
     as they are. Parquet is typed and written unchanged.
 
+    Args:
+        run_dir: The run directory.
+        fmt: ``"csv"``, ``"parquet"`` or ``"markdown"``.
+        out: The file to write; None writes into ``run_dir``.
+
     Returns:
         The path written (``DIR/episodes.<fmt>``, ``DIR/leaderboard.md`` or ``out``).
 
     Raises:
-        ConfigError: an unknown format, no summary for markdown, no pyarrow for parquet.
-        RunDirectoryError: ``run_dir`` is not a readable run directory.
+        ConfigError: an unknown format, no pyarrow for parquet.
+        RunDirectoryError: ``run_dir`` is not a readable run directory, it has no summary
+            (markdown), or the file cannot be written.
     """
     run_dir = Path(run_dir)
     read_manifest(run_dir)
