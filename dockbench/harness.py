@@ -48,13 +48,21 @@ class WorkItem:
     """One episode to run: controller (index into the spec list) x scenario."""
 
     controller: int
+    """Index of the controller in the run's spec list."""
     key: ScenarioKey
+    """The scenario."""
     record_trajectory: bool = False
+    """Record the episode's trajectory (``EpisodeResult.trajectory``)."""
     batch: bool = True
     """May run inside a batch of its controller (False after a batch it was in failed)."""
 
 
 def default_workers() -> int:
+    """The default number of worker processes: the CPUs this process may run on.
+
+    Returns:
+        The size of the CPU affinity set (the CPU count where there is none), at least 1.
+    """
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # pragma: no cover - non-Linux
@@ -65,7 +73,23 @@ def plan_work(suite: Suite, specs: list[ControllerSpec], done: set[tuple[str, st
               *, episodes: int | None = None, trajectories_per_condition: int = 3,
               split: str = "eval") -> list[WorkItem]:
     """Every (controller, scenario) pair not yet in ``done``, controller by controller (so
-    consecutive items can share a batch when the controller has ``act_batch``)."""
+    consecutive items can share a batch when the controller has ``act_batch``).
+
+    Args:
+        suite: The suite.
+        specs: The controllers, in run order; items refer to them by index.
+        done: The ``(controller id, condition, index, split)`` of episodes already stored.
+        episodes: Scenarios per condition; None takes the suite's.
+        trajectories_per_condition: Scenarios 0 .. N - 1 of each condition record their
+            trajectory.
+        split: ``"eval"`` or ``"train"``.
+
+    Returns:
+        The items left to run.
+
+    Raises:
+        ConfigError: ``episodes`` is below 1 (``scenario_keys``).
+    """
     items = []
     keys = scenario_keys(suite, split, episodes)
     for ci, spec in enumerate(specs):
@@ -457,6 +481,21 @@ def run_items(suite: Suite, specs: list[ControllerSpec], items: list[WorkItem], 
     (:func:`make_tasks`; ``batchable`` names the controllers with ``act_batch``). The
     objects that exist when it is called are spared the cyclic collector while it runs
     (:func:`_collector_spared`), in the workers those of their imports and earlier tasks.
+
+    Args:
+        suite: The suite the scenarios are built from (in each process that runs them).
+        specs: The controllers; ``WorkItem.controller`` indexes this list.
+        items: The episodes to run (:func:`plan_work`).
+        sink: Called with each finished result, in the calling process, in completion order.
+        workers: Number of worker processes; 0 runs in this process.
+        batch_size: Episodes per task, overriding the automatic size of ``make_tasks``.
+        batchable: Indices of the controllers that have ``act_batch``.
+        scenario_facts: Attach the scenario's facts to the first result of each scenario a
+            process builds.
+
+    Raises:
+        KeyboardInterrupt: Ctrl-C or SIGTERM; the workers are killed and unfinished episodes
+            are not passed to ``sink``.
     """
     tasks = make_tasks(items, workers=workers, batchable=batchable, batch_size=batch_size)
     with _collector_spared():
