@@ -33,6 +33,7 @@ from dockbench.errors import RunDirectoryError
 __all__ = ["ResultStore", "SCHEMA_VERSION", "EPISODE_COLUMNS"]
 
 SCHEMA_VERSION = 1
+"""The schema version this dockbench writes and reads (stored in table ``meta``)."""
 
 EPISODE_COLUMNS: dict[str, str] = {
     "controller": "TEXT NOT NULL",
@@ -59,6 +60,8 @@ EPISODE_COLUMNS: dict[str, str] = {
     "inference_us_mean": "REAL",
     "wall_time_s": "REAL",
 }
+"""The columns of table ``episodes`` and their SQL declarations, in order (the fields of
+``EpisodeResult.row``)."""
 _BOOL_COLUMNS = ("landed", "success")
 
 _SCHEMA = f"""
@@ -159,7 +162,22 @@ _ADD_SCENARIO = ("INSERT OR IGNORE INTO scenarios VALUES (:condition, :scenario,
 
 
 class ResultStore:
-    """``results.sqlite`` of a run directory."""
+    """``results.sqlite`` of a run directory.
+
+    Opening checks the schema and every stored value (see the module docstring). Use it as a
+    context manager, or call :meth:`close`.
+
+    Args:
+        path: The SQLite file.
+        create: Create the file and its tables if they do not exist.
+        readonly: Open read-only; with no ``-wal`` file beside it the store is opened
+            immutable, so reading creates no files.
+
+    Raises:
+        RunDirectoryError: there is no store at ``path`` (without ``create``), it cannot be
+            written (permissions), or it is no readable dockbench store: another schema
+            version, a missing table or column, or a value not of its column's type.
+    """
 
     def __init__(self, path: str | Path, *, create: bool = False, readonly: bool = False):
         self.path = Path(path)
@@ -237,6 +255,7 @@ class ResultStore:
                 pass
 
     def close(self) -> None:
+        """Close the database connection."""
         self.db.close()
 
     def __enter__(self):
@@ -247,10 +266,30 @@ class ResultStore:
 
     # -- writing (driver only) ------------------------------------------------------------
     def set_meta(self, key: str, value: str) -> None:
+        """Set ``key`` of table ``meta`` to ``value`` (committed at once).
+
+        Args:
+            key: The key.
+            value: The value.
+
+        Raises:
+            RunDirectoryError: the write fails (disk full, read-only, I/O error).
+        """
         with _writing(self.path), self.db:
             self.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", (key, value))
 
     def get_meta(self, key: str) -> str | None:
+        """The value of ``key`` in table ``meta``.
+
+        Args:
+            key: The key.
+
+        Returns:
+            The value as text, or None if the key is not set.
+
+        Raises:
+            RunDirectoryError: the read fails inside SQLite (a damaged store).
+        """
         with _reading(self.path):
             row = self.db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
         return None if row is None else str(row[0])
@@ -258,7 +297,23 @@ class ResultStore:
     def add_episode(self, row: dict[str, Any], trajectory: dict | None = None,
                     decision_us: np.ndarray | None = None, scenario: dict[str, Any] | None = None) -> bool:
         """Insert one episode (committed at once) with its trajectory, the per-decision
-        latencies it measured and its scenario's facts, if any. False if it was already stored."""
+        latencies it measured and its scenario's facts, if any. False if it was already stored.
+
+        Non-finite numbers are stored as NULL.
+
+        Args:
+            row: The episode's columns (``EpisodeResult.row``), keys of :data:`EPISODE_COLUMNS`.
+            trajectory: Series name to values, stored only with a new episode.
+            decision_us: Per-decision latencies, us, shape ``(steps,)``; stored as float32,
+                only with a new episode.
+            scenario: The scenario's facts (``Scenario.facts``); ignored if already stored.
+
+        Returns:
+            True if the episode was inserted, False if its key was already in the store.
+
+        Raises:
+            RunDirectoryError: the write fails; the transaction is rolled back.
+        """
         values = [_clean(row.get(k)) for k in EPISODE_COLUMNS]
         for name in _BOOL_COLUMNS:
             values[list(EPISODE_COLUMNS).index(name)] = int(bool(row.get(name)))
@@ -279,17 +334,45 @@ class ResultStore:
         return bool(cur.rowcount)
 
     def add_scenarios(self, rows: Iterable[dict[str, Any]]) -> None:
+        """Store scenario facts (``Scenario.facts``), skipping those already stored.
+
+        Args:
+            rows: One dict of facts per scenario.
+
+        Raises:
+            RunDirectoryError: the write fails; the transaction is rolled back.
+        """
         with _writing(self.path), self.db:
             self.db.executemany(_ADD_SCENARIO, list(rows))
 
     # -- reading ----------------------------------------------------------------------------
     def done_keys(self) -> set[tuple[str, str, int, str]]:
-        """(controller, condition, scenario, split) of every stored episode."""
+        """(controller, condition, scenario, split) of every stored episode.
+
+        Returns:
+            The set of keys (what ``--resume`` skips).
+
+        Raises:
+            RunDirectoryError: the read fails inside SQLite.
+        """
         with _reading(self.path):
             return {tuple(r) for r in self.db.execute(
                 "SELECT controller, condition, scenario, split FROM episodes")}
 
     def episodes(self, controller: str | None = None, split: str = "eval") -> list[dict[str, Any]]:
+        """The stored episodes of a split, sorted by controller, condition and scenario.
+
+        Args:
+            controller: Only this controller's episodes; None for all.
+            split: ``"eval"`` or ``"train"``.
+
+        Returns:
+            One dict per episode, keyed by :data:`EPISODE_COLUMNS` (``landed`` and
+                ``success`` as bools, missing numbers as None).
+
+        Raises:
+            RunDirectoryError: the read fails inside SQLite.
+        """
         q = "SELECT * FROM episodes WHERE split = ?"
         args: list[Any] = [split]
         if controller is not None:
@@ -308,6 +391,12 @@ class ResultStore:
     def decision_times(self, split: str = "eval") -> dict[tuple[str, str, int], np.ndarray]:
         """(controller, condition, scenario) -> the per-decision latencies (us) that episode
         measured. Empty for a store written before dockbench kept them (no timings table).
+
+        Args:
+            split: ``"eval"`` or ``"train"``.
+
+        Returns:
+            Per episode key, a read-only float32 array of shape ``(decisions,)``, us.
 
         Raises:
             RunDirectoryError: a stored latency is not a finite number.
@@ -348,9 +437,25 @@ class ResultStore:
                 yield r["controller"], r["condition"], r["scenario"], data
 
     def scenarios(self) -> list[dict[str, Any]]:
+        """The stored scenario facts, sorted by condition and scenario.
+
+        Returns:
+            One dict per scenario: its key and the facts of ``Scenario.metadata``.
+
+        Raises:
+            RunDirectoryError: the read fails inside SQLite.
+        """
         with _reading(self.path):
             return [dict(r) for r in self.db.execute("SELECT * FROM scenarios ORDER BY condition, scenario")]
 
     def count(self) -> int:
+        """The number of stored episodes (every split).
+
+        Returns:
+            The row count of table ``episodes``.
+
+        Raises:
+            RunDirectoryError: the read fails inside SQLite.
+        """
         with _reading(self.path):
             return int(self.db.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
