@@ -70,7 +70,21 @@ def group_stats(rows: list[dict[str, Any]], *, privileged: bool, seed: int,
     """Statistics of one group of episode rows (one controller, one or all conditions).
 
     ``timings`` holds this controller's per-decision latencies by (condition, scenario), for
-    the rows that measured them; see :func:`inference_stats`."""
+    the rows that measured them; see :func:`inference_stats`.
+
+    Args:
+        rows: The group's episode rows (``ResultStore.episodes``).
+        privileged: The controller is a privileged bound (recorded in the group).
+        seed: Seed of the bootstrap intervals (each metric uses ``seed + i``).
+        timings: Per-decision latencies (us) by (condition, scenario); None for none.
+
+    Returns:
+        The GROUP of the module docstring's schema: ``privileged``, ``episodes``,
+            ``success_rate`` with its Wilson ``success_ci95``, ``landed_rate``, ``failures``
+            (count per reason), ``solver_fallbacks``, the :func:`dockbench.stats.describe`
+            of impact velocity (m/s), time to land (s) and UAV speed (m/s) over landed
+            episodes and of control effort (m/s^2) over all, and ``inference_us``.
+    """
     n = len(rows)
     succ = sum(1 for r in rows if r["success"])
     out: dict[str, Any] = {
@@ -285,7 +299,24 @@ def _median_diff(a: list[float], b: list[float]) -> float | None:
 
 
 def build_summary(store: ResultStore, manifest: dict[str, Any], *, reference: str | None = None) -> dict[str, Any]:
-    """The summary dict of a run (see the module docstring for the schema)."""
+    """The summary dict of a run (see the module docstring for the schema).
+
+    Args:
+        store: The run's results store.
+        manifest: The run's manifest (``dockbench.rundir.read_manifest``): its suite, seed and
+            controllers (order and privileged flags).
+        reference: The controller the paired comparisons are made against; None picks the
+            first of kf-mpc, mpc, lqr, pid present, else the first non-privileged one (else
+            the first).
+
+    Returns:
+        The summary: suite name, seed, statistics version, conditions' metadata, a GROUP per
+            controller pooled and per condition, the reference and the paired table (empty
+            with a single controller or a reference without episodes).
+
+    Raises:
+        RunDirectoryError: the store cannot be read or holds damaged latencies.
+    """
     suite = manifest["suite"]
     seed = int(suite["suite"]["seed"])
     privileged = {c["id"]: bool(c.get("privileged")) for c in manifest["controllers"]}
