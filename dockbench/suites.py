@@ -197,28 +197,41 @@ class Suite:
     """A complete, validated benchmark suite."""
 
     suite: SuiteMeta
+    """The ``[suite]`` table: name, seed, episodes per condition."""
     conditions: tuple[Condition, ...]
+    """The sea states, in file order (1 to :data:`MAX_CONDITIONS`, names unique)."""
     dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
+    """The ``[dynamics]`` table."""
     randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+    """The ``[randomization]`` table."""
     initial: InitialConfig = field(default_factory=InitialConfig)
+    """The ``[initial]`` table."""
     sensors: SensorConfig = field(default_factory=SensorConfig)
+    """The ``[sensors]`` table."""
     waves: WaveConfig = field(default_factory=WaveConfig)
+    """The ``[waves]`` table."""
     success: SuccessConfig = field(default_factory=SuccessConfig)
+    """The ``[success]`` table."""
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    """The ``[reference]`` table (the descent reference)."""
     reward: RewardConfig = field(default_factory=RewardConfig)
+    """The ``[reward]`` table."""
     source: str = ""
     """Where the suite came from (shipped name or file path); not part of the file."""
 
     @property
     def name(self) -> str:
+        """The suite's name (``suite.name``)."""
         return self.suite.name
 
     @property
     def seed(self) -> int:
+        """The root seed of every scenario (``suite.seed``)."""
         return self.suite.seed
 
     @property
     def episodes(self) -> int:
+        """Evaluation episodes per condition (``suite.episodes``)."""
         return self.suite.episodes
 
     @property
@@ -228,6 +241,18 @@ class Suite:
         return int(math.floor(self.success.time_limit_s / self.dynamics.dt_s + 1e-9))
 
     def condition(self, name: str) -> Condition:
+        """The condition named ``name``.
+
+        Args:
+            name: A condition name.
+
+        Returns:
+            The condition.
+
+        Raises:
+            ConfigError: the suite has no condition of that name (the message suggests the
+                closest).
+        """
         for c in self.conditions:
             if c.name == name:
                 return c
@@ -236,7 +261,20 @@ class Suite:
                           .replace("unknown key", "unknown condition"))
 
     def with_overrides(self, *, seed: int | None = None, episodes: int | None = None) -> Suite:
-        """A copy with the CLI's ``--seed`` / ``--episodes`` applied (validated)."""
+        """A copy with the CLI's ``--seed`` / ``--episodes`` applied (validated).
+
+        Args:
+            seed: New root seed, an integer in [0, 2^63 - 1]; None keeps the suite's.
+            episodes: New episodes per condition, an integer in [1, 1000000]; None keeps the
+                suite's.
+
+        Returns:
+            The new suite.
+
+        Raises:
+            ConfigError: a value is not an integer in its range, or conditions x episodes
+                exceeds :data:`MAX_EPISODES_PER_RUN`.
+        """
         meta = self.suite
         if seed is not None:
             if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= 2**63 - 1:
@@ -259,7 +297,23 @@ _SECTIONS = {
 
 
 def parse_suite(data: Any, source: str = "<mapping>") -> Suite:
-    """Validate parsed TOML ``data`` into a :class:`Suite` (raises :class:`ConfigError`)."""
+    """Validate parsed TOML ``data`` into a :class:`Suite` (raises :class:`ConfigError`).
+
+    Args:
+        data: The parsed suite file.
+        source: Where it came from (a shipped name or a path), kept as ``Suite.source`` and
+            named in messages.
+
+    Returns:
+        The validated suite, defaults filled in.
+
+    Raises:
+        ConfigError: ``data`` is not a table, has an unknown section or key, lacks
+            ``[suite]`` or ``[[conditions]]``, has more than :data:`MAX_CONDITIONS`
+            conditions or a duplicate name, a field of the wrong type or out of its range, or
+            fields that contradict each other (thrust limits, steps per episode above
+            1 000 000, run size, start height above ``success.max_height_m``).
+    """
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: a suite must be a TOML table")
     valid = {"suite", "conditions", *_SECTIONS}
@@ -331,6 +385,10 @@ def check_suite_record(data: Any, path: str = "suite") -> None:
     relations between fields are not checked again: a report shows whatever names a run has
     (escaped), and ``--resume`` validates the whole suite.
 
+    Args:
+        data: The ``suite`` value of a manifest.
+        path: The prefix of field names in messages.
+
     Raises:
         ConfigError: naming the field (``path``-prefixed, e.g. ``suite.conditions[0].hs_m``).
     """
@@ -349,14 +407,31 @@ def check_suite_record(data: Any, path: str = "suite") -> None:
 
 
 def shipped_suites() -> dict[str, Path]:
-    """Names and paths of the suites shipped in the package."""
+    """Names and paths of the suites shipped in the package.
+
+    Returns:
+        Suite name (the file's stem) to the path of its TOML file, sorted by name.
+    """
     root = resources.files("dockbench") / "data" / "suites"
     return {p.name[:-5]: Path(str(p)) for p in sorted(root.iterdir(), key=lambda p: p.name)
             if p.name.endswith(".toml")}
 
 
 def load_suite(name_or_path: str | Path) -> Suite:
-    """Load a shipped suite by name, or a suite file by path."""
+    """Load a shipped suite by name, or a suite file by path.
+
+    Args:
+        name_or_path: A shipped suite's name (see :func:`shipped_suites`) or the path of a
+            TOML suite file.
+
+    Returns:
+        The validated suite.
+
+    Raises:
+        ConfigError: the name is neither a shipped suite nor a path (a ``.toml`` name, an
+            existing file or one with a ``/``), the file cannot be read or parsed
+            (``dockbench.safeio.load_toml``), or it is not a valid suite (:func:`parse_suite`).
+    """
     text_source = str(name_or_path)
     shipped = shipped_suites()
     if text_source in shipped:
@@ -376,7 +451,15 @@ def load_suite(name_or_path: str | Path) -> Suite:
 
 
 def suite_to_dict(s: Suite) -> dict[str, Any]:
-    """The resolved suite as plain data (every value, defaults included) for manifests."""
+    """The resolved suite as plain data (every value, defaults included) for manifests.
+
+    Args:
+        s: The suite.
+
+    Returns:
+        Nested dicts and lists of the suite's fields (``conditions`` a list of tables,
+            ``initial.height_m`` a list), ``source`` included.
+    """
     out = dataclasses.asdict(s)
     out["conditions"] = [dataclasses.asdict(c) for c in s.conditions]
     for sec in ("initial",):
