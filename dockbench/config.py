@@ -50,6 +50,21 @@ def spec(
 
     ``max_len`` is the longest string a ``str`` field takes (characters): a description is
     shown in every report, so a suite must not be able to make one of megabytes.
+
+    Args:
+        default: The field's default; omitted (with no ``default_factory``), it is required.
+        gt: The value must be > this (numbers).
+        ge: The value must be >= this (numbers).
+        lt: The value must be < this (numbers).
+        le: The value must be <= this (numbers).
+        choices: The allowed values of a ``str`` field.
+        max_len: Longest string, in characters (None: no limit).
+        unit: The unit named in messages and docs (``"m"``, ``"m/s^2"``, ...).
+        doc: One line describing the field.
+        default_factory: Makes the default (for mutable or dataclass defaults).
+
+    Returns:
+        A ``dataclasses.field`` carrying the constraints in its metadata.
     """
     metadata = {"gt": gt, "ge": ge, "lt": lt, "le": le, "choices": choices, "max_len": max_len,
                 "unit": unit, "doc": doc}
@@ -59,12 +74,31 @@ def spec(
 
 
 def closest(name: str, valid: typing.Iterable[str]) -> str | None:
-    """The valid name closest to ``name`` (difflib ratio >= 0.6), or None."""
+    """The valid name closest to ``name`` (difflib ratio >= 0.6), or None.
+
+    Args:
+        name: The name given.
+        valid: The names allowed.
+
+    Returns:
+        The closest valid name, or None if none is close enough.
+    """
     matches = difflib.get_close_matches(name, list(valid), n=1, cutoff=0.6)
     return matches[0] if matches else None
 
 
 def unknown_key_message(key: str, where: str, valid: typing.Iterable[str]) -> str:
+    """The message for an unknown key: the key (shortened), where it was, the valid keys
+    and the closest one.
+
+    Args:
+        key: The unknown key.
+        where: Where it was found (a table's path or a file).
+        valid: The keys allowed there.
+
+    Returns:
+        ``"unknown key K in WHERE; valid: A, B (did you mean 'A'?)"``.
+    """
     valid = sorted(valid)
     msg = f"unknown key {describe_value(key)} in {where}; valid: {', '.join(valid)}"
     hint = closest(key, valid)
@@ -94,7 +128,15 @@ _REPR = _Repr()
 
 def describe_value(value: Any) -> str:
     """A value for a message: its repr, shortened (long strings, deep or long lists, huge
-    integers), so a hostile file cannot make a message of megabytes or fail to print one."""
+    integers), so a hostile file cannot make a message of megabytes or fail to print one.
+
+    Args:
+        value: Any value.
+
+    Returns:
+        Its shortened repr (strings and others to about 80 characters, nesting to 3 levels,
+            an integer above 128 bits as its number of digits).
+    """
     return _REPR.repr(value)
 
 
@@ -172,6 +214,12 @@ def check_field(cls: type, name: str, value: Any, path: str) -> Any:
     choices, length), with ``path`` naming it in the message: one schema for a setting that
     also comes from elsewhere than a file (a CLI option).
 
+    Args:
+        cls: The dataclass.
+        name: The field's name.
+        value: The value to check.
+        path: The name of the setting in messages (e.g. ``"--episodes"``).
+
     Returns:
         The value as the field holds it (an int given for a float field becomes a float).
 
@@ -187,6 +235,12 @@ def check_fields(cls: type, data: Any, path: str, *, required: typing.Iterable[s
     bounds, choices, length), without building ``cls`` or its ``_validate()`` relations: for
     a record written by an earlier or later version (unknown keys are ignored, missing ones
     allowed unless ``required``).
+
+    Args:
+        cls: The dataclass whose fields are checked.
+        data: The record.
+        path: The record's dotted location in messages.
+        required: Fields that must be present.
 
     Raises:
         ConfigError: ``data`` is not a table, a field in it does not fit, or a required one is
@@ -208,6 +262,19 @@ def from_mapping(cls: type, data: Any, path: str) -> Any:
     ``path`` is the dotted location used in messages (e.g. ``"sensors"``). Unknown keys are
     rejected with the valid ones listed; missing required keys are named. After construction,
     a ``_validate()`` method on ``cls`` (if any) checks relations between fields.
+
+    Args:
+        cls: The frozen dataclass to build (its fields declared with :func:`spec`).
+        data: The mapping (a parsed TOML table).
+        path: The dotted location used in messages.
+
+    Returns:
+        The instance; nested dataclass fields are built from nested tables the same way.
+
+    Raises:
+        ConfigError: ``data`` is not a table, has an unknown key, lacks a required one, a
+            value does not fit its field (type, bounds, choices, length), or ``_validate()``
+            refuses the relations between fields.
     """
     if not isinstance(data, Mapping):
         raise ConfigError(f"{path} must be a table, got {type(data).__name__} {_describe(data)}")
