@@ -41,12 +41,26 @@ NAME_RULE = "1-64 characters of letters, digits, '_', '.', '-' starting with a l
 
 
 def is_controller_id(text: object) -> bool:
-    """Whether ``text`` is a controller id (a str matching :data:`CONTROLLER_ID` whole)."""
+    """Whether ``text`` is a controller id (a str matching :data:`CONTROLLER_ID` whole).
+
+    Args:
+        text: Any value.
+
+    Returns:
+        True if it is a controller id.
+    """
     return isinstance(text, str) and CONTROLLER_ID.fullmatch(text) is not None
 
 
 def is_name(text: object) -> bool:
-    """Whether ``text`` is a suite, condition or label name (:data:`NAME`, whole)."""
+    """Whether ``text`` is a suite, condition or label name (:data:`NAME`, whole).
+
+    Args:
+        text: Any value.
+
+    Returns:
+        True if it is a name.
+    """
     return isinstance(text, str) and NAME.fullmatch(text) is not None
 
 
@@ -98,6 +112,15 @@ def check_name(text: object, where: str, fix: str = "") -> str:
 def controller_label(cid: str, suffix: str, where: str, fix: str = "") -> str:
     """The run label ``<cid>@<suffix>`` (grammar in the module docstring).
 
+    Args:
+        cid: The controller id.
+        suffix: The label's name part (a policy file's stem).
+        where: What the label is, leading the messages.
+        fix: A hint appended to the message about ``suffix``.
+
+    Returns:
+        ``"<cid>@<suffix>"``.
+
     Raises:
         ConfigError: ``cid`` is not a controller id or ``suffix`` not a name; the message
             names ``where`` and ends with ``fix``.
@@ -109,21 +132,44 @@ def controller_label(cid: str, suffix: str, where: str, fix: str = "") -> str:
 
 def attribute_id(attr: str) -> str:
     """The id of a ``module:attr`` controller without a ``name``: ``attr`` lowercased when that
-    is an id, else :func:`suggest_id` of it (``Hover_Pad`` -> ``hover-pad``). Always an id."""
+    is an id, else :func:`suggest_id` of it (``Hover_Pad`` -> ``hover-pad``). Always an id.
+
+    Args:
+        attr: The attribute name (the part after ``:``, possibly dotted).
+
+    Returns:
+        A controller id.
+    """
     low = attr.lower()
     return low if is_controller_id(low) else suggest_id(attr)
 
 
 def suggest_id(text: str) -> str:
     """A controller id made from a name or class name: HoverThenDrop -> hover-then-drop,
-    PDController -> pd-controller (an acronym ends before its last capital's word)."""
+    PDController -> pd-controller (an acronym ends before its last capital's word).
+
+    Args:
+        text: A name or class name.
+
+    Returns:
+        A controller id (kebab-case, at most 48 characters); ``"controller"`` if ``text``
+            has no ASCII letter or digit.
+    """
     kebab = re.sub(r"(?<=[a-z0-9])(?=[A-Z])|(?<=[A-Z])(?=[A-Z][a-z])", "-", text)
     kebab = re.sub(r"[^a-z0-9]+", "-", kebab.lower()).strip("-")[:48].strip("-")
     return kebab or "controller"
 
 
 def suggest_name(text: str, default: str = "policy") -> str:
-    """A name made from ``text``: each run of other characters becomes one '-', cut to 64."""
+    """A name made from ``text``: each run of other characters becomes one '-', cut to 64.
+
+    Args:
+        text: Any string (a file stem).
+        default: What to return when nothing of ``text`` is left.
+
+    Returns:
+        A name matching :data:`NAME`, or ``default``.
+    """
     name = re.sub(r"[^A-Za-z0-9_.-]+", "-", text)
     name = re.sub(r"^[^A-Za-z0-9]+", "", name)[:64].rstrip("-")
     return name or default
