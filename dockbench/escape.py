@@ -52,14 +52,28 @@ def terminal(text: object, *, multiline: bool = False) -> str:
 def github_data(text: object) -> str:
     """The message of a GitHub workflow command (``::error title=...::MESSAGE``), escaped as
     GitHub's runner unescapes it (``%`` -> ``%25``, CR -> ``%0D``, LF -> ``%0A``), and other
-    control characters as :func:`terminal` does: one line that cannot start a second command."""
+    control characters as :func:`terminal` does: one line that cannot start a second command.
+
+    Args:
+        text: anything; ``str(text)`` is escaped.
+
+    Returns:
+        The escaped message, one line.
+    """
     s = str(text).replace("%", "%25").replace("\r", "%0D").replace("\n", "%0A")
     return terminal(s)
 
 
 def github_property(text: object) -> str:
     """A property value of a workflow command (``title=VALUE``): :func:`github_data`, plus
-    ``:`` -> ``%3A`` and ``,`` -> ``%2C``, which would end the value."""
+    ``:`` -> ``%3A`` and ``,`` -> ``%2C``, which would end the value.
+
+    Args:
+        text: anything; ``str(text)`` is escaped.
+
+    Returns:
+        The escaped property value, one line.
+    """
     return github_data(text).replace(":", "%3A").replace(",", "%2C")
 
 
@@ -69,7 +83,14 @@ _XML_ILLEGAL = re.compile("[^\t\n\r\u0020-\ud7ff\ue000-\ufffd\U00010000-\U0010ff
 def xml_chars(text: object) -> str:
     """``text`` with each character XML 1.0 cannot carry (controls other than tab, LF, CR;
     lone surrogates; U+FFFE, U+FFFF) replaced by its Python escape (``\\x00``); the markup
-    characters are left to the XML writer (``xml.etree`` escapes them)."""
+    characters are left to the XML writer (``xml.etree`` escapes them).
+
+    Args:
+        text: anything; ``str(text)`` is escaped.
+
+    Returns:
+        Text every character of which XML 1.0 allows.
+    """
     return _XML_ILLEGAL.sub(lambda m: _escaped(m.group()), str(text))
 
 
@@ -82,6 +103,12 @@ def toml_key(key: str) -> str:
     basic string with ``"``, ``\\``, every control character and what :func:`terminal`
     escapes written as escapes (``\\u001B``), so that a dot in a name (``ss.3``) is not a
     dotted key and the file shows a reviewer what it holds.
+
+    Args:
+        key: The key.
+
+    Returns:
+        The key as TOML writes it: bare, or a quoted basic string.
 
     Raises:
         ValueError: ``key`` holds a lone surrogate, which no TOML document can hold.
@@ -129,7 +156,14 @@ _FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
 def csv_cell(value: object) -> object:
     """A CSV cell that a spreadsheet will not run as a formula: a text cell starting with
     ``=``, ``+``, ``-``, ``@``, tab or CR gets a leading ``'`` (OWASP's CSV-injection advice).
-    Numbers (a negative one too), None and booleans are returned unchanged."""
+    Numbers (a negative one too), None and booleans are returned unchanged.
+
+    Args:
+        value: A cell's value.
+
+    Returns:
+        ``value``, or for such a text cell ``"'" + value``.
+    """
     if isinstance(value, str) and value.startswith(_FORMULA_START):
         return "'" + value
     return value
