@@ -25,7 +25,7 @@ def test_no_generic_top_level_modules(tmp_path, name):
 def test_core_imports_flow_one_way():
     forbidden = ("dockbench.baselines", "dockbench.agents", "dockbench.reports", "torch",
                  "stable_baselines3")
-    allowed_composers = {"cli.py"}  # the CLI composes the layers
+    allowed_composers = {"cli.py", "api.py"}  # the CLI and the Python API compose the layers
     for path in (ROOT / "dockbench").glob("*.py"):
         if path.name in allowed_composers:
             continue
