@@ -58,7 +58,14 @@ class BatchObservation:
     step: int
 
     def row(self, i: int):
-        """Row ``i`` as a single :class:`~dockbench.controller.Observation`."""
+        """Row ``i`` as a single :class:`~dockbench.controller.Observation`.
+
+        Args:
+            i: Row position in this observation's arrays (not the episode index).
+
+        Returns:
+            The row's measurements, with this observation's ``t_s`` and ``step``.
+        """
         from dockbench.controller import Observation
 
         return Observation(t_s=self.t_s, height_m=float(self.height_m[i]), altitude_m=float(self.altitude_m[i]),
@@ -67,7 +74,18 @@ class BatchObservation:
 
 def shared(specs: Sequence[Any], field: str):
     """The value of ``field`` that every spec of a batch must share (else ValueError, so
-    ``run_batch`` re-runs the episodes as batches of one)."""
+    ``run_batch`` re-runs the episodes as batches of one).
+
+    Args:
+        specs: The batch's episode specs (at least one), as given to ``reset_batch``.
+        field: Name of the attribute to compare.
+
+    Returns:
+        The first spec's ``field``, which all specs equal.
+
+    Raises:
+        ValueError: Two specs differ in ``field``.
+    """
     first = getattr(specs[0], field)
     for s in specs[1:]:
         if getattr(s, field) != first:
@@ -77,7 +95,17 @@ def shared(specs: Sequence[Any], field: str):
 
 
 def supports_batch(controller: Any, scenarios: list[Scenario]) -> bool:
-    """Whether ``run_batch`` can run these scenarios for this controller."""
+    """Whether ``run_batch`` can run these scenarios for this controller.
+
+    Args:
+        controller: The controller instance.
+        scenarios: The scenarios to run together.
+
+    Returns:
+        True if the controller has callable ``reset_batch`` and ``act_batch``,
+        ``scenarios`` is not empty, all scenarios share one suite and that suite's
+        integrator is ``"exact"``; else False.
+    """
     if not (callable(getattr(controller, "reset_batch", None)) and callable(getattr(controller, "act_batch", None))):
         return False
     if not scenarios:
@@ -87,7 +115,12 @@ def supports_batch(controller: Any, scenarios: list[Scenario]) -> bool:
 
 
 class BatchLandingSim:
-    """N scenarios of one suite stepped together; finished episodes leave the active set."""
+    """N scenarios of one suite stepped together; finished episodes leave the active set.
+
+    Args:
+        scenarios: The N scenarios (at least one), all of one suite with the exact
+            integrator.
+    """
 
     def __init__(self, scenarios: list[Scenario]):
         from dockbench.kernels import batch_step  # numba: imported where an episode runs
@@ -118,6 +151,11 @@ class BatchLandingSim:
 
     # -- state ---------------------------------------------------------------------------
     def reset(self) -> BatchObservation:
+        """Start every episode at its initial state (all N rows active).
+
+        Returns:
+            The observation at t = 0, one row per episode.
+        """
         self.k, self.t = 0, 0.0
         self.ids = np.arange(self.n)
         self._rc: dict | None = None
@@ -138,6 +176,7 @@ class BatchLandingSim:
 
     @property
     def active(self) -> int:
+        """Number of episodes still running."""
         return int(self.ids.size)
 
     def _load_deck_block(self, b: int) -> None:
@@ -158,11 +197,25 @@ class BatchLandingSim:
                                 altitude_m=z + n[:, 1], velocity_mps=vz + n[:, 2], step=self.k)
 
     def true_height(self) -> np.ndarray:
+        """True relative height (m) of the active episodes, shape (active,), rows as in the
+        last observation."""
         return self.h
 
     # -- stepping -------------------------------------------------------------------------
     def step(self, u_cmd: np.ndarray) -> BatchObservation | None:
-        """Advance every active episode with its command (rows as in the last observation)."""
+        """Advance every active episode with its command (rows as in the last observation).
+
+        Args:
+            u_cmd: Commanded thrust acceleration (m/s^2), shape (active,); it is clipped to
+                the suite's thrust limits.
+
+        Returns:
+            The observation of the episodes still running after this step, or None when
+            every episode has ended (landed, out of bounds or timed out).
+
+        Raises:
+            ValueError: ``u_cmd`` does not have shape (active,).
+        """
         rc = self._rows_cache()
         t0, k1 = self.t, self.k + 1
         t1 = k1 * self.dt
@@ -222,7 +275,11 @@ class BatchLandingSim:
         return rc
 
     def drop(self, rows: np.ndarray) -> None:
-        """Remove rows (positions in the current active order) from the active set."""
+        """Remove rows (positions in the current active order) from the active set.
+
+        Args:
+            rows: Integer positions of the rows to remove, in the current active order.
+        """
         for r in rows:
             self.final[int(self.ids[r])] = (float(self.x[0][r]), float(self.h[r]))
         keep = np.ones(self.ids.size, dtype=bool)
@@ -250,6 +307,23 @@ def run_batch(scenarios: list[Scenario], controller: Any, *, controller_id: str,
     were grouped -- worker count, backend, resume or retry. ``controller_factory()`` builds
     the fresh instances; ``shadow`` is the instance that measures per-decision latency (keep
     one per process, so it is warm as in one-episode runs; default: a fresh one).
+
+    Args:
+        scenarios: The scenarios to run (at least one), all of one suite.
+        controller: Controller instance with ``reset_batch`` and ``act_batch``.
+        controller_id: Name written in every result's ``controller`` column.
+        controller_factory: Zero-argument callable that builds a fresh controller.
+        record_trajectory: Per scenario, whether to record its trajectory; default: none.
+        shadow: Controller instance whose ``act()`` calls are timed for the per-decision
+            latency columns; default: ``controller_factory()``.
+
+    Returns:
+        One :class:`~dockbench.episode.EpisodeResult` per scenario, in the order of
+        ``scenarios``; a controller fault is recorded in its episode's result
+        (``controller_error``, ``wall_timeout`` or ``nonfinite_action``), not raised.
+
+    Raises:
+        KeyboardInterrupt: Ctrl-C or SIGTERM stops the run.
     """
     record = record_trajectory or [False] * len(scenarios)
     limit = scenarios[0].suite.success.wall_time_limit_s * len(scenarios)
