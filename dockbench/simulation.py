@@ -27,7 +27,11 @@ DECK_BLOCK = 64
 
 @dataclass(frozen=True)
 class Touchdown:
-    """The first contact between gear and deck, located inside its control step."""
+    """The first contact between gear and deck, located inside its control step.
+
+    ``t_s`` is the contact time (s); the velocities are in m/s, ``deck_position_m`` the
+    deck's height (m) at contact.
+    """
 
     t_s: float
     relative_velocity_mps: float
@@ -38,6 +42,7 @@ class Touchdown:
 
     @property
     def impact_velocity_mps(self) -> float:
+        """Impact velocity (m/s): the magnitude of ``relative_velocity_mps``."""
         return abs(self.relative_velocity_mps)
 
 
@@ -61,7 +66,11 @@ class StepOutcome:
 
 
 class LandingSim:
-    """A scenario's episode, advanced one control period at a time."""
+    """A scenario's episode, advanced one control period at a time.
+
+    Args:
+        scenario: The scenario; the episode is reset on construction.
+    """
 
     def __init__(self, scenario: Scenario):
         self.scenario = scenario
@@ -77,6 +86,11 @@ class LandingSim:
         self.reset()
 
     def reset(self) -> Observation:
+        """Start the episode again at the scenario's initial state.
+
+        Returns:
+            The measurements at t = 0.
+        """
         sc = self.scenario
         self.k = 0
         self.t = 0.0
@@ -92,6 +106,7 @@ class LandingSim:
 
     @property
     def height_m(self) -> float:
+        """True relative height (m) of the gear above the deck at the current time."""
         return self._hist[-1][2]
 
     def _observe(self) -> Observation:
@@ -105,7 +120,19 @@ class LandingSim:
                            velocity_mps=vz + n[2], step=self.k)
 
     def step(self, u_cmd: float) -> StepOutcome:
-        """Apply ``u_cmd`` (clipped to the thrust limits) for one control period."""
+        """Apply ``u_cmd`` (clipped to the thrust limits) for one control period.
+
+        Args:
+            u_cmd: Commanded thrust acceleration (m/s^2).
+
+        Returns:
+            The step's outcome: new measurements, applied command, and whether and why
+            the episode ended.
+
+        Raises:
+            RuntimeError: The episode is already over (call :meth:`reset`).
+            ValueError: ``u_cmd`` is not finite.
+        """
         if self.done:
             raise RuntimeError("episode is over; call reset()")
         u_cmd = float(u_cmd)
@@ -157,22 +184,51 @@ class LandingSim:
         return block[0][i], block[1][i], block[2][i]
 
     def true_state(self) -> np.ndarray:
-        """The plant state (hidden from controllers): [z, dz/dt(, U_a)]."""
+        """The plant state (hidden from controllers): [z, dz/dt(, U_a)].
+
+        Returns:
+            A copy of the state, shape (2,) or (3,) with the actuator state: altitude (m),
+            vertical velocity (m/s) and actuator thrust (m/s^2).
+        """
         return np.array(self.x)
 
 
 def plant_bounds(sc: Scenario) -> dict[str, float]:
-    """What sizes the plant's contact-search guard for this scenario."""
+    """What sizes the plant's contact-search guard for this scenario.
+
+    Args:
+        sc: The scenario.
+
+    Returns:
+        Keyword arguments for the plant: ``deck_jerk_max``, a bound on the deck's jerk
+        (m/s^3).
+    """
     return {"deck_jerk_max": sc.deck.jerk_bound()}
 
 
 def initial_state(sc: Scenario) -> list[float]:
-    """The plant state at t = 0: hovering (actuator at the true hover thrust) at z0."""
+    """The plant state at t = 0: hovering (actuator at the true hover thrust) at z0.
+
+    Args:
+        sc: The scenario (its ``z0_m``, ``vz0_mps`` and plant).
+
+    Returns:
+        The plant state as floats, [z, dz/dt(, U_a)].
+    """
     return [float(v) for v in sc.plant.initial_state(sc.z0_m, sc.vz0_mps, sc.plant.hover_thrust(sc.z0_m))]
 
 
 def deck_block(deck, block: int, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Deck position, velocity and acceleration at steps [block*B, (block+1)*B), B = DECK_BLOCK.
 
-    The one place step-time deck values come from, for the single and the batched core."""
+    The one place step-time deck values come from, for the single and the batched core.
+
+    Args:
+        deck: The deck motion (anything with ``on_grid(t0, dt, n)``).
+        block: Block number (0 for steps 0 to B - 1).
+        dt: Control period (s).
+
+    Returns:
+        Position (m), velocity (m/s) and acceleration (m/s^2), each of shape (DECK_BLOCK,).
+    """
     return deck.on_grid(block * DECK_BLOCK * dt, dt, DECK_BLOCK)
