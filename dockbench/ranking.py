@@ -16,7 +16,16 @@ __all__ = ["leaderboard_order", "value_ci", "success_ci", "percent_interval"]
 
 
 def leaderboard_order(groups: dict[str, dict[str, Any]], ids: list[str]) -> list[str]:
-    """Ranked: success rate (high first), then median impact velocity (low first); bounds last."""
+    """Ranked: success rate (high first), then median impact velocity (low first); bounds last.
+
+    Args:
+        groups: Summary group per controller id (``success_rate``, ``impact_velocity``
+            with its ``median`` in m/s, ``privileged`` for bounds).
+        ids: The controller ids to rank; ids without a group are left out.
+
+    Returns:
+        The ids in ranking order; ties are broken by the id.
+    """
     def key(cid: str):
         g = groups[cid]
         med = (g.get("impact_velocity") or {}).get("median")
@@ -28,7 +37,16 @@ def leaderboard_order(groups: dict[str, dict[str, Any]], ids: list[str]) -> list
 
 def value_ci(block: dict[str, Any], stat: str, digits: int) -> str:
     """``0.321 [0.300, 0.340]``: a statistic and its 95 % interval; ``-`` for an end the sample
-    cannot give (a p95's upper end below 72 landings), the point alone without an interval."""
+    cannot give (a p95's upper end below 72 landings), the point alone without an interval.
+
+    Args:
+        block: A statistics block holding ``stat`` and ``<stat>_ci95``.
+        stat: The statistic's key (e.g. ``"median"``).
+        digits: Decimal places.
+
+    Returns:
+        The cell's text; ``-`` when the block has no ``stat``.
+    """
     v, ci = block.get(stat), block.get(f"{stat}_ci95")
     if v is None:
         return "-"
@@ -40,11 +58,25 @@ def value_ci(block: dict[str, Any], stat: str, digits: int) -> str:
 
 def percent_interval(ci) -> str:
     """``[53, 98]``: an interval of rates in whole %, its ends rounded outwards (a rounded
-    interval never claims more than the computed one)."""
+    interval never claims more than the computed one).
+
+    Args:
+        ci: The interval's ends (low, high) as fractions in [0, 1].
+
+    Returns:
+        The interval's text.
+    """
     lo, hi = ci
     return f"[{math.floor(100 * lo + 1e-9):.0f}, {math.ceil(100 * hi - 1e-9):.0f}]"
 
 
 def success_ci(group: dict[str, Any]) -> str:
-    """``87.5 [53, 98]``: the success rate in % and its Wilson interval (:func:`percent_interval`)."""
+    """``87.5 [53, 98]``: the success rate in % and its Wilson interval (:func:`percent_interval`).
+
+    Args:
+        group: A summary group with ``success_rate`` and ``success_ci95`` (fractions).
+
+    Returns:
+        The cell's text.
+    """
     return f"{100 * group['success_rate']:.1f} {percent_interval(group['success_ci95'])}"
