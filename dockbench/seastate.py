@@ -19,7 +19,12 @@ __all__ = ["record_stats", "describe_sea_state", "WaveRecord", "synthesize_recor
 
 @dataclass(frozen=True)
 class WaveRecord:
-    """A sampled deck record with the spectrum it came from."""
+    """A sampled deck record with the spectrum it came from.
+
+    ``t_s`` (s), ``z_m`` (m) and ``vz_mps`` (m/s) are the record's samples, shape (n,);
+    ``f_hz`` (Hz) and ``s_m2phz`` (m^2/Hz) the JONSWAP spectrum on the record's band; ``hs_m``
+    (m), ``tp_s`` (s) and ``gamma`` its parameters.
+    """
 
     t_s: np.ndarray
     z_m: np.ndarray
@@ -34,7 +39,21 @@ class WaveRecord:
 def synthesize_record(hs_m: float, tp_s: float, gamma: float = 3.3, *, seed: int = 0,
                       duration_s: float = 1800.0, dt_s: float = 0.05,
                       f_max_factor: float = 4.0) -> WaveRecord:
-    """A deck record and the spectrum on the same band (cut at ``f_max_factor`` f_p)."""
+    """A deck record and the spectrum on the same band (cut at ``f_max_factor`` f_p).
+
+    Args:
+        hs_m: Significant wave height, m.
+        tp_s: Peak period, s.
+        gamma: JONSWAP peak-enhancement factor.
+        seed: Seed of the synthesis.
+        duration_s: Length of the record, s.
+        dt_s: Sample interval, s.
+        f_max_factor: Upper end of the band, in multiples of the peak frequency 1/tp_s.
+
+    Returns:
+        The record, sampled at ``arange(0, duration_s, dt_s)``, with the spectrum at 4000
+        frequencies in [0, f_max_factor / tp_s].
+    """
     deck = DeckMotion.from_jonswap(hs_m, tp_s, gamma, duration_s=duration_s, seed=seed,
                                    f_max_factor=f_max_factor)
     t = np.arange(0.0, duration_s, dt_s)
@@ -44,7 +63,17 @@ def synthesize_record(hs_m: float, tp_s: float, gamma: float = 3.3, *, seed: int
 
 
 def record_stats(t_s: np.ndarray, z_m: np.ndarray, vz_mps: np.ndarray) -> SpectrumStats:
-    """Hs, Tp (Welch peak), Tz (zero up-crossings) and heave-rate sigma of a record."""
+    """Hs, Tp (Welch peak), Tz (zero up-crossings) and heave-rate sigma of a record.
+
+    Args:
+        t_s: Sample times, s, evenly spaced, shape (n,).
+        z_m: Deck position, m, shape (n,).
+        vz_mps: Deck velocity, m/s, shape (n,).
+
+    Returns:
+        The record's statistics (Hs = 4 std of z, Tp, Tz -- inf with fewer than two
+        up-crossings -- and the heave-rate and heave-acceleration sigmas).
+    """
     from scipy.signal import welch
 
     dt = float(t_s[1] - t_s[0])
@@ -62,7 +91,21 @@ def record_stats(t_s: np.ndarray, z_m: np.ndarray, vz_mps: np.ndarray) -> Spectr
 
 def describe_sea_state(*, hs_m: float, tp_s: float, gamma: float, seed: int,
                        duration_s: float) -> WaveRecord:
-    """Print spectrum vs record statistics; return the record (for an optional figure)."""
+    """Print spectrum vs record statistics; return the record (for an optional figure).
+
+    Args:
+        hs_m: Significant wave height, m, in a suite condition's range.
+        tp_s: Peak period, s, in a suite condition's range.
+        gamma: JONSWAP peak-enhancement factor.
+        seed: Seed of the synthesis, in a suite's range.
+        duration_s: Length of the record, s, in [60, 36000].
+
+    Returns:
+        The synthesized record (sampled at 0.05 s).
+
+    Raises:
+        ConfigError: ``duration_s``, ``hs_m``, ``tp_s`` or ``seed`` is out of its range.
+    """
     from dockbench.config import check_field
     from dockbench.errors import ConfigError
     from dockbench.suites import Condition, SuiteMeta
