@@ -47,13 +47,32 @@ _TRAINED_KEYS = ("name", "dt_s", "delta_u_mps2", "u_min_mps2", "u_max_mps2")
 
 def trusted(spec: ControllerSpec) -> bool:
     """Whether ``spec`` is dockbench's own code: a built-in id (``ID`` or ``ID@policy``) with
-    the built-in's own target -- not a user class that calls itself by a built-in's name."""
+    the built-in's own target -- not a user class that calls itself by a built-in's name.
+
+    Args:
+        spec: A resolved controller spec.
+
+    Returns:
+        True for a built-in with its own target, else False.
+    """
     entry = BUILTIN.get(spec.id.split("@")[0])
     return entry is not None and entry.target == spec.target
 
 
 def controller_config(controller: Any) -> dict[str, Any]:
-    """A controller's own description for the manifest: its optional ``config()`` dict."""
+    """A controller's own description for the manifest: its optional ``config()`` dict.
+
+    Args:
+        controller: A built controller.
+
+    Returns:
+        ``config()``'s dict; ``{}`` without a callable ``config``; ``{"value": ...}`` for a
+        JSON value that is not a dict; ``{"error": ...}`` if ``config()`` raised a controller
+        fault or its result is not JSON-serializable.
+
+    Raises:
+        KeyboardInterrupt: Ctrl-C or SIGTERM during ``config()``.
+    """
     fn = getattr(controller, "config", None)
     if not callable(fn):
         return {}
@@ -70,7 +89,19 @@ def controller_config(controller: Any) -> dict[str, Any]:
 def describe(controller: Any) -> dict[str, Any]:
     """What validation needs of a built controller, as plain (JSON) data: ``config`` (see
     :func:`controller_config`), ``act_batch`` (whether it has a callable one) and
-    ``trained`` (the suite facts its policy's metadata records, else {})."""
+    ``trained`` (the suite facts its policy's metadata records, else {}).
+
+    Args:
+        controller: A built controller.
+
+    Returns:
+        ``{"config": dict, "act_batch": bool, "trained": dict}``; ``trained`` holds only
+        ``name``, ``dt_s``, ``delta_u_mps2``, ``u_min_mps2`` and ``u_max_mps2`` where the
+        metadata gives them as numbers or text.
+
+    Raises:
+        KeyboardInterrupt: Ctrl-C or SIGTERM while the controller is asked.
+    """
     try:
         policy = getattr(controller, "policy", None)
         trained = (getattr(policy, "metadata", None) or {}).get("suite") or {}
