@@ -41,6 +41,13 @@ def leaderboard_table(summary: dict[str, Any], title: str | None = None) -> Tabl
 
     Ids and the suite's name are :class:`rich.text.Text` (never read as rich markup) through
     :func:`dockbench.escape.terminal` (no control character, one line per cell).
+
+    Args:
+        summary: The run's summary.json, as loaded (``suite`` and ``controllers``).
+        title: The table's title; default: ``dockbench - SUITE (95 % CIs)``.
+
+    Returns:
+        The table, controllers in :func:`dockbench.ranking.leaderboard_order`.
     """
     t = Table(title=title or Text(terminal(f"dockbench - {summary['suite']} (95 % CIs)")), header_style="bold")
     for col in ("controller", "episodes", "success %", "impact median m/s", "impact p95 m/s",
@@ -59,6 +66,13 @@ def leaderboard_table(summary: dict[str, Any], title: str | None = None) -> Tabl
 
 
 def print_leaderboard(summary: dict[str, Any], console: Console | None = None) -> None:
+    """Print :func:`leaderboard_table` of ``summary``.
+
+    Args:
+        summary: The run's summary.json, as loaded.
+        console: Where to print; default: stdout, 140 columns wide when it is not a
+            terminal.
+    """
     if console is None:
         console = Console()
         if not console.is_terminal:  # logs and pipes: do not squeeze the table into 80 columns
@@ -67,7 +81,15 @@ def print_leaderboard(summary: dict[str, Any], console: Console | None = None) -
 
 
 class RunProgress:
-    """Progress of a run: episodes done, ETA, and a running leaderboard (point estimates)."""
+    """Progress of a run: episodes done, ETA, and a running leaderboard (point estimates).
+
+    Use as a context manager; output goes to stderr.
+
+    Args:
+        total: Episodes of the whole run.
+        done_before: Episodes already stored (a resumed run).
+        enabled: False prints nothing.
+    """
 
     def __init__(self, total: int, done_before: int = 0, *, enabled: bool = True):
         self.total, self.done = total, done_before
@@ -98,6 +120,11 @@ class RunProgress:
         return False
 
     def update(self, res) -> None:
+        """Count one finished episode and add it to the live leaderboard.
+
+        Args:
+            res: The episode's :class:`~dockbench.episode.EpisodeResult`.
+        """
         self.done += 1
         self._rows[res.controller].append((res.success, res.impact_velocity_mps, res.time_to_land_s,
                                            res.inference_us_p50))
