@@ -73,7 +73,15 @@ def _import_ray():
 def probe_address(address: str | None, timeout_s: float = 5.0) -> None:
     """Fail now, before a run writes anything, if ``--ray-address HOST:PORT`` does not answer
     (``ray.init`` would retry for minutes). "auto" and ``ray://`` client addresses are left
-    to Ray."""
+    to Ray.
+
+    Args:
+        address: The ``--ray-address`` value, or None (no cluster to join).
+        timeout_s: How long to wait for a TCP connection, s.
+
+    Raises:
+        ConfigError: ``address`` is not HOST:PORT, or nothing accepts a connection there.
+    """
     if not address or address == "auto" or "://" in address:
         return
     host, sep, port = address.rpartition(":")
@@ -137,7 +145,26 @@ def run_items_ray(suite: Suite, specs: list[ControllerSpec], items: list[WorkIte
                   batch_size: int | None = None, max_retries: int = 2,
                   batchable: set[int] | frozenset[int] = frozenset(), scenario_facts: bool = False) -> None:
     """Run ``items`` on Ray and pass every record to ``sink`` as its task completes
-    (``scenario_facts`` as in :func:`dockbench.harness.run_items`)."""
+    (``scenario_facts`` as in :func:`dockbench.harness.run_items`).
+
+    Args:
+        suite: The run's suite.
+        specs: The run's controllers; a work item names one by position.
+        items: The episodes to run.
+        sink: Called in the driver with every record (an episode result), in completion
+            order.
+        workers: CPUs of the local Ray instance started without ``address``.
+        address: A Ray cluster to join; None: start a local instance (shut down at the end).
+        batch_size: Episodes per task; None: chosen per controller from the cluster's
+            CPUs, as for the local pool (:func:`dockbench.harness.make_tasks`).
+        max_retries: Ray's retries of a task lost with its worker.
+        batchable: Positions in ``specs`` of controllers that may run batched.
+        scenario_facts: Attach the store's scenario facts to results, as in
+            :func:`dockbench.harness.run_items`.
+
+    Raises:
+        ConfigError: Ray is not installed, or the cluster at ``address`` cannot be joined.
+    """
     ray = _import_ray()
     started = False
     if not ray.is_initialized():
