@@ -21,6 +21,12 @@ def tree_sum(p: np.ndarray) -> np.ndarray:
     Each level adds the first half of the columns to the second half elementwise (an odd
     column is carried to the next level), so every output element sees the same additions in
     the same order whatever the leading (batch) dimensions are.
+
+    Args:
+        p: Array of shape (..., k), k >= 1.
+
+    Returns:
+        The sums, shape (...,).
     """
     while p.shape[-1] > 1:
         k = p.shape[-1]
@@ -41,7 +47,16 @@ def linear_rows(x: np.ndarray, wt: np.ndarray, b: np.ndarray) -> np.ndarray:
     the one-input path's whatever the batch's size or order (tests check both, in
     ``tests/test_agents_batch.py``). A plain 2-D ``x @ wt`` would be one matrix-matrix product
     whose kernel and blocking depend on the number of rows. ~0.5 us per row for a
-    12-32-32-16-1 MLP at 256 rows, 5x less than in-order elementwise sums over the batch."""
+    12-32-32-16-1 MLP at 256 rows, 5x less than in-order elementwise sums over the batch.
+
+    Args:
+        x: Inputs, shape (rows, 1, n_in).
+        wt: Transposed weights, shape (n_in, n_out).
+        b: Bias, shape (n_out,).
+
+    Returns:
+        ``x @ wt + b`` row by row, shape (rows, 1, n_out).
+    """
     y = np.matmul(x, wt)
     y += b
     return y
