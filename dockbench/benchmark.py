@@ -60,15 +60,25 @@ class RunOptions:
     "all": every registered id), or a list of such items and specs of controller objects
     (:func:`dockbench.registry.object_spec`), which run in this process (``workers=0``)."""
     episodes: int | None = None
+    """``--episodes``: episodes per sea state (None: the suite's)."""
     workers: int | None = None
+    """``--workers``: worker processes, in [0, 256], 0 = in this process (None: the default)."""
     out: str | None = None
+    """``--out``: the run directory (None: a new ``runs/<suite>-<time>``)."""
     resume: bool = False
+    """``--resume``: continue the run in ``out``."""
     force: bool = False
+    """``--force``: replace the run in ``out``."""
     seed: int | None = None
+    """``--seed``: the suite's seed (None: the suite's)."""
     trust_model: bool = False
+    """``--trust-model``."""
     backend: str = "local"
+    """``--backend``: ``"local"`` or ``"ray"``."""
     ray_address: str | None = None
+    """``--ray-address``: a Ray cluster to join (``backend="ray"`` only)."""
     progress: bool = True
+    """Show the progress bar and live leaderboard on stderr."""
     trajectories: int | None = None
     """Scenarios per sea state whose trajectories are stored (None: 3, or the resumed run's)."""
     argv: list[str] | None = None
@@ -469,6 +479,20 @@ def _lock(out: Path):
 
 
 def write_summary(out: Path, store: ResultStore, manifest: dict[str, Any]) -> dict[str, Any]:
+    """Build the run's summary from its store and write it as ``out/summary.json``.
+
+    Args:
+        out: The run directory.
+        store: The run's result store.
+        manifest: The run's manifest.
+
+    Returns:
+        The summary, as written.
+
+    Raises:
+        RunDirectoryError: the store cannot be read or holds damaged latencies, or
+            summary.json cannot be written.
+    """
     from dockbench.summary import build_summary
 
     summary = build_summary(store, manifest)
@@ -483,6 +507,15 @@ def run_benchmark(opts: RunOptions, after: Callable[[Path, dict[str, Any]], Any]
     ``after(directory, summary)`` runs while the directory is still locked: what it writes
     there (the CLI's reports and check.json) cannot meet another run's ``--force`` or
     ``--resume``.
+
+    Args:
+        opts: What to run; never changed.
+        after: Called as ``after(directory, summary)`` after summary.json is written, while
+            the directory is locked; None: nothing.
+
+    Returns:
+        (run directory, summary): the directory the run was written to and its summary.json
+        content.
 
     Raises:
         DockbenchError: bad input (before anything is written) or a run directory that
