@@ -57,22 +57,33 @@ class EpisodeSpec:
     """What a controller may know before an episode: nominal values only."""
 
     dt_s: float
+    """Control period, s."""
     plant: PlantParams
     """Nominal plant (true mass and drag of the scenario are hidden draws)."""
     u_min_mps2: float
+    """Lower thrust limit (thrust per nominal mass), m/s^2."""
     u_max_mps2: float
+    """Upper thrust limit (thrust per nominal mass), m/s^2."""
     delta_u_mps2: float
     """Step of the discrete action set {U0 + dU, U0, U0 - dU}."""
     time_limit_s: float
+    """No touchdown by then: timeout, s."""
     impact_velocity_max_mps: float
+    """Touchdown faster than this (relative) is a hard impact, m/s."""
     height_noise_m: float
+    """Relative height (altimeter) noise, m."""
     altitude_noise_m: float
+    """Own altitude z noise, m."""
     velocity_noise_mps: float
+    """Own vertical velocity noise, m/s."""
     latency_steps: int
+    """Measurements are this many control periods old."""
     hs_m: float
     """Nominal sea state of the condition (as a wave forecast would give), m."""
     tp_s: float
+    """Nominal peak period of the condition, s."""
     gamma: float
+    """Nominal JONSWAP peak-enhancement factor of the condition."""
     initial_height_m: float
     """Nominal start height (the middle of the suite's range), m."""
     reference: ReferenceConfig
@@ -115,7 +126,22 @@ class Controller(Protocol):
 
     name: str
 
-    def reset(self, spec: EpisodeSpec) -> None: ...
+    def reset(self, spec: EpisodeSpec) -> None:
+        """Start an episode: clear all per-episode state.
 
-    def act(self, obs: Observation) -> float: ...
+        Args:
+            spec: What the controller may know of the episode (its own copy).
+        """
+        ...
+
+    def act(self, obs: Observation) -> float:
+        """The thrust command for this control instant.
+
+        Args:
+            obs: The measurements at this instant.
+
+        Returns:
+            U, thrust per nominal mass, m/s^2 (one real number; see the class docstring).
+        """
+        ...
 
