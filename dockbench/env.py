@@ -31,7 +31,17 @@ __all__ = ["DeckLandingEnv", "ENV_ID", "discrete_thrust"]
 
 def discrete_thrust(action, u0, delta_u):
     """The paper's A_d = [U+, U0, U-]: index 0 -> U0 + dU, 1 -> U0, 2 -> U0 - dU (an index,
-    or an integer array of them with ``u0`` per row)."""
+    or an integer array of them with ``u0`` per row).
+
+    Args:
+        action: An index in {0, 1, 2}, or an integer array of them.
+        u0: Hover thrust U0, m/s^2 (a number, or an array with one per row).
+        delta_u: Thrust step dU, m/s^2.
+
+    Returns:
+        The thrust per nominal mass, m/s^2 (an array for an array ``action``). The index is
+        not checked here.
+    """
     a = action if isinstance(action, np.ndarray) and action.ndim else int(action)
     return u0 + (1 - a) * delta_u
 
@@ -45,6 +55,12 @@ class DeckLandingEnv(gym.Env):
         action: "continuous" (Box [u_min, u_max]) or "discrete" (the paper's 3 actions).
         observation: "paper" ([h, dz/dt]) or "extended" (adds a dh/dt estimate).
         split: scenario split drawn at reset ("train" by default; "eval" for evaluation).
+        render_mode: must be None (the environment has no rendering).
+
+    Raises:
+        ConfigError: the suite cannot be loaded, ``condition`` is not one of its conditions,
+            or ``action``, ``observation``, ``split`` or ``render_mode`` is not one of the
+            values above.
     """
 
     metadata = {"render_modes": []}
@@ -76,6 +92,21 @@ class DeckLandingEnv(gym.Env):
         self.sim: LandingSim | None = None
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start an episode on a scenario of the suite.
+
+        Args:
+            seed: Seeds the environment's random draws (condition and index), as in Gymnasium.
+            options: ``condition``, ``index`` and ``split`` of the scenario; each one not
+                given is the constructor's, or drawn (condition uniformly; index in
+                [0, 2**31 - 1)).
+
+        Returns:
+            (observation, info): the encoded first measurements, float32 of shape (2,) or (3,),
+            and ``{"condition", "index", "split"}`` of the scenario.
+
+        Raises:
+            ConfigError: an unknown option, or a scenario key ``make_scenario`` refuses.
+        """
         super().reset(seed=seed)
         options = dict(options or {})
         names = [c.name for c in self.suite.conditions]
@@ -107,6 +138,23 @@ class DeckLandingEnv(gym.Env):
         return float(np.asarray(action, dtype=np.float64).reshape(-1)[0])
 
     def step(self, action):
+        """Apply one action for one control period.
+
+        Args:
+            action: A thrust per nominal mass, m/s^2 (continuous: a number or a one-element
+                array), or an index in {0, 1, 2} (discrete).
+
+        Returns:
+            (observation, reward, terminated, truncated, info) as in Gymnasium: terminated on
+            touchdown or out of bounds, truncated on timeout; ``info`` holds ``u_applied`` and
+            ``reason``, after a touchdown its impact velocity (m/s), time to land (s), UAV and
+            deck velocities (m/s) and ``success``, and ``success = False`` for another end.
+
+        Raises:
+            RuntimeError: :meth:`reset` was not called, or the episode is over.
+            ValueError: a discrete action that is not one integer in {0, 1, 2}, or a
+                continuous action that is not finite.
+        """
         if self.sim is None:
             raise RuntimeError("call reset() before step()")
         u = self._thrust(action)
