@@ -26,7 +26,16 @@ OBSERVATION_MODES = {"paper": 2, "extended": 3}
 
 
 class ObservationEncoder:
-    """Stateful encoder; call :meth:`reset` at episode start, then :meth:`encode` every step."""
+    """Stateful encoder; call :meth:`reset` at episode start, then :meth:`encode` every step.
+
+    Args:
+        mode: ``"paper"`` or ``"extended"`` (see the module's docstring).
+        dt_s: Control period, s.
+        tf_s: Time constant of the dh/dt low-pass filter, s (``"extended"`` only).
+
+    Raises:
+        ConfigError: ``mode`` is unknown, or ``tf_s`` is not a finite number > 0.
+    """
 
     def __init__(self, mode: str = "paper", dt_s: float = 0.05, tf_s: float = 0.2):
         if mode not in OBSERVATION_MODES:
@@ -39,10 +48,20 @@ class ObservationEncoder:
         self.reset()
 
     def reset(self) -> None:
+        """Forget the previous episode's filter state (for :meth:`encode`)."""
         self._h_prev: float | None = None
         self._hdot = 0.0
 
     def encode(self, obs: Observation) -> np.ndarray:
+        """The feature vector of one observation (advances the filter in ``"extended"``).
+
+        Args:
+            obs: The measurements.
+
+        Returns:
+            float32 array of shape (size,): [h (m), dz/dt (m/s)] and, in ``"extended"``, the
+            dh/dt estimate (m/s) -- the measured dz/dt at the first step.
+        """
         if self.mode == "paper":
             return np.array([obs.height_m, obs.velocity_mps], dtype=np.float32)
         if self._h_prev is None:
@@ -58,12 +77,25 @@ class ObservationEncoder:
 
     # -- batched path: the same features for many episodes (rows) at once -------------------
     def reset_rows(self, n: int) -> None:
-        """Start ``n`` episodes for :meth:`encode_rows` (independent of :meth:`reset`)."""
+        """Start ``n`` episodes for :meth:`encode_rows` (independent of :meth:`reset`).
+
+        Args:
+            n: Number of episodes (rows).
+        """
         self._rows = (np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool))  # h_prev, hdot, started
 
     def encode_rows(self, index: np.ndarray, h: np.ndarray, v: np.ndarray) -> np.ndarray:
         """:meth:`encode` for episodes ``index`` with measurements ``h``, ``v`` (arrays),
-        elementwise: (len(index), size) float32."""
+        elementwise: (len(index), size) float32.
+
+        Args:
+            index: Episode of each row (positions in [0, n) of :meth:`reset_rows`), shape (r,).
+            h: Measured relative heights, m, shape (r,).
+            v: Measured vertical velocities, m/s, shape (r,).
+
+        Returns:
+            The features, float32 of shape (r, size).
+        """
         if self.mode == "paper":
             return np.stack([h, v], axis=1).astype(np.float32)
         h_prev, hdot, started = self._rows
