@@ -47,7 +47,15 @@ class ReferenceConfig:
                               f"({self.final_speed_mps:g} m/s), got {self.max_speed_mps:g}")
 
     def desired_velocity(self, t_s: float, h_m: float) -> float:
-        """Desired relative velocity (negative = closing) at time t and current height h."""
+        """Desired relative velocity (negative = closing) at time t and current height h.
+
+        Args:
+            t_s: Time since the start of the descent, s (a negative time counts as 0).
+            h_m: Current relative height, m (a negative height counts as 0).
+
+        Returns:
+            v_des, m/s (<= 0).
+        """
         h = max(h_m, 0.0)
         t = max(t_s, 0.0)
         if self.shape == "braking":
@@ -67,7 +75,12 @@ def soft_start(t: float, t_soft: float) -> tuple[float, float, float]:
 
 
 class DescentReference:
-    """h_ref(t), dh_ref/dt, d2h_ref/dt2 from start height h0 for a :class:`ReferenceConfig`."""
+    """h_ref(t), dh_ref/dt, d2h_ref/dt2 from start height h0 for a :class:`ReferenceConfig`.
+
+    Args:
+        h0_m: Start height above the deck, m (a negative height counts as 0).
+        config: The suite's descent profile.
+    """
 
     def __init__(self, h0_m: float, config: ReferenceConfig):
         self.h0 = max(float(h0_m), 0.0)
@@ -93,7 +106,15 @@ class DescentReference:
             self._t2 = t1 + t_cruise + (v1 - vf) / a
 
     def at(self, t_s: float) -> tuple[float, float, float]:
-        """(h_ref, dh_ref/dt, d2h_ref/dt2) at time t >= 0."""
+        """(h_ref, dh_ref/dt, d2h_ref/dt2) at time t >= 0.
+
+        Args:
+            t_s: Time since the start of the descent, s (a negative time counts as 0).
+
+        Returns:
+            Height (m), velocity (m/s) and acceleration (m/s^2) of the reference; after
+            contact h_ref continues below 0 at dh/dt = -v_f (times s(t) for exponential).
+        """
         t = max(t_s, 0.0)
         cfg = self.cfg
         vf = cfg.final_speed_mps
@@ -116,7 +137,11 @@ class DescentReference:
         return -vf * (t - self._t2), -vf, 0.0
 
     def contact_time_s(self) -> float:
-        """When h_ref reaches 0."""
+        """When h_ref reaches 0.
+
+        Returns:
+            The contact time of the reference, s (for ``exponential``, by bisection).
+        """
         if self.cfg.shape == "braking":
             return self._t2
         lo, hi = 0.0, self._s_star + self.cfg.soft_start_s + 1.0
