@@ -40,9 +40,11 @@ class CheckOutcome:
     document: dict[str, Any]
 
     def __bool__(self) -> bool:
+        """``passed``."""
         return self.passed
 
     def __str__(self) -> str:
+        """The results as ``dockbench check --format text`` prints them."""
         from dockbench.check import format_text
 
         return format_text(self.results)
@@ -61,14 +63,22 @@ class Run:
     @property
     def manifest(self) -> dict[str, Any]:
         """``manifest.json``: the resolved suite, the controllers and their configuration,
-        versions, platform, the command."""
+        versions, platform, the command.
+
+        Raises:
+            RunDirectoryError: the manifest is missing or damaged.
+        """
         from dockbench.rundir import read_manifest
 
         return read_manifest(self.path)
 
     @property
     def summary(self) -> dict[str, Any]:
-        """``summary.json``: every statistic of the leaderboard and the reports."""
+        """``summary.json``: every statistic of the leaderboard and the reports.
+
+        Raises:
+            RunDirectoryError: the summary is missing or damaged.
+        """
         from dockbench.rundir import read_summary
 
         return read_summary(self.path)
@@ -82,6 +92,10 @@ class Run:
         Returns:
             A DataFrame with the columns of :data:`dockbench.store.EPISODE_COLUMNS` (SI units
             in the names: ``impact_velocity_mps``, ``time_to_land_s``, ...).
+
+        Raises:
+            ConfigError: ``split`` is neither ``"eval"`` nor ``"train"``.
+            RunDirectoryError: ``results.sqlite`` cannot be read or is damaged.
         """
         import pandas as pd
 
@@ -95,7 +109,18 @@ class Run:
 
     def report(self, formats: Sequence[str] = ("html", "pdf")) -> list[Path]:
         """Build ``report.html`` and/or ``report.pdf`` in the run directory (as ``dockbench
-        report``); return the paths written."""
+        report``); return the paths written.
+
+        Args:
+            formats: Any of ``"html"`` and ``"pdf"``.
+
+        Returns:
+            The paths of the files written.
+
+        Raises:
+            RunDirectoryError: the run directory is not readable.
+            ConfigError: an unknown format.
+        """
         from dockbench.reports import build_reports
 
         return build_reports(self.path, formats=tuple(formats))
@@ -105,8 +130,19 @@ class Run:
         """Judge the run against a threshold file and/or a baseline run (as ``dockbench
         check``; writes ``check.json``).
 
+        Args:
+            thresholds: A threshold file (``--thresholds``), or None.
+            baseline: A baseline run directory or :class:`Run` (``--baseline``), or None.
+            tolerance: How much worse than the baseline a metric may be (``--tolerance``,
+                e.g. ``"10%"``).
+            use_ci: Judge the pessimistic end of the 95 % CI (``--use-ci``).
+
+        Returns:
+            The outcome; true when the check passed.
+
         Raises:
             ConfigError: neither ``thresholds`` nor ``baseline``, or a bad threshold file.
+            RunDirectoryError: this run or the baseline is not a readable run directory.
         """
         from dockbench.check import check_run
 
@@ -118,6 +154,12 @@ class Run:
 
 def load_run(path: str | os.PathLike) -> Run:
     """Open an existing run directory (its manifest is read and validated now).
+
+    Args:
+        path: The run directory.
+
+    Returns:
+        The run, for reading.
 
     Raises:
         RunDirectoryError: ``path`` is not a readable dockbench run directory.
@@ -189,6 +231,8 @@ def run(suite: str | os.PathLike | None, controllers: Any = None, *, episodes: i
         report: also build ``report.html`` and ``report.pdf``.
         trust_model: allow pickled (stable-baselines3) policy files.
         backend: ``"local"`` or ``"ray"``; ``ray_address`` joins a cluster.
+        ray_address: a Ray cluster's ``HOST:PORT`` (``backend="ray"`` only; default: a local
+            Ray instance).
         trajectories: scenarios per sea state whose trajectories are stored (default 3).
 
     Returns:
