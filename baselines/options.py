@@ -23,7 +23,23 @@ def _fail(path: str, rule: str, value: object) -> ConfigError:
 
 def number(path: str, value: object, *, ge: float | None = None, gt: float | None = None,
            le: float | None = None, lt: float | None = None) -> float:
-    """``value`` as a finite float within the given bounds (``path`` is e.g. ``"pid.kp"``)."""
+    """``value`` as a finite float within the given bounds (``path`` is e.g. ``"pid.kp"``).
+
+    Args:
+        path: The option's name in messages.
+        value: The value given.
+        ge: Lower bound (inclusive), or None.
+        gt: Lower bound (exclusive), or None.
+        le: Upper bound (inclusive), or None.
+        lt: Upper bound (exclusive), or None.
+
+    Returns:
+        ``float(value)``.
+
+    Raises:
+        ConfigError: ``value`` is not an int or float (a bool is not), is not finite, or
+            is outside a bound.
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise _fail(path, "a number", value)
     x = float(value)
@@ -37,7 +53,20 @@ def number(path: str, value: object, *, ge: float | None = None, gt: float | Non
 
 
 def integer(path: str, value: object, *, ge: int, le: int | None = None) -> int:
-    """``value`` as an int in [ge, le] (bools and floats are rejected, not truncated)."""
+    """``value`` as an int in [ge, le] (bools and floats are rejected, not truncated).
+
+    Args:
+        path: The option's name in messages.
+        value: The value given.
+        ge: Lower bound (inclusive).
+        le: Upper bound (inclusive), or None.
+
+    Returns:
+        ``int(value)``.
+
+    Raises:
+        ConfigError: ``value`` is not an int, or is outside [ge, le].
+    """
     rule = f"an integer >= {ge}" if le is None else f"an integer in [{ge}, {le}]"
     if isinstance(value, bool) or not isinstance(value, int):
         raise _fail(path, rule, value)
@@ -48,7 +77,22 @@ def integer(path: str, value: object, *, ge: int, le: int | None = None) -> int:
 
 def number_tuple(path: str, value: object, length: int | None = None, *,
                  gt: float | None = None, ge: float | None = None) -> tuple[float, ...]:
-    """A sequence of finite numbers (of ``length`` if given), each checked like :func:`number`."""
+    """A sequence of finite numbers (of ``length`` if given), each checked like :func:`number`.
+
+    Args:
+        path: The option's name in messages (elements are named ``path[i]``).
+        value: The value given.
+        length: The required number of elements, or None (any, at least one).
+        gt: Exclusive lower bound of every element, or None.
+        ge: Inclusive lower bound of every element, or None.
+
+    Returns:
+        The elements as floats.
+
+    Raises:
+        ConfigError: ``value`` is a string, not a sequence, empty, of another length than
+            ``length``, or an element fails :func:`number`.
+    """
     if isinstance(value, (str, bytes)) or not isinstance(value, Sequence) or len(value) == 0:
         raise _fail(path, "a non-empty list of numbers" if length is None
                     else f"a list of {length} numbers", value)
@@ -58,14 +102,35 @@ def number_tuple(path: str, value: object, length: int | None = None, *,
 
 
 def choice(path: str, value: object, allowed: Sequence[str]) -> str:
-    """``value`` if it is one of ``allowed``."""
+    """``value`` if it is one of ``allowed``.
+
+    Args:
+        path: The option's name in messages.
+        value: The value given.
+        allowed: The allowed values.
+
+    Returns:
+        ``str(value)``.
+
+    Raises:
+        ConfigError: ``value`` is not one of ``allowed``.
+    """
     if value not in allowed:
         raise _fail(path, "one of " + ", ".join(repr(a) for a in allowed), value)
     return str(value)
 
 
 def reject_unknown(owner: str, given: dict, valid: Sequence[str]) -> None:
-    """Raise for keys of ``given`` not in ``valid`` (used by settings dictionaries)."""
+    """Raise for keys of ``given`` not in ``valid`` (used by settings dictionaries).
+
+    Args:
+        owner: The settings' name in messages.
+        given: The settings given.
+        valid: The allowed keys.
+
+    Raises:
+        ConfigError: for the first key of ``given`` not in ``valid``.
+    """
     from dockbench.config import unknown_key_message
 
     for key in given:
