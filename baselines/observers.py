@@ -34,6 +34,15 @@ def steady_state_gain(f: np.ndarray, h: np.ndarray, q: np.ndarray, r: np.ndarray
 
     P_prior solves P = F P F' - F P H' (H P H' + R)^-1 H P F' + Q (the DARE with (F', H'):
     estimation is the dual of control), and K = P H' (H P H' + R)^-1.
+
+    Args:
+        f: State transition F, shape (n, n).
+        h: Measurement matrix H, shape (m, n).
+        q: Process noise covariance Q, shape (n, n).
+        r: Measurement noise covariance R, shape (m, m).
+
+    Returns:
+        (K, P_prior): the gain, shape (n, m), and the prior covariance, shape (n, n).
     """
     p = scipy.linalg.solve_discrete_are(f.T, h.T, q, r)
     k = p @ h.T @ np.linalg.inv(h @ p @ h.T + r)
@@ -72,6 +81,11 @@ class SteadyStateObserver:
         self.history = CommandHistory()
 
     def reset(self, spec: EpisodeSpec) -> None:
+        """Start an episode: design (or reuse) the filter for ``spec``, forget the estimate.
+
+        Args:
+            spec: The episode's spec (nominal plant, control period, noise levels, latency).
+        """
         self.model, self.k = _design(spec, *self.noise)
         self.latency = spec.latency_steps
         self.u0 = spec.plant.hover_thrust(0.0)
@@ -82,7 +96,15 @@ class SteadyStateObserver:
         self.i_zw, self.i_vw = nu, nu + 1
 
     def update(self, obs: Observation) -> np.ndarray:
-        """Fold in ``obs``; return the joint estimate carried to now."""
+        """Fold in ``obs``; return the joint estimate carried to now.
+
+        Args:
+            obs: The (possibly delayed) measurements; ``obs.step`` is the current step.
+
+        Returns:
+            The joint state estimate [z, z', (U_a,) d, z_w, z_w'] at the current step, carried
+            over the latency with the recorded commands.
+        """
         y = np.array([obs.height_m, obs.altitude_m, obs.velocity_mps])
         model = self.model
         if self.x is None:
@@ -98,5 +120,9 @@ class SteadyStateObserver:
         return self.now
 
     def record(self, u: float) -> None:
-        """Remember the (clipped) command just sent."""
+        """Remember the (clipped) command just sent.
+
+        Args:
+            u: The command, m/s^2.
+        """
         self.history.append(u)
