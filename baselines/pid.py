@@ -64,6 +64,10 @@ class PIDController:
             ki: integral gain, 1/s^3 (0 disables the integrator).
             derivative_filter_s: time constant Tf of the derivative filter, s (> 0).
             integral_limit: clamp of the integral term ki I, m/s^2.
+
+        Raises:
+            ConfigError: an option is not a finite number, is negative, or
+                (``derivative_filter_s``) is not > 0.
         """
         self.kp = options.number("pid.kp", kp, ge=0.0)
         self.kd = options.number("pid.kd", kd, ge=0.0)
@@ -73,6 +77,11 @@ class PIDController:
         self._spec: EpisodeSpec | None = None
 
     def reset(self, spec: EpisodeSpec) -> None:
+        """Start an episode: clear the filter, the integral and the descent's anchor.
+
+        Args:
+            spec: The episode's spec.
+        """
         self._spec = spec
         self._descent = Descent(spec.reference)
         self._u0 = spec.plant.hover_thrust(0.0)
@@ -84,6 +93,14 @@ class PIDController:
         self._integral = 0.0    # ki * integral of e (kept in m/s^2 so the clamp is physical)
 
     def act(self, obs: Observation) -> float:
+        """The thrust command for ``obs`` (the first call anchors the descent at its height).
+
+        Args:
+            obs: The measurements at this instant.
+
+        Returns:
+            U, thrust per nominal mass, m/s^2, clipped to [u_min, u_max].
+        """
         spec = self._spec
         if self._m_last < 0:
             self._descent.start(obs.height_m)
@@ -117,7 +134,15 @@ class PIDController:
 
     # -- batched path (dockbench.batch.run_batch) ------------------------------------------
     def reset_batch(self, specs: list[EpisodeSpec]) -> None:
-        """Forget every episode; ``specs[e]`` is episode e of the coming ``act_batch`` calls."""
+        """Forget every episode; ``specs[e]`` is episode e of the coming ``act_batch`` calls.
+
+        Args:
+            specs: One spec per episode.
+
+        Raises:
+            ValueError: the specs differ in control period, latency, thrust limits or
+                reference (``run_batch`` then runs them as batches of one).
+        """
         import numpy as np
 
         from .batched import BatchDescent, shared
@@ -135,7 +160,14 @@ class PIDController:
         self._bintegral = np.zeros(n)
 
     def act_batch(self, obs):
-        """:meth:`act` for every row of a ``BatchObservation`` (elementwise, row-independent)."""
+        """:meth:`act` for every row of a ``BatchObservation`` (elementwise, row-independent).
+
+        Args:
+            obs: The measurements of the running episodes (``obs.index`` names them).
+
+        Returns:
+            U per row, m/s^2, clipped to [u_min, u_max], shape (rows,).
+        """
         import numpy as np
 
         sp, e, h = self._bspec, obs.index, obs.height_m
