@@ -50,7 +50,17 @@ __all__ = ["LQRController", "tracking_gain", "dlqr_gain"]
 
 
 def dlqr_gain(phi: np.ndarray, gamma: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """K of u = -K x minimising sum x'Qx + u'Ru for x+ = Phi x + Gamma u (``control.dlqr``)."""
+    """K of u = -K x minimising sum x'Qx + u'Ru for x+ = Phi x + Gamma u (``control.dlqr``).
+
+    Args:
+        phi: State transition Phi, shape (n, n).
+        gamma: Input matrix Gamma, shape (n, m).
+        q: State weight Q, shape (n, n).
+        r: Input weight R, shape (m, m).
+
+    Returns:
+        The gain K, shape (m, n).
+    """
     import control  # ~1.2 s to import: only when a gain is designed
 
     k, _, _ = control.dlqr(phi, gamma, q, r)
@@ -59,7 +69,18 @@ def dlqr_gain(phi: np.ndarray, gamma: np.ndarray, q: np.ndarray, r: np.ndarray) 
 
 @lru_cache(maxsize=32)
 def tracking_gain(plant: PlantParams, dt_s: float, q_h: float, q_v: float, r: float) -> np.ndarray:
-    """K (1-D, one entry per error state) of ``control.dlqr`` on the exact ZOH error model."""
+    """K (1-D, one entry per error state) of ``control.dlqr`` on the exact ZOH error model.
+
+    Args:
+        plant: The nominal plant.
+        dt_s: Control period, s.
+        q_h: Weight of the height error squared.
+        q_v: Weight of the rate error squared.
+        r: Weight of the thrust deviation squared.
+
+    Returns:
+        K, shape (2,) or (3,) with actuator lag; read-only (results are cached).
+    """
     model = discrete_model(plant, dt_s)
     n = model.n - 1  # drop the unknown-acceleration state: it is fed forward, not controlled
     phi, gam = model.phi[:n, :n], model.gamma[:n, :1]
@@ -104,6 +125,10 @@ class LQRController:
             flare_height_m: "field" only -- the profile is shifted up by this much, so the
                 closing speed v_f is reached at that height and held to contact, m.
             deck_accel_noise: the observer's white deck acceleration (sqrt intensity), > 0.
+
+        Raises:
+            ConfigError: an option is out of its range, ``q_height`` and ``q_rate`` are both
+                0, ``reference`` is unknown, or an option is not one of the controller's.
         """
         p = self._prefix
         self.q_h = options.number(f"{p}.q_height", q_height, ge=0.0)
@@ -121,6 +146,11 @@ class LQRController:
         return SteadyStateObserver(deck_accel_noise=q)
 
     def reset(self, spec: EpisodeSpec) -> None:
+        """Start an episode: the gain for ``spec``'s plant, a fresh observer and descent.
+
+        Args:
+            spec: The episode's spec.
+        """
         self._spec = spec
         self.k = tracking_gain(spec.plant, spec.dt_s, self.q_h, self.q_v, self.r)
         self.estimator.reset(spec)
@@ -129,6 +159,14 @@ class LQRController:
         self._started = False
 
     def act(self, obs: Observation) -> float:
+        """The thrust command for ``obs`` (the first call anchors the descent at its height).
+
+        Args:
+            obs: The measurements at this instant.
+
+        Returns:
+            U, thrust per nominal mass, m/s^2, clipped to [u_min, u_max].
+        """
         if not self._started:
             self._descent.start(obs.height_m)
             self._started = True
@@ -156,7 +194,15 @@ class LQRController:
 
     # -- batched path (dockbench.batch.run_batch) ------------------------------------------
     def reset_batch(self, specs: list[EpisodeSpec]) -> None:
-        """Forget every episode; ``specs[e]`` is episode e of the coming ``act_batch`` calls."""
+        """Forget every episode; ``specs[e]`` is episode e of the coming ``act_batch`` calls.
+
+        Args:
+            specs: One spec per episode.
+
+        Raises:
+            ValueError: the specs' gains differ in size, or the specs differ in thrust limits
+                or reference (``run_batch`` then runs them as batches of one).
+        """
         from .batched import BatchDescent, shared
 
         n = len(specs)
@@ -176,7 +222,14 @@ class LQRController:
         return BatchSteadyStateObserver(self.estimator, specs)
 
     def act_batch(self, obs) -> np.ndarray:
-        """:meth:`act` for every row of a ``BatchObservation`` (elementwise, row-independent)."""
+        """:meth:`act` for every row of a ``BatchObservation`` (elementwise, row-independent).
+
+        Args:
+            obs: The measurements of the running episodes (``obs.index`` names them).
+
+        Returns:
+            U per row, m/s^2, clipped to [u_min, u_max], shape (rows,).
+        """
         e = obs.index
         if not self._bdescent.started:
             h0 = np.zeros(self._bu0.size)
