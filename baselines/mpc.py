@@ -71,7 +71,12 @@ class MPCController:
         """Args: ``horizon`` N >= 1 steps; cost weights (see ``qp``) >= 0 (r_thrust,
         rho_floor > 0); ``reference`` "trajectory" or "field"; ``closing_speed_mps``: the
         closing speed the controller aims for at contact (None: the suite's reference v_f);
-        ``deck_forecast``; ``solver_settings``: OSQP settings over ``qp.OSQP_SETTINGS``."""
+        ``deck_forecast``; ``solver_settings``: OSQP settings over ``qp.OSQP_SETTINGS``.
+
+        Raises:
+            ConfigError: an option is out of its range or not one of its choices, a solver
+                setting is unknown or bad, or an option is not one of the controller's.
+        """
         p = self._prefix
         self.horizon = options.integer(f"{p}.horizon", horizon, ge=1)
         self.weights = MPCWeights(q_height, q_rate, r_thrust, r_slew, w_terminal, rho_floor).checked(p)
@@ -92,6 +97,12 @@ class MPCController:
 
     # -- episode ---------------------------------------------------------------------------
     def reset(self, spec: EpisodeSpec) -> None:
+        """Start an episode: the QP for ``spec`` (built once per plant, period and limits)
+        with a fresh solver state, a fresh observer and descent.
+
+        Args:
+            spec: The episode's spec.
+        """
         self._spec = spec
         limits = (spec.u_min_mps2, spec.u_max_mps2)
         key = (spec.plant, spec.dt_s, limits)
@@ -114,9 +125,24 @@ class MPCController:
         self._started = False
 
     def episode_info(self) -> dict:
+        """Facts of the episode just run.
+
+        Returns:
+            ``{"solver_fallbacks": n}``: the decisions on which the QP failed and the LQR
+            fallback acted.
+        """
         return {"solver_fallbacks": self.qp.fallbacks}
 
     def act(self, obs: Observation) -> float:
+        """The first command of the horizon's plan for ``obs`` (the LQR fallback's if the QP
+        fails; the first call anchors the descent at its height).
+
+        Args:
+            obs: The measurements at this instant.
+
+        Returns:
+            U, thrust per nominal mass, m/s^2, clipped to [u_min, u_max].
+        """
         if not self._started:
             self._descent.start(obs.height_m)
             self._started = True
