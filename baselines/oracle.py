@@ -122,7 +122,11 @@ class OracleMPCController:
         """``closing_speed_mps``: the closing speed the plan meets the deck with (None: the
         suite's reference v_f). 0.1 m/s is softer than every shipped baseline aims for
         (``kf-mpc`` 0.13, the others the suite's 0.2), so the oracle stays a bound on impact
-        velocity; what a softer aim costs in time shows in the report's trade-off view."""
+        velocity; what a softer aim costs in time shows in the report's trade-off view.
+
+        Raises:
+            ConfigError: an option is out of its range or not one of its choices.
+        """
         p = "oracle-mpc"
         self.closing_speed = (None if closing_speed_mps is None else
                               options.number(f"{p}.closing_speed_mps", closing_speed_mps, gt=0.0, le=5.0))
@@ -139,6 +143,14 @@ class OracleMPCController:
 
     # -- episode ---------------------------------------------------------------------------
     def reset(self, spec: EpisodeSpec) -> None:
+        """Start an episode on ``spec``'s exact deck motion, with a fresh solver.
+
+        Args:
+            spec: The episode's spec; ``deck_oracle`` must be set.
+
+        Raises:
+            ConfigError: ``spec.deck_oracle`` is None (not run as a privileged controller).
+        """
         if spec.deck_oracle is None:
             raise ConfigError("oracle-mpc needs the exact deck motion (EpisodeSpec.deck_oracle is "
                               "None): run it as a privileged controller (privileged=True)")
@@ -165,6 +177,12 @@ class OracleMPCController:
         self.fallbacks = self.plan_failures = 0
 
     def episode_info(self) -> dict:
+        """Facts of the episode just run.
+
+        Returns:
+            ``{"solver_fallbacks": n, "plan_failures": m}``: n counts tracker fallbacks and
+            failed plans together, m the failed plans alone.
+        """
         return {"solver_fallbacks": self.fallbacks + self.plan_failures,
                 "plan_failures": self.plan_failures}
 
@@ -189,6 +207,15 @@ class OracleMPCController:
 
     # -- decision --------------------------------------------------------------------------
     def act(self, obs: Observation) -> float:
+        """The tracker's command for ``obs`` (replanning when due; the LQR fallback's if the
+        tracking QP fails).
+
+        Args:
+            obs: The measurements at this instant.
+
+        Returns:
+            U, thrust per nominal mass, m/s^2, clipped to [u_min, u_max].
+        """
         x = self.filter.update(obs)
         t = obs.t_s
         d = float(x[-1])
