@@ -53,7 +53,19 @@ _SETTING_RULES = {"eps_abs": (0.0, 1.0), "eps_rel": (0.0, 1.0), "max_iter": (1, 
 
 
 def check_settings(owner: str, settings: dict) -> dict:
-    """OSQP settings merged over :data:`OSQP_SETTINGS`, each value range-checked."""
+    """OSQP settings merged over :data:`OSQP_SETTINGS`, each value range-checked.
+
+    Args:
+        owner: The controller's name in messages (e.g. ``"mpc"``).
+        settings: The ``solver_settings`` given.
+
+    Returns:
+        A new dict: :data:`OSQP_SETTINGS` updated with the checked ``settings``.
+
+    Raises:
+        ConfigError: ``settings`` is not a dict, a key is not an OSQP setting checked here,
+            or a value is of the wrong type or out of its range.
+    """
     if not isinstance(settings, dict):
         raise ConfigError(f"{owner}.solver_settings must be a table of OSQP settings, got {settings!r}")
     valid = sorted({*_SETTING_RULES, "polishing", "verbose", "warm_starting"})
@@ -87,6 +99,17 @@ class MPCWeights:
     rho_floor: float = 1000.0
 
     def checked(self, owner: str) -> MPCWeights:
+        """The weights, checked: all >= 0, ``r_thrust`` and ``rho_floor`` > 0.
+
+        Args:
+            owner: The controller's name in messages.
+
+        Returns:
+            ``self``.
+
+        Raises:
+            ConfigError: a weight is not a finite number in its range.
+        """
         for name in ("q_height", "q_rate", "r_slew", "w_terminal"):
             options.number(f"{owner}.{name}", getattr(self, name), ge=0.0)
         options.number(f"{owner}.r_thrust", self.r_thrust, gt=0.0)
@@ -95,7 +118,18 @@ class MPCWeights:
 
 
 class LandingQP:
-    """The sparse landing QP for one nominal plant, period, horizon and weights."""
+    """The sparse landing QP for one nominal plant, period, horizon and weights.
+
+    Args:
+        plant: The nominal plant.
+        dt_s: Control period, s.
+        horizon: Steps N of the horizon.
+        weights: The cost weights (checked by the caller).
+        u_limits: (u_min, u_max), m/s^2.
+        settings: OSQP settings (as :func:`check_settings` returns them).
+
+    Call :meth:`reset` before the first :meth:`solve`.
+    """
 
     def __init__(self, plant, dt_s: float, horizon: int, weights: MPCWeights,
                  u_limits: tuple[float, float], settings: dict):
@@ -205,6 +239,13 @@ class LandingQP:
             u_prev: the last command sent (for the slew term).
             k_touch: planned touchdown step (1..N inside the horizon; <= 0 or > N: none).
             v_touch: the closing speed target h' at k_touch (negative = closing).
+
+        Returns:
+            The thrust plan, m/s^2, shape (N,), or None (the fallback counter is then
+            incremented).
+
+        Raises:
+            KeyboardInterrupt: OSQP reports its solve was interrupted by SIGINT (Ctrl-C).
         """
         q, lo, hi = self.vectors(r0, deck_pos, deck_vel, d, h_ref, v_ref, u_ff, u_prev,
                                  k_touch, v_touch)
@@ -245,12 +286,24 @@ class LandingQP:
         return res
 
     def thrust(self, x: np.ndarray) -> np.ndarray:
-        """The thrust plan U_0..U_(N-1) inside a solution vector."""
+        """The thrust plan U_0..U_(N-1) inside a solution vector.
+
+        Args:
+            x: A solution vector of the QP.
+
+        Returns:
+            The thrusts, m/s^2, shape (N,).
+        """
         return x[self.i_u:self.i_u + self.N] + self.u0
 
     def vectors(self, r0, deck_pos, deck_vel, d, h_ref, v_ref, u_ff, u_prev, k_touch, v_touch
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(q, l, u) of the step's QP (arguments as :meth:`solve`); P and A are fixed."""
+        """(q, l, u) of the step's QP (arguments as :meth:`solve`); P and A are fixed.
+
+        Returns:
+            (q, l, u): the linear cost (a new array) and the constraint bounds (the QP's own
+            bound arrays, updated in place).
+        """
         n, N, w = self.n, self.N, self.w
         q = np.zeros(self.nv)
         ir = self.i_r + n * np.arange(1, N + 1)
@@ -279,7 +332,12 @@ class LandingQP:
         return q, lo, hi
 
     def planned_states(self) -> np.ndarray:
-        """The last solution's relative states (N + 1, n): [h, h', (U_a)]."""
+        """The last solution's relative states (N + 1, n): [h, h', (U_a)].
+
+        Returns:
+            A copy, shape (N + 1, n): height (m), rate (m/s) and, with lag, actuator state
+            (m/s^2).
+        """
         r = self.x[:self.n * (self.N + 1)].reshape(self.N + 1, self.n).copy()
         if self.n == 3:
             r[:, 2] += self.u0
