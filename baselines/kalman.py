@@ -69,7 +69,13 @@ __all__ = ["KalmanDeckPredictor", "DeckForecast"]
 
 
 class DeckForecast:
-    """Deck heave, rate and acceleration at now + k dt, k = 0..steps (arrays of steps + 1)."""
+    """Deck heave, rate and acceleration at now + k dt, k = 0..steps (arrays of steps + 1).
+
+    Args:
+        position_m: Heave, m, shape (steps + 1,).
+        velocity_mps: Heave rate, m/s, shape (steps + 1,).
+        acceleration_mps2: Heave acceleration, m/s^2, shape (steps + 1,).
+    """
 
     __slots__ = ("position_m", "velocity_mps", "acceleration_mps2")
 
@@ -97,6 +103,10 @@ class KalmanDeckPredictor:
             own_accel_noise: unmodelled UAV acceleration (sqrt intensity), m/s^2/sqrt(Hz).
             bias_noise: random walk of the unknown acceleration d (sqrt intensity), m/s^3/sqrt(Hz).
             prefix: owner shown in error messages (e.g. "kf-mpc").
+
+        Raises:
+            ConfigError: an option is out of its range or not one of its choices, or
+                ``ratios`` is not strictly increasing in (0, 8].
         """
         p = prefix
         self.deck_model = options.choice(f"{p}.deck_model", deck_model, ("oscillators", "constant-velocity"))
@@ -138,7 +148,11 @@ class KalmanDeckPredictor:
 
     # -- episode ---------------------------------------------------------------------------
     def reset(self, spec: EpisodeSpec) -> None:
-        """Forget the episode: a fresh filter on the spec's nominal model and sea state."""
+        """Forget the episode: a fresh filter on the spec's nominal model and sea state.
+
+        Args:
+            spec: The episode's spec (nominal plant, sea state, noise levels, latency).
+        """
         self.model = m = self._model(spec)
         self.latency = spec.latency_steps
         self.u0 = spec.plant.hover_thrust(0.0)
@@ -154,7 +168,14 @@ class KalmanDeckPredictor:
         self._u = np.array([[0.0], [1.0]])
 
     def update(self, obs: Observation) -> np.ndarray:
-        """Fold in ``obs`` (measured L periods ago); return the joint state carried to now."""
+        """Fold in ``obs`` (measured L periods ago); return the joint state carried to now.
+
+        Args:
+            obs: The measurements; ``obs.step`` is the current step.
+
+        Returns:
+            The joint UAV + deck state estimate now, shape (n,).
+        """
         y = np.array([obs.height_m, obs.altitude_m, obs.velocity_mps])
         kf, hist = self.kf, self.history
         m = max(obs.step - self.latency, 0)
@@ -171,25 +192,44 @@ class KalmanDeckPredictor:
         return self.now
 
     def record(self, u: float) -> None:
-        """Remember the (clipped) command just sent: it drives the model's prediction."""
+        """Remember the (clipped) command just sent: it drives the model's prediction.
+
+        Args:
+            u: The command, m/s^2.
+        """
         self.history.append(u)
 
     # -- what controllers read ---------------------------------------------------------------
     def relative(self) -> tuple[float, float]:
-        """(h, h') now: height above the deck and closing rate (negative = closing)."""
+        """(h, h') now: height above the deck and closing rate (negative = closing).
+
+        Returns:
+            (h in m, h' in m/s), from the last :meth:`update`.
+        """
         x, i = self.now, self.i_zw
         pos, vel, _ = self.deck_rows
         xw = x[i:]
         return float(x[0] - pos @ xw), float(x[1] - vel @ xw)
 
     def deck_now(self) -> tuple[float, float, float]:
-        """The deck's (heave, rate, expected acceleration) now."""
+        """The deck's (heave, rate, expected acceleration) now.
+
+        Returns:
+            (m, m/s, m/s^2), from the last :meth:`update`.
+        """
         xw = self.now[self.i_zw:]
         pos, vel, acc = self.deck_rows
         return float(pos @ xw), float(vel @ xw), float(acc @ xw)
 
     def forecast(self, steps: int) -> DeckForecast:
-        """The deck at now + k dt for k = 0..steps (the noise-free model forecast)."""
+        """The deck at now + k dt for k = 0..steps (the noise-free model forecast).
+
+        Args:
+            steps: The horizon, in control periods.
+
+        Returns:
+            The forecast, arrays of steps + 1 values.
+        """
         mp, mv, ma = self._forecaster(steps)
         xw = self.now[self.i_zw:]
         return DeckForecast(mp @ xw, mv @ xw, ma @ xw)
