@@ -55,7 +55,14 @@ __all__ = ["augmented_model", "discretize", "DiscreteModel", "discrete_model", "
 
 
 def augmented_model(plant: PlantParams) -> tuple[np.ndarray, np.ndarray]:
-    """Continuous (A, B) of x' = A x + B [U, 1] for x = [z, z', (U_a,) d]."""
+    """Continuous (A, B) of x' = A x + B [U, 1] for x = [z, z', (U_a,) d].
+
+    Args:
+        plant: The nominal plant.
+
+    Returns:
+        (A, B): shapes (n, n) and (n, 2), n = 3, or 4 with actuator lag.
+    """
     a0, b0 = plant.continuous()
     n = a0.shape[0]
     a = np.zeros((n + 1, n + 1))
@@ -95,12 +102,21 @@ class DiscreteModel:
 
     @property
     def n(self) -> int:
+        """Number of states."""
         return self.phi.shape[0]
 
 
 @lru_cache(maxsize=64)
 def discrete_model(plant: PlantParams, dt_s: float) -> DiscreteModel:
-    """The cached :class:`DiscreteModel` of ``plant`` (hashable) at ``dt_s``."""
+    """The cached :class:`DiscreteModel` of ``plant`` (hashable) at ``dt_s``.
+
+    Args:
+        plant: The nominal plant.
+        dt_s: Control period, s.
+
+    Returns:
+        The exact ZOH model, shared between callers (its arrays are read-only).
+    """
     phi, gamma = discretize(*augmented_model(plant), dt_s)
     _readonly(phi, gamma)
     return DiscreteModel(phi, gamma, float(dt_s), plant.actuator_tau_s > 0)
@@ -123,6 +139,7 @@ class DeckModel:
 
     @property
     def n(self) -> int:
+        """Number of deck states."""
         return self.a.shape[0]
 
     @property
@@ -133,7 +150,16 @@ class DeckModel:
 
 @lru_cache(maxsize=64)
 def constant_velocity_deck(accel_noise: float, sigma_z_m: float, sigma_v_mps: float) -> DeckModel:
-    """[z_w, z_w'] with white acceleration of intensity accel_noise^2 (m^2/s^3)."""
+    """[z_w, z_w'] with white acceleration of intensity accel_noise^2 (m^2/s^3).
+
+    Args:
+        accel_noise: Square root of the white acceleration's intensity.
+        sigma_z_m: Prior standard deviation of the heave, m.
+        sigma_v_mps: Prior standard deviation of the heave rate, m/s.
+
+    Returns:
+        The two-state deck model.
+    """
     a = np.array([[0.0, 1.0], [0.0, 0.0]])
     g = np.array([[0.0], [accel_noise]])
     p0 = np.diag([sigma_z_m**2, sigma_v_mps**2])
@@ -207,7 +233,20 @@ def oscillator_bank(hs_m: float, tp_s: float, gamma: float, ratios: tuple[float,
                     damping: float = 0.013, weights: str = "fit",
                     rao: tuple[float, float] | None = None) -> DeckModel:
     """Damped oscillators at ratios * w_p sharing the nominal deck heave variance (module doc);
-    ``rao`` = (natural period s, damping ratio) of the platform's heave RAO, or None."""
+    ``rao`` = (natural period s, damping ratio) of the platform's heave RAO, or None.
+
+    Args:
+        hs_m: Nominal significant wave height, m.
+        tp_s: Nominal peak period, s.
+        gamma: Nominal JONSWAP peak-enhancement factor.
+        ratios: Oscillator frequencies over the peak frequency w_p.
+        damping: Damping ratio of every oscillator.
+        weights: ``"equal"``, ``"band"`` or ``"fit"`` (how the variance is shared).
+        rao: See above.
+
+    Returns:
+        The deck model, two states (heave, rate) per oscillator.
+    """
     wp = 2.0 * math.pi / tp_s
     var = _band_variances(hs_m, tp_s, gamma, ratios, damping, weights, rao)
     n = 2 * len(ratios)
@@ -238,11 +277,20 @@ class JointModel:
 
     @property
     def n(self) -> int:
+        """Number of joint states."""
         return self.f.shape[0]
 
     def prior(self, y: np.ndarray, u0: float) -> tuple[np.ndarray, np.ndarray]:
         """(x0, P0) before the first update: own state near the first measurement, deck
-        at its prior, actuator at hover u0."""
+        at its prior, actuator at hover u0.
+
+        Args:
+            y: The first measurements [height, altitude, velocity] (m, m, m/s).
+            u0: Hover thrust, m/s^2.
+
+        Returns:
+            (x0, P0): shapes (n,) and (n, n).
+        """
         x0 = np.zeros(self.n)
         x0[0], x0[1] = y[1], y[2]
         if self.n_own == 4:
@@ -253,7 +301,22 @@ class JointModel:
 
 def joint_model(plant: PlantParams, dt_s: float, deck: DeckModel, *, sigmas: tuple[float, float, float],
                 own_accel_noise: float, bias_noise: float, bias_sigma0: float) -> JointModel:
-    """The joint model of the module docstring (sigmas: height, altitude, velocity noise)."""
+    """The joint model of the module docstring (sigmas: height, altitude, velocity noise).
+
+    Args:
+        plant: The nominal plant.
+        dt_s: Control period, s.
+        deck: The deck model.
+        sigmas: Noise standard deviations of height (m), altitude (m) and velocity (m/s);
+            each is floored at 1e-3.
+        own_accel_noise: Unmodelled UAV acceleration (sqrt intensity), m/s^2/sqrt(Hz).
+        bias_noise: Random walk of the unknown acceleration d (sqrt intensity),
+            m/s^3/sqrt(Hz).
+        bias_sigma0: Prior standard deviation of d, m/s^2.
+
+    Returns:
+        The joint model (its arrays are read-only).
+    """
     a_u, b_u = augmented_model(plant)
     nu, nw = a_u.shape[0], deck.n
     a = scipy.linalg.block_diag(a_u, deck.a)
@@ -284,13 +347,29 @@ class CommandHistory:
         self.u: list[float] = []
 
     def clear(self) -> None:
+        """Forget every command (a new episode)."""
         self.u.clear()
 
     def append(self, u: float) -> None:
+        """Remember the command just sent.
+
+        Args:
+            u: The command, m/s^2.
+        """
         self.u.append(u)
 
     def replay(self, x: np.ndarray, f: np.ndarray, b: np.ndarray, start: int) -> np.ndarray:
-        """x carried from step ``start`` to now through the commands sent since then."""
+        """x carried from step ``start`` to now through the commands sent since then.
+
+        Args:
+            x: The state at step ``start``, shape (n,).
+            f: State transition, shape (n, n).
+            b: Input matrix for [U, 1], shape (n, 2).
+            start: The step ``x`` refers to.
+
+        Returns:
+            The state now, shape (n,).
+        """
         for u in self.u[start:]:
             x = f @ x + b[:, 0] * u + b[:, 1]
         return x
@@ -323,16 +402,36 @@ class Descent:
         self.contact_time_s = float("nan")
 
     def start(self, h0_m: float) -> None:
+        """Anchor the trajectory at the first measured height.
+
+        Args:
+            h0_m: The start height, m (a negative height counts as 0).
+        """
         self.ref = DescentReference(max(h0_m, 0.0), self.config)
         self.contact_time_s = self.ref.contact_time_s()
 
     def at(self, t_s: float) -> tuple[float, float, float]:
-        """(h_ref, dh_ref/dt, d2h_ref/dt2) at t (the reference must have been started)."""
+        """(h_ref, dh_ref/dt, d2h_ref/dt2) at t (the reference must have been started).
+
+        Args:
+            t_s: Time since the start of the episode, s.
+
+        Returns:
+            Height (m), velocity (m/s) and acceleration (m/s^2) of the reference.
+        """
         return self.ref.at(t_s)
 
     def field(self, t_s: float, h_m: float) -> tuple[float, float]:
         """(v_des, dv_des/dt along the field) at (t, h): the re-anchored plan's rate and
-        acceleration now."""
+        acceleration now.
+
+        Args:
+            t_s: Time since the start of the episode, s.
+            h_m: The current (estimated) height, m.
+
+        Returns:
+            (v_des in m/s, dv_des/dt in m/s^2).
+        """
         cfg = self.config
         if cfg.shape != "exponential":
             dt = 1e-3
@@ -345,7 +444,17 @@ class Descent:
         return v, -ds * c + (s * s * lam * c if h_m > 0.0 else 0.0)
 
     def plan(self, t_s: float, h_m: float, taus: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        """(h, dh/dt) of the profile through (t, h) at t + taus, and its time to reach 0."""
+        """(h, dh/dt) of the profile through (t, h) at t + taus, and its time to reach 0.
+
+        Args:
+            t_s: Time since the start of the episode, s.
+            h_m: The current (estimated) height, m.
+            taus: Offsets from t, s, shape (k,).
+
+        Returns:
+            (h in m, dh/dt in m/s, each shape (k,); the offset in s at which h first
+            reaches 0, inf if never within ``taus``).
+        """
         cfg = self.config
         if cfg.shape != "exponential":
             return self._plan_numeric(t_s, h_m, taus)
