@@ -53,6 +53,12 @@ class OrderedMatrix:
     One gather, one multiply and log2(J) additions per product: the joint UAV + deck
     transition (28 x 28, block diagonal) has J = 4. Leaving out exact zeros (and adding the
     padding's 0 x_j) changes nothing but the sign of an exact zero.
+
+    Args:
+        a: The matrix A, shape (n_out, n_in).
+
+    Raises:
+        ValueError: ``a`` is not 2-D.
     """
 
     def __init__(self, a: np.ndarray):
@@ -77,7 +83,16 @@ class OrderedMatrix:
     def affine(self, x: np.ndarray, b: np.ndarray, u: np.ndarray) -> np.ndarray:
         """Rows x (R, n) carried through the commands u (R, S), x <- A x + b0 u + b1 per step
         (b = [b0, b1], (n, 2)): ``self(x) + b[:, 0] * u[:, s, None] + b[:, 1]`` S times, bit
-        for bit, as one compiled loop (``dockbench.kernels.ordered_affine``)."""
+        for bit, as one compiled loop (``dockbench.kernels.ordered_affine``).
+
+        Args:
+            x: Rows, shape (R, n).
+            b: [b0, b1], shape (n, 2).
+            u: Commands, shape (R, S).
+
+        Returns:
+            The rows after S steps, shape (R, n) (a new array).
+        """
         from dockbench.kernels import ordered_affine
 
         x = _kernel_array(x)
@@ -86,7 +101,16 @@ class OrderedMatrix:
     def correct(self, x: np.ndarray, y: np.ndarray, k: np.ndarray) -> np.ndarray:
         """x + K (y - A x) for rows x (R, n) and measurements y (R, n_out), K (n, n_out):
         ``x + dense_apply(k, y - self(x))`` bit for bit, compiled
-        (``dockbench.kernels.ordered_correct``)."""
+        (``dockbench.kernels.ordered_correct``).
+
+        Args:
+            x: Rows, shape (R, n).
+            y: Measurements, shape (R, n_out).
+            k: Gain K, shape (n, n_out).
+
+        Returns:
+            The corrected rows, shape (R, n) (a new array).
+        """
         from dockbench.kernels import ordered_correct
 
         x = _kernel_array(x)
@@ -102,7 +126,15 @@ def _kernel_array(a) -> np.ndarray:
 
 def dense_apply(a: np.ndarray, x: np.ndarray) -> np.ndarray:
     """y = A x for every row of x (R, n_in) with a dense small A (n_out, n_in): the terms
-    A_ij x_j added left to right, j = 0, 1, ... (for the Kalman gain, n_in = 3)."""
+    A_ij x_j added left to right, j = 0, 1, ... (for the Kalman gain, n_in = 3).
+
+    Args:
+        a: The matrix A, shape (n_out, n_in).
+        x: Rows, shape (R, n_in).
+
+    Returns:
+        y, shape (R, n_out).
+    """
     y = a[:, 0] * x[:, 0:1]
     for j in range(1, a.shape[1]):
         y = y + a[:, j] * x[:, j:j + 1]
@@ -116,6 +148,9 @@ class Groups:
     ``members[g]`` are the episodes (positions in the ``reset_batch`` list) of group g and
     ``local[e]`` is episode e's position inside its group, so per-group state can be kept in
     arrays over the group's episodes and indexed with ``obs.index``.
+
+    Args:
+        keys: One hashable key per episode; groups are numbered in order of first appearance.
     """
 
     def __init__(self, keys: Sequence[Hashable]):
@@ -132,7 +167,14 @@ class Groups:
 
     def rows(self, index: np.ndarray) -> list[tuple[int, slice | np.ndarray, np.ndarray]]:
         """[(g, rows of the observation in group g, their local positions)] for each group
-        present; ``rows`` is a slice when one group holds every row."""
+        present; ``rows`` is a slice when one group holds every row.
+
+        Args:
+            index: Episodes of the observation's rows, shape (rows,).
+
+        Returns:
+            One (group, rows, local positions) tuple per group present.
+        """
         if len(self.keys) == 1:
             return [(0, slice(None), self.local[index])]
         of = self.of[index]
@@ -161,7 +203,11 @@ class BatchDescent:
         self.started = False
 
     def start(self, h0: np.ndarray) -> None:
-        """Anchor every episode at its first measured height (an array over all episodes)."""
+        """Anchor every episode at its first measured height (an array over all episodes).
+
+        Args:
+            h0: Start heights, m, shape (n,) (negative heights count as 0).
+        """
         from dockbench.reference import DescentReference
 
         refs = [DescentReference(max(float(h), 0.0), self.cfg) for h in h0]
@@ -174,7 +220,15 @@ class BatchDescent:
         self.started = True
 
     def at(self, t_s: float, e: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(h_ref, h_ref', h_ref'') at t for episodes ``e`` (``DescentReference.at``)."""
+        """(h_ref, h_ref', h_ref'') at t for episodes ``e`` (``DescentReference.at``).
+
+        Args:
+            t_s: Time since the start of the episodes, s.
+            e: Episodes, shape (rows,).
+
+        Returns:
+            Height (m), velocity (m/s) and acceleration (m/s^2), each shape (rows,).
+        """
         t = max(t_s, 0.0)
         cfg = self.cfg
         vf = cfg.final_speed_mps
@@ -207,7 +261,15 @@ class BatchDescent:
         return h, v, acc
 
     def field(self, t_s: float, h_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(v_des, dv_des/dt along the field) at (t, h) per row (``Descent.field``)."""
+        """(v_des, dv_des/dt along the field) at (t, h) per row (``Descent.field``).
+
+        Args:
+            t_s: Time since the start of the episodes, s.
+            h_m: Current heights, m, shape (rows,).
+
+        Returns:
+            (v_des in m/s, dv_des/dt in m/s^2), each shape (rows,).
+        """
         cfg = self.cfg
         if cfg.shape != "exponential":
             dt = 1e-3
@@ -220,7 +282,15 @@ class BatchDescent:
         return v, -ds * c + np.where(h_m > 0.0, s * s * lam * c, 0.0)
 
     def desired_velocity(self, t_s: float, h_m: np.ndarray) -> np.ndarray:
-        """``ReferenceConfig.desired_velocity`` per row."""
+        """``ReferenceConfig.desired_velocity`` per row.
+
+        Args:
+            t_s: Time since the start of the episodes, s.
+            h_m: Current heights, m, shape (rows,).
+
+        Returns:
+            v_des, m/s, shape (rows,).
+        """
         cfg = self.cfg
         h = np.maximum(h_m, 0.0)
         t = max(t_s, 0.0)
@@ -235,7 +305,11 @@ class BatchDescent:
 # -- the latency bridge ---------------------------------------------------------------------------
 class BatchCommands:
     """``models.CommandHistory`` for a batch: the clipped command of every episode at every
-    step still needed (older steps are forgotten once the filters have passed them)."""
+    step still needed (older steps are forgotten once the filters have passed them).
+
+    Args:
+        n: Number of episodes.
+    """
 
     def __init__(self, n: int):
         self.n = n
@@ -243,23 +317,53 @@ class BatchCommands:
         self.steps = 0
 
     def append(self, index: np.ndarray, u: np.ndarray) -> None:
+        """Remember this step's commands (NaN for episodes not in ``index``).
+
+        Args:
+            index: Episodes of the rows, shape (rows,).
+            u: Their commands, m/s^2, shape (rows,).
+        """
         col = np.full(self.n, np.nan)
         col[index] = u
         self.u[self.steps] = col
         self.steps += 1
 
     def forget_before(self, step: int) -> None:
+        """Drop the commands of the steps before ``step``.
+
+        Args:
+            step: The first step still needed.
+        """
         for k in [k for k in self.u if k < step]:
             del self.u[k]
 
     def since(self, start: int, stop: int) -> np.ndarray:
-        """Every episode's commands at steps [start, stop): (stop - start, episodes)."""
+        """Every episode's commands at steps [start, stop): (stop - start, episodes).
+
+        Args:
+            start: First step (must not have been forgotten).
+            stop: Step after the last.
+
+        Returns:
+            The commands, shape (stop - start, episodes); empty when stop <= start.
+        """
         if stop <= start:
             return np.empty((0, self.n))
         return np.stack([self.u[k] for k in range(start, stop)])
 
     def replay(self, x: np.ndarray, f: OrderedMatrix, b: np.ndarray, start: int, e: np.ndarray) -> np.ndarray:
-        """Rows x (episodes ``e``) carried from ``start`` to now: x = F x + b0 u + b1 per step."""
+        """Rows x (episodes ``e``) carried from ``start`` to now: x = F x + b0 u + b1 per step.
+
+        Args:
+            x: Rows, shape (rows, n).
+            f: The transition F.
+            b: [b0, b1], shape (n, 2).
+            start: The step ``x`` refers to.
+            e: Episodes of the rows, shape (rows,).
+
+        Returns:
+            The rows now, shape (rows, n).
+        """
         return f.affine(x, b, self.since(start, self.steps)[:, e].T)
 
 
@@ -274,6 +378,15 @@ class BatchSteadyStateObserver:
     products are :class:`OrderedMatrix` / :func:`dense_apply` (row-independent), all three
     steps compiled row by row in one call (``dockbench.kernels.fixed_gain_filter``, the
     numpy forms to the bit: ``tests/test_baselines_batch.py``).
+
+    Args:
+        template: The scalar :class:`~dockbench.baselines.observers.SteadyStateObserver`
+            whose noise settings are used.
+        specs: One spec per episode.
+
+    Raises:
+        ValueError: the episodes' observers differ in state dimension, or the specs in
+            latency (``run_batch`` then runs them as batches of one).
     """
 
     def __init__(self, template, specs: Sequence[EpisodeSpec]):
@@ -306,7 +419,16 @@ class BatchSteadyStateObserver:
         self.m = -1
 
     def update(self, step: int, index: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Fold in the measurements y (rows, 3) of episodes ``index``; the estimates now."""
+        """Fold in the measurements y (rows, 3) of episodes ``index``; the estimates now.
+
+        Args:
+            step: The current step.
+            index: Episodes of the rows, shape (rows,).
+            y: Measurements [height, altitude, velocity] (m, m, m/s), shape (rows, 3).
+
+        Returns:
+            The joint state estimates now, shape (rows, n).
+        """
         from dockbench.kernels import fixed_gain_filter
 
         if self.m < 0:
@@ -330,4 +452,10 @@ class BatchSteadyStateObserver:
         return now
 
     def record(self, index: np.ndarray, u: np.ndarray) -> None:
+        """Remember the (clipped) commands just sent.
+
+        Args:
+            index: Episodes of the rows, shape (rows,).
+            u: Their commands, m/s^2, shape (rows,).
+        """
         self.history.append(index, u)
