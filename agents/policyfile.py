@@ -69,6 +69,19 @@ def write_policy(stem: Path, arrays: dict[str, np.ndarray], metadata: dict[str, 
 
     ``metadata`` must hold agent, observation, action and network (see :func:`read_policy`);
     the weights' digest and shapes are added here.
+
+    Args:
+        stem: Path of the pair without suffix; its directory is created if missing.
+        arrays: The network's arrays by name (stored as float32).
+        metadata: The policy's metadata (JSON-serializable; numpy numbers, arrays and paths
+            are converted).
+
+    Returns:
+        The path of ``stem.json``.
+
+    Raises:
+        TypeError: ``metadata`` holds a value JSON cannot represent.
+        OSError: a file cannot be written.
     """
     stem = Path(stem)
     stem.parent.mkdir(parents=True, exist_ok=True)
@@ -97,6 +110,14 @@ def _json_default(o: Any) -> Any:
 
 def read_policy(path: str | Path, *, trust_model: bool = False, expected_agent: str | None = None) -> PolicyFile:
     """Load a policy from its ``.npz`` or ``.json`` (either names the pair), or a trusted SB3 ``.zip``.
+
+    Args:
+        path: The ``.npz``, the ``.json`` or (with ``trust_model``) an SB3 ``.zip``.
+        trust_model: Allow a pickled SB3 ``.zip`` (``--trust-model``).
+        expected_agent: The agent the file must be for, or None (any).
+
+    Returns:
+        The loaded policy (network, observation and action settings, metadata).
 
     Raises:
         UnsafeFileError: ``path`` is a pickled SB3 model and ``trust_model`` is False.
