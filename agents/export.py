@@ -41,7 +41,19 @@ def _check_activation(policy: nn.Module) -> None:
 
 
 def policy_arrays(model, agent: str) -> tuple[str, dict[str, np.ndarray]]:
-    """(network kind, arrays) of ``model``'s deterministic policy for ``agent``."""
+    """(network kind, arrays) of ``model``'s deterministic policy for ``agent``.
+
+    Args:
+        model: A trained stable-baselines3 model (PPO, or a DQN variant).
+        agent: The agent id (``"ppo"``, ``"dqn"``, ``"double-dqn"``, ``"dueling-dqn"``).
+
+    Returns:
+        (``"mlp"`` or ``"dueling"``, the arrays by name as float32).
+
+    Raises:
+        ValueError: the network is not a stack of Linear layers (with tanh activations,
+            except in a dueling network), or a PPO features extractor has parameters.
+    """
     from dockbench.agents.algorithms import DuelingQNetwork
 
     if agent == "ppo":
@@ -62,7 +74,18 @@ def policy_arrays(model, agent: str) -> tuple[str, dict[str, np.ndarray]]:
 
 
 def load_sb3_arrays(path: str | Path, agent: str) -> dict[str, np.ndarray]:
-    """Load a (trusted: it is a pickle) SB3 .zip on CPU and return its policy arrays."""
+    """Load a (trusted: it is a pickle) SB3 .zip on CPU and return its policy arrays.
+
+    Args:
+        path: The ``.zip``; only for files the user trusts (loading runs pickled code).
+        agent: The agent id (``"ppo"`` or a DQN variant).
+
+    Returns:
+        The policy's arrays by name (as :func:`policy_arrays`).
+
+    Raises:
+        ValueError: as :func:`policy_arrays`.
+    """
     import torch
 
     torch.set_num_threads(1)
