@@ -34,6 +34,20 @@ def evaluate(controller: Controller, suite: Suite, *, conditions: Sequence[str] 
 
     ``episodes`` defaults to the suite's ``episodes``; ``split="train"`` gives the tuning
     scenarios (never the ones the harness reports).
+
+    Args:
+        controller: The controller, run in this process.
+        suite: The suite.
+        conditions: Condition names; None: all of the suite's.
+        episodes: Scenarios per condition; None: the suite's ``episodes``.
+        split: ``"eval"`` or ``"train"``.
+        start: Index of the first scenario.
+
+    Returns:
+        One result per episode, condition by condition.
+
+    Raises:
+        ConfigError: a condition or the split is unknown (``make_scenario``).
     """
     names = list(conditions) if conditions else [c.name for c in suite.conditions]
     n = suite.episodes if episodes is None else episodes
@@ -80,7 +94,18 @@ def _group(results: Sequence[EpisodeResult], seed: int) -> dict[str, Any]:
 
 
 def summarize(results: Sequence[EpisodeResult], *, seed: int = 0) -> dict[str, Any]:
-    """Per-condition and pooled (``"all"``) statistics of ``results``."""
+    """Per-condition and pooled (``"all"``) statistics of ``results``.
+
+    Args:
+        results: Episode results.
+        seed: Seed of the bootstrap intervals.
+
+    Returns:
+        ``{condition: stats, ..., "all": stats}``; each holds ``episodes``,
+        ``success_rate`` and its Wilson ``success_ci``, ``landed_rate``, statistics of
+        ``impact_velocity_mps``, ``uav_velocity_mps`` (m/s) and ``time_to_land_s`` (s) over
+        the landed episodes, ``inference_us_p50``/``_p99`` (us) and ``failures`` by reason.
+    """
     out: dict[str, Any] = {}
     for c in dict.fromkeys(r.condition for r in results):
         out[c] = _group([r for r in results if r.condition == c], seed)
@@ -96,7 +121,14 @@ def _fmt(s: dict[str, Any], key: str) -> str:
 
 
 def format_summary(summary: dict[str, Any]) -> str:
-    """A plain-text table: success, median impact and time to land with 95 % CIs, inference."""
+    """A plain-text table: success, median impact and time to land with 95 % CIs, inference.
+
+    Args:
+        summary: What :func:`summarize` returns.
+
+    Returns:
+        The table, one line per entry of ``summary`` after a header.
+    """
     lines = [f"{'condition':<10} {'n':>4} {'success':>16} {'impact m/s (median, 95% CI)':>30} "
              f"{'time to land s':>24} {'p50 us':>7}"]
     for c, s in summary.items():
