@@ -22,6 +22,11 @@ __all__ = ["register", "cmd_train"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ``train`` subcommand and its options.
+
+    Args:
+        sub: The CLI's subparsers.
+    """
     p = sub.add_parser(
         "train", help="train a DRL agent (dqn, double-dqn, dueling-dqn, ppo) and export its policy",
         description="Train an agent on a suite's training scenarios (seeds disjoint from evaluation), "
@@ -105,6 +110,20 @@ def _command(args: argparse.Namespace, recipe) -> str:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
+    """``dockbench train``: validate every option, train, export and evaluate the policy.
+
+    Args:
+        args: The parsed ``train`` options.
+
+    Returns:
+        0 (the exit status).
+
+    Raises:
+        ConfigError: an unknown agent, preset, suite or condition, an option out of its
+            range, an ``--out`` that is not an empty writable directory (without
+            ``--force``), or torch/stable-baselines3 missing -- all before anything is
+            written.
+    """
     recipe, suite, out = _validate(args)
     try:
         from dockbench.agents.train import train
