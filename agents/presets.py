@@ -148,12 +148,25 @@ class Recipe:
     """Why the recipe is what it is (copied into the policy metadata)."""
 
     def to_dict(self) -> dict[str, Any]:
+        """The recipe as plain data (for the policy metadata).
+
+        Returns:
+            Every field; ``algo`` as a dict with its class name under ``"type"``.
+        """
         d = dataclasses.asdict(self)
         d["algo"] = {"type": type(self.algo).__name__, **dataclasses.asdict(self.algo)}
         d["reward"] = dict(self.reward)
         return d
 
     def with_algo(self, **changes: Any) -> Recipe:
+        """A copy with some hyperparameters changed.
+
+        Args:
+            **changes: Fields of ``algo`` and their new values.
+
+        Returns:
+            The new recipe (this one is unchanged).
+        """
         return dataclasses.replace(self, algo=dataclasses.replace(self.algo, **changes))
 
 
@@ -213,7 +226,18 @@ PRESETS: dict[tuple[str, str], Recipe] = {
 
 
 def get_recipe(agent: str, preset: str) -> Recipe:
-    """The recipe of ``agent`` under ``preset`` (raises ConfigError naming the valid ones)."""
+    """The recipe of ``agent`` under ``preset`` (raises ConfigError naming the valid ones).
+
+    Args:
+        agent: ``"dqn"``, ``"double-dqn"``, ``"dueling-dqn"`` or ``"ppo"``.
+        preset: ``"paper"`` or ``"tuned"``.
+
+    Returns:
+        The shipped recipe.
+
+    Raises:
+        ConfigError: ``agent`` or ``preset`` is unknown (with the closest valid name).
+    """
     from dockbench.config import closest
 
     if agent not in AGENT_IDS:
