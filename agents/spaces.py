@@ -34,7 +34,11 @@ __all__ = ["ObservationScaling", "FeatureStack", "ActionMapping"]
 
 @dataclass(frozen=True)
 class ObservationScaling:
-    """Divide each feature by a fixed positive scale (no running statistics to export)."""
+    """Divide each feature by a fixed positive scale (no running statistics to export).
+
+    Raises:
+        ConfigError: ``scale`` is empty or holds a value that is not a finite number > 0.
+    """
 
     scale: tuple[float, ...]
     """One positive scale per feature, in the feature's unit (m or m/s)."""
@@ -46,16 +50,37 @@ class ObservationScaling:
 
     @property
     def inverse(self) -> np.ndarray:
+        """1 / scale per feature, float64."""
         return 1.0 / np.asarray(self.scale, dtype=np.float64)
 
     def apply(self, x: np.ndarray) -> np.ndarray:
+        """The scaled features.
+
+        Args:
+            x: Features, shape (..., n).
+
+        Returns:
+            ``x`` times 1 / scale, float32.
+        """
         return np.asarray(x, dtype=np.float32) * self.inverse.astype(np.float32)
 
     def to_dict(self) -> dict[str, Any]:
+        """The scaling as plain data: ``{"scale": [...]}``."""
         return {"scale": list(self.scale)}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> ObservationScaling:
+        """The scaling :meth:`to_dict` describes.
+
+        Args:
+            d: ``{"scale": [...]}``.
+
+        Returns:
+            The scaling.
+
+        Raises:
+            ConfigError: a scale is not a finite number > 0.
+        """
         return cls(tuple(float(s) for s in d["scale"]))
 
 
@@ -64,6 +89,13 @@ class FeatureStack:
 
     :meth:`reset` starts an episode (the first vector fills the history); :meth:`push` adds
     one. Both return a view of the internal buffer: copy it to keep it.
+
+    Args:
+        k: Number of vectors kept, in [1, 64].
+        n: Features per vector.
+
+    Raises:
+        ConfigError: ``k`` is not an integer in [1, 64].
     """
 
     def __init__(self, k: int, n: int):
@@ -73,10 +105,26 @@ class FeatureStack:
         self._buf = np.zeros(k * n, dtype=np.float32)
 
     def reset(self, x: np.ndarray) -> np.ndarray:
+        """Start an episode: the history is ``k`` copies of ``x``.
+
+        Args:
+            x: The first feature vector, shape (n,).
+
+        Returns:
+            The stacked vector, shape (k n,) (a view of the buffer).
+        """
         self._buf[:] = np.tile(np.asarray(x, dtype=np.float32), self.k)
         return self._buf
 
     def push(self, x: np.ndarray) -> np.ndarray:
+        """Add ``x`` as the newest vector, dropping the oldest.
+
+        Args:
+            x: The feature vector, shape (n,).
+
+        Returns:
+            The stacked vector, shape (k n,) (a view of the buffer).
+        """
         n = self.n
         self._buf[:-n] = self._buf[n:]
         self._buf[-n:] = x
@@ -84,14 +132,26 @@ class FeatureStack:
 
     # -- batched path: one history per episode (row), independent of reset/push ------------
     def reset_rows(self, rows: int) -> None:
-        """Start ``rows`` episodes for :meth:`push_rows`."""
+        """Start ``rows`` episodes for :meth:`push_rows`.
+
+        Args:
+            rows: Number of episodes.
+        """
         self._rows = np.zeros((rows, self.k * self.n), dtype=np.float32)
         self._started = np.zeros(rows, dtype=bool)
 
     def push_rows(self, index: np.ndarray, x: np.ndarray) -> np.ndarray:
         """:meth:`reset` (an episode's first vector) or :meth:`push` for episodes ``index``,
         ``x`` (len(index), n): returns (len(index), k n), each row what :meth:`reset` or
-        :meth:`push` would return (the same float32 copies, in the same places)."""
+        :meth:`push` would return (the same float32 copies, in the same places).
+
+        Args:
+            index: Episodes of the rows, shape (r,).
+            x: Feature vectors, shape (r, n).
+
+        Returns:
+            The stacked vectors, shape (r, k n) (a new array).
+        """
         n = self.n
         new = self._rows[index]  # a copy: shift it as push shifts its buffer
         new[:, :-n] = new[:, n:]
@@ -106,7 +166,12 @@ class FeatureStack:
 
 @dataclass(frozen=True)
 class ActionMapping:
-    """Network output -> thrust per nominal mass U (m/s^2)."""
+    """Network output -> thrust per nominal mass U (m/s^2).
+
+    Raises:
+        ConfigError: ``kind`` is unknown, or (affine) the center is not finite or the half
+            range not a finite number > 0.
+    """
 
     kind: str
     """"discrete" (3 actions U0 + dU, U0, U0 - dU) or "affine" (a in [-1, 1])."""
@@ -125,7 +190,14 @@ class ActionMapping:
 
     def thrust(self, a):
         """affine: U for a network output a, a float or an array of them (clipped to [-1, 1]
-        as SB3's predict does)."""
+        as SB3's predict does).
+
+        Args:
+            a: The network output(s).
+
+        Returns:
+            U, m/s^2 (an array for an array ``a``).
+        """
         if isinstance(a, np.ndarray):
             a = np.minimum(np.maximum(a, -1.0), 1.0)
         else:
@@ -133,6 +205,12 @@ class ActionMapping:
         return self.center_mps2 + self.half_range_mps2 * a
 
     def to_dict(self) -> dict[str, Any]:
+        """The mapping as plain data (for the policy metadata), with its formula in words.
+
+        Returns:
+            ``{"kind": "discrete", ...}`` or ``{"kind": "affine", "center_mps2", "half_range_mps2",
+            ...}``.
+        """
         if self.kind == "discrete":
             return {"kind": "discrete", "actions": ["U0 + dU", "U0", "U0 - dU"],
                     "u0": "nominal hover thrust at the measured altitude", "delta_u": "the suite's dynamics.delta_u_mps2"}
@@ -141,6 +219,17 @@ class ActionMapping:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> ActionMapping:
+        """The mapping :meth:`to_dict` describes.
+
+        Args:
+            d: The mapping's plain data.
+
+        Returns:
+            The mapping.
+
+        Raises:
+            ConfigError: the kind is unknown or the affine values are out of range.
+        """
         if d.get("kind") == "discrete":
             return cls("discrete")
         return cls(str(d.get("kind")), float(d["center_mps2"]), float(d["half_range_mps2"]))
