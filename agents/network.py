@@ -34,7 +34,15 @@ NETWORK_KINDS = {"mlp": ("mlp",), "dueling": ("trunk", "value", "advantage")}
 
 
 def stream_names(arrays: Mapping[str, np.ndarray], stream: str) -> list[tuple[str, str]]:
-    """(weight key, bias key) of ``stream``'s layers in order, from the array names."""
+    """(weight key, bias key) of ``stream``'s layers in order, from the array names.
+
+    Args:
+        arrays: The network's arrays by name (``STREAM.I.weight``, ``STREAM.I.bias``).
+        stream: The stream's name (e.g. ``"mlp"``).
+
+    Returns:
+        The key pairs for layers 0, 1, ... up to the first missing weight.
+    """
     i, out = 0, []
     while f"{stream}.{i}.weight" in arrays:
         out.append((f"{stream}.{i}.weight", f"{stream}.{i}.bias"))
@@ -43,7 +51,16 @@ def stream_names(arrays: Mapping[str, np.ndarray], stream: str) -> list[tuple[st
 
 
 class DenseStack:
-    """Linear layers with tanh between them (and after the last one if ``final_tanh``)."""
+    """Linear layers with tanh between them (and after the last one if ``final_tanh``).
+
+    Args:
+        layers: (weight (n_out, n_in), bias (n_out,)) per layer, in order.
+        final_tanh: Apply tanh after the last layer too.
+
+    Raises:
+        ConfigError: no layers, a bias that does not match its weight, or a layer whose
+            inputs do not match the previous layer's outputs.
+    """
 
     def __init__(self, layers: list[tuple[np.ndarray, np.ndarray]], final_tanh: bool = False):
         if not layers:
@@ -72,7 +89,14 @@ class DenseStack:
     def rows(self, x: np.ndarray) -> np.ndarray:
         """:meth:`__call__` for a batch (rows, 1, n_in) -> (rows, 1, n_out), row by row: each
         layer is one :func:`dockbench.rowwise.linear_rows` (the BLAS call a single input makes),
-        so a row's output is bit-identical to :meth:`__call__` on that row, in any batch."""
+        so a row's output is bit-identical to :meth:`__call__` on that row, in any batch.
+
+        Args:
+            x: Inputs, float64, shape (rows, 1, n_in).
+
+        Returns:
+            Outputs, shape (rows, 1, n_out).
+        """
         last = len(self.wt) - 1
         for k, (wt, b) in enumerate(zip(self.wt, self.b)):
             x = linear_rows(x, wt, b)
@@ -82,6 +106,7 @@ class DenseStack:
 
     @property
     def sizes(self) -> list[int]:
+        """Layer widths, inputs first: [n_in, n_1, ..., n_out]."""
         return [self.n_in] + [wt.shape[1] for wt in self.wt]
 
 
@@ -124,6 +149,10 @@ class NumpyNetwork:
     Args:
         kind: "mlp" or "dueling".
         arrays: name -> array, as written by the exporter.
+
+    Raises:
+        ConfigError: an unknown kind, a stream without arrays, or layers whose shapes do not
+            fit together.
     """
 
     def __init__(self, kind: str, arrays: Mapping[str, np.ndarray]):
@@ -159,14 +188,28 @@ class NumpyNetwork:
 
     def greedy(self, x: np.ndarray) -> int:
         """argmax_a Q(x, a) for one input. Dueling: argmax of A alone -- V - mean A is the same
-        for every action, so the value stream and the mean can be skipped."""
+        for every action, so the value stream and the mean can be skipped.
+
+        Args:
+            x: One input, shape (n_in,).
+
+        Returns:
+            The index of the best action.
+        """
         if self.kind == "mlp":
             return int(self._mlp(x).argmax())
         return int(self._heads(self.streams["trunk"](x))[1:].argmax())
 
     def rows(self, x: np.ndarray) -> np.ndarray:
         """:meth:`__call__` for a batch (rows, n_in), each row bit-identical to ``self(row)``
-        whatever the batch (see :meth:`DenseStack.rows`)."""
+        whatever the batch (see :meth:`DenseStack.rows`).
+
+        Args:
+            x: Inputs, shape (rows, n_in).
+
+        Returns:
+            Outputs, shape (rows, n_out).
+        """
         out = self._rows(x)
         if self.kind == "mlp":
             return out[:, 0]
@@ -175,7 +218,14 @@ class NumpyNetwork:
 
     def greedy_rows(self, x: np.ndarray) -> np.ndarray:
         """:meth:`greedy` for every row of a batch (ties go to the first action, as argmax).
-        Dueling: argmax of A alone, as :meth:`greedy`."""
+        Dueling: argmax of A alone, as :meth:`greedy`.
+
+        Args:
+            x: Inputs, shape (rows, n_in).
+
+        Returns:
+            The best action per row, shape (rows,).
+        """
         out = self._rows(x)[:, 0]
         return (out if self.kind == "mlp" else out[:, 1:]).argmax(axis=-1)
 
@@ -187,9 +237,15 @@ class NumpyNetwork:
         return self._heads.rows(self.streams["trunk"].rows(x))
 
     def describe(self) -> dict:
+        """The architecture as plain data (for the policy metadata).
+
+        Returns:
+            ``kind``, ``activation`` and the layer widths of each stream (``<stream>_sizes``).
+        """
         return {"kind": self.kind, "activation": "tanh",
                 **{f"{name}_sizes": st.sizes for name, st in self.streams.items()}}
 
     @property
     def parameter_count(self) -> int:
+        """Number of weights and biases."""
         return int(sum(wt.size + b.size for st in self.streams.values() for wt, b in zip(st.wt, st.b)))
