@@ -44,6 +44,9 @@ class AgentController:
     Args:
         policy: a loaded :class:`PolicyFile`.
         name: the controller id shown in results (default: the agent id).
+
+    Raises:
+        ConfigError: the policy's stack depth is not an integer in [1, 64].
     """
 
     privileged = False
@@ -60,6 +63,14 @@ class AgentController:
         self._fresh = True
 
     def reset(self, spec: EpisodeSpec) -> None:
+        """Start an episode: a fresh encoder and feature history for ``spec``.
+
+        Args:
+            spec: The episode's spec.
+
+        Raises:
+            ConfigError: the policy's observation mode or filter time constant is invalid.
+        """
         self._encoder = ObservationEncoder(self.policy.observation_mode, spec.dt_s, self.policy.observation_tf_s)
         self._plant = spec.plant
         self._delta_u = spec.delta_u_mps2
@@ -67,6 +78,17 @@ class AgentController:
         self._fresh = True
 
     def act(self, obs: Observation) -> float:
+        """The policy's thrust command for ``obs`` (greedy action, or the mean for PPO).
+
+        Args:
+            obs: The measurements at this instant.
+
+        Returns:
+            U, thrust per nominal mass, m/s^2, clipped to [u_min, u_max].
+
+        Raises:
+            RuntimeError: :meth:`reset` was not called.
+        """
         x = self.features(obs)
         if self._discrete:
             u = discrete_thrust(self._net.greedy(x), self._plant.hover_thrust(obs.altitude_m), self._delta_u)
@@ -77,7 +99,17 @@ class AgentController:
         return self._u_lo if u < self._u_lo else (self._u_hi if u > self._u_hi else u)
 
     def features(self, obs: Observation) -> np.ndarray:
-        """What the network sees for ``obs`` (advances the encoder and history like :meth:`act`)."""
+        """What the network sees for ``obs`` (advances the encoder and history like :meth:`act`).
+
+        Args:
+            obs: The measurements at this instant.
+
+        Returns:
+            The scaled (and stacked) features, float32.
+
+        Raises:
+            RuntimeError: :meth:`reset` was not called.
+        """
         if self._encoder is None:
             raise RuntimeError(f"{self.name}: call reset(spec) before act(obs)")
         x = self._encoder.encode(obs) * self._inv_scale
@@ -89,7 +121,15 @@ class AgentController:
 
     # -- batched path (dockbench.batch.run_batch) ------------------------------------------
     def reset_batch(self, specs: list[EpisodeSpec]) -> None:
-        """Forget every episode; ``specs[e]`` is episode e of the coming :meth:`act_batch` calls."""
+        """Forget every episode; ``specs[e]`` is episode e of the coming :meth:`act_batch` calls.
+
+        Args:
+            specs: One spec per episode.
+
+        Raises:
+            ValueError: the specs differ in plant, thrust step or limits, or control period
+                (``run_batch`` then runs them as batches of one).
+        """
         from dockbench.batch import shared
 
         self._bspec = {f: shared(specs, f) for f in ("plant", "delta_u_mps2", "u_min_mps2", "u_max_mps2")}
@@ -102,7 +142,14 @@ class AgentController:
     def act_batch(self, obs) -> np.ndarray:
         """:meth:`act` for every row of a ``BatchObservation``: the same encoder, scaling,
         stack, network and action mapping, elementwise or row by row (``NumpyNetwork.rows``),
-        so a row equals the one-episode path's and never depends on the rest of the batch."""
+        so a row equals the one-episode path's and never depends on the rest of the batch.
+
+        Args:
+            obs: The measurements of the running episodes (``obs.index`` names them).
+
+        Returns:
+            U per row, m/s^2, clipped to [u_min, u_max], shape (rows,).
+        """
         sp, e = self._bspec, obs.index
         x = self._bencoder.encode_rows(e, obs.height_m, obs.velocity_mps) * self._inv_scale
         if self._stack is not None:
@@ -115,7 +162,11 @@ class AgentController:
         return np.minimum(np.maximum(u, sp["u_min_mps2"]), sp["u_max_mps2"])
 
     def config(self) -> dict:
-        """What the run manifest records: the policy file, its provenance and training curves."""
+        """What the run manifest records: the policy file, its provenance and training curves.
+
+        Returns:
+            ``policy_file``, ``weights_sha256`` and the metadata's provenance keys it has.
+        """
         m = self.policy.metadata
         keep = ("agent", "algorithm", "preset", "seed", "timesteps", "episodes", "suite", "observation",
                 "action", "network", "command", "versions", "git_revision", "created_utc", "training")
@@ -129,7 +180,18 @@ class AgentController:
 
 
 def shipped_policy_path(agent: str, variant: str = "") -> Path:
-    """Where the package keeps a shipped policy: ``policies/<agent>[-<variant>].json``."""
+    """Where the package keeps a shipped policy: ``policies/<agent>[-<variant>].json``.
+
+    Args:
+        agent: The agent id.
+        variant: ``""`` (trained on ``offshore``) or ``"paper"``.
+
+    Returns:
+        The path (the file may not exist).
+
+    Raises:
+        ControllerNotFoundError: ``variant`` is unknown.
+    """
     if variant not in SHIPPED_VARIANTS:
         raise ControllerNotFoundError(f"unknown shipped variant {variant!r}; valid: "
                                       f"{', '.join(repr(v) for v in SHIPPED_VARIANTS)}")
@@ -139,7 +201,23 @@ def shipped_policy_path(agent: str, variant: str = "") -> Path:
 
 def load_controller(agent: str, policy_path: str | Path | None = None, *,
                     trust_model: bool = False, variant: str = "") -> AgentController:
-    """The controller for ``agent`` from ``policy_path`` (default: the shipped policy ``variant``)."""
+    """The controller for ``agent`` from ``policy_path`` (default: the shipped policy ``variant``).
+
+    Args:
+        agent: ``"dqn"``, ``"double-dqn"``, ``"dueling-dqn"`` or ``"ppo"``.
+        policy_path: A policy file; None: the shipped one.
+        trust_model: Allow a pickled SB3 ``.zip``.
+        variant: The shipped variant (``""`` or ``"paper"``), without ``policy_path``.
+
+    Returns:
+        The controller (named ``agent``, or ``agent-variant`` for a shipped variant).
+
+    Raises:
+        ControllerNotFoundError: an unknown agent or variant, no shipped policy, or a file of
+            the pair is missing.
+        UnsafeFileError: a ``.zip`` without ``trust_model``.
+        ConfigError: the policy file is inconsistent, corrupt, or for another agent.
+    """
     if agent not in AGENTS:
         raise ControllerNotFoundError(f"unknown agent {agent!r}; agents: {', '.join(AGENTS)}")
     if policy_path is None:
@@ -155,40 +233,152 @@ def load_controller(agent: str, policy_path: str | Path | None = None, *,
 
 
 def dqn(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
-    """DQN (Mnih et al. 2015) on the paper's three thrust levels."""
+    """DQN (Mnih et al. 2015) on the paper's three thrust levels.
+
+    Args:
+        policy_path: A policy file (``.npz``/``.json``, or an SB3 ``.zip`` with
+            ``trust_model``); None: the shipped policy.
+        trust_model: Allow a pickled SB3 ``.zip``.
+
+    Returns:
+        The controller.
+
+    Raises:
+        ControllerNotFoundError: no shipped policy, or a file of the pair is missing.
+        UnsafeFileError: a ``.zip`` without ``trust_model``.
+        ConfigError: the policy file is inconsistent, corrupt, or for another agent.
+    """
     return load_controller("dqn", policy_path, trust_model=trust_model)
 
 
 def double_dqn(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
-    """Double DQN (van Hasselt et al. 2016)."""
+    """Double DQN (van Hasselt et al. 2016).
+
+    Args:
+        policy_path: A policy file (``.npz``/``.json``, or an SB3 ``.zip`` with
+            ``trust_model``); None: the shipped policy.
+        trust_model: Allow a pickled SB3 ``.zip``.
+
+    Returns:
+        The controller.
+
+    Raises:
+        ControllerNotFoundError: no shipped policy, or a file of the pair is missing.
+        UnsafeFileError: a ``.zip`` without ``trust_model``.
+        ConfigError: the policy file is inconsistent, corrupt, or for another agent.
+    """
     return load_controller("double-dqn", policy_path, trust_model=trust_model)
 
 
 def dueling_dqn(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
-    """Dueling DQN (Wang et al. 2016)."""
+    """Dueling DQN (Wang et al. 2016).
+
+    Args:
+        policy_path: A policy file (``.npz``/``.json``, or an SB3 ``.zip`` with
+            ``trust_model``); None: the shipped policy.
+        trust_model: Allow a pickled SB3 ``.zip``.
+
+    Returns:
+        The controller.
+
+    Raises:
+        ControllerNotFoundError: no shipped policy, or a file of the pair is missing.
+        UnsafeFileError: a ``.zip`` without ``trust_model``.
+        ConfigError: the policy file is inconsistent, corrupt, or for another agent.
+    """
     return load_controller("dueling-dqn", policy_path, trust_model=trust_model)
 
 
 def ppo(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
-    """PPO (Schulman et al. 2017), continuous Gaussian policy; deterministic mean at evaluation."""
+    """PPO (Schulman et al. 2017), continuous Gaussian policy; deterministic mean at evaluation.
+
+    Args:
+        policy_path: A policy file (``.npz``/``.json``, or an SB3 ``.zip`` with
+            ``trust_model``); None: the shipped policy.
+        trust_model: Allow a pickled SB3 ``.zip``.
+
+    Returns:
+        The controller.
+
+    Raises:
+        ControllerNotFoundError: no shipped policy, or a file of the pair is missing.
+        UnsafeFileError: a ``.zip`` without ``trust_model``.
+        ConfigError: the policy file is inconsistent, corrupt, or for another agent.
+    """
     return load_controller("ppo", policy_path, trust_model=trust_model)
 
 
 def dqn_paper(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
-    """DQN, shipped policy trained on the ``paper`` suite."""
+    """DQN, shipped policy trained on the ``paper`` suite.
+
+    Args:
+        policy_path: A policy file (``.npz``/``.json``, or an SB3 ``.zip`` with
+            ``trust_model``); None: the shipped policy.
+        trust_model: Allow a pickled SB3 ``.zip``.
+
+    Returns:
+        The controller.
+
+    Raises:
+        ControllerNotFoundError: no shipped policy, or a file of the pair is missing.
+        UnsafeFileError: a ``.zip`` without ``trust_model``.
+        ConfigError: the policy file is inconsistent, corrupt, or for another agent.
+    """
     return load_controller("dqn", policy_path, trust_model=trust_model, variant="paper")
 
 
 def double_dqn_paper(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
-    """Double DQN, shipped policy trained on the ``paper`` suite."""
+    """Double DQN, shipped policy trained on the ``paper`` suite.
+
+    Args:
+        policy_path: A policy file (``.npz``/``.json``, or an SB3 ``.zip`` with
+            ``trust_model``); None: the shipped policy.
+        trust_model: Allow a pickled SB3 ``.zip``.
+
+    Returns:
+        The controller.
+
+    Raises:
+        ControllerNotFoundError: no shipped policy, or a file of the pair is missing.
+        UnsafeFileError: a ``.zip`` without ``trust_model``.
+        ConfigError: the policy file is inconsistent, corrupt, or for another agent.
+    """
     return load_controller("double-dqn", policy_path, trust_model=trust_model, variant="paper")
 
 
 def dueling_dqn_paper(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
-    """Dueling DQN, shipped policy trained on the ``paper`` suite."""
+    """Dueling DQN, shipped policy trained on the ``paper`` suite.
+
+    Args:
+        policy_path: A policy file (``.npz``/``.json``, or an SB3 ``.zip`` with
+            ``trust_model``); None: the shipped policy.
+        trust_model: Allow a pickled SB3 ``.zip``.
+
+    Returns:
+        The controller.
+
+    Raises:
+        ControllerNotFoundError: no shipped policy, or a file of the pair is missing.
+        UnsafeFileError: a ``.zip`` without ``trust_model``.
+        ConfigError: the policy file is inconsistent, corrupt, or for another agent.
+    """
     return load_controller("dueling-dqn", policy_path, trust_model=trust_model, variant="paper")
 
 
 def ppo_paper(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
-    """PPO, shipped policy trained on the ``paper`` suite."""
+    """PPO, shipped policy trained on the ``paper`` suite.
+
+    Args:
+        policy_path: A policy file (``.npz``/``.json``, or an SB3 ``.zip`` with
+            ``trust_model``); None: the shipped policy.
+        trust_model: Allow a pickled SB3 ``.zip``.
+
+    Returns:
+        The controller.
+
+    Raises:
+        ControllerNotFoundError: no shipped policy, or a file of the pair is missing.
+        UnsafeFileError: a ``.zip`` without ``trust_model``.
+        ConfigError: the policy file is inconsistent, corrupt, or for another agent.
+    """
     return load_controller("ppo", policy_path, trust_model=trust_model, variant="paper")
