@@ -62,6 +62,9 @@ ALGORITHM_NAMES = {"dqn": "DQN (Mnih et al. 2015)", "double-dqn": "Double DQN (v
 
 @dataclass(frozen=True)
 class TrainResult:
+    """What :func:`train` wrote: the output directory, the policy's JSON path, the steps and
+    episodes trained, and the held-out evaluation summary."""
+
     out: Path
     policy: Path
     timesteps: int
@@ -72,13 +75,31 @@ class TrainResult:
 # --- the problem as the network sees it -------------------------------------------------
 
 def training_suite(suite: Suite, recipe: Recipe) -> Suite:
-    """The suite with the recipe's [reward] overrides (training only; evaluation uses ``suite``)."""
+    """The suite with the recipe's [reward] overrides (training only; evaluation uses ``suite``).
+
+    Args:
+        suite: The suite.
+        recipe: The recipe.
+
+    Returns:
+        ``suite`` itself without overrides, else a copy with the reward fields replaced.
+    """
     if not recipe.reward:
         return suite
     return dataclasses.replace(suite, reward=dataclasses.replace(suite.reward, **dict(recipe.reward)))
 
 
 def observation_scaling(suite: Suite, recipe: Recipe) -> ObservationScaling:
+    """The feature scaling the recipe trains (and the exported policy applies) with.
+
+    Args:
+        suite: The training suite.
+        recipe: The recipe (``observation``, ``observation_scale``).
+
+    Returns:
+        All ones for ``"raw"``; else h divided by the suite's top start height (m), the
+        velocities by 1 m/s.
+    """
     n = 2 if recipe.observation == "paper" else 3
     if recipe.observation_scale == "raw":
         return ObservationScaling((1.0,) * n)
@@ -86,6 +107,17 @@ def observation_scaling(suite: Suite, recipe: Recipe) -> ObservationScaling:
 
 
 def action_mapping(suite: Suite, recipe: Recipe) -> ActionMapping:
+    """How the recipe's network output becomes thrust.
+
+    Args:
+        suite: The training suite (its thrust limits and g).
+        recipe: The recipe (``agent``, ``action_center``, ``action_half_range_mps2``).
+
+    Returns:
+        ``discrete`` for the DQN agents; for PPO an affine mapping centred on the box's
+        middle (``"box"``) or on g (``"hover"``), with the recipe's half range or else the
+        largest symmetric one inside [u_min, u_max] (m/s^2).
+    """
     if recipe.agent != "ppo":
         return ActionMapping("discrete")
     d = suite.dynamics
@@ -143,7 +175,20 @@ class AffineThrust(gym.ActionWrapper):
 
 
 def make_env(suite: Suite, recipe: Recipe, condition: str | None) -> gym.Env:
-    """Training environment: training split, the recipe's observation, scaling and actions."""
+    """Training environment: training split, the recipe's observation, scaling and actions.
+
+    Args:
+        suite: The training suite.
+        recipe: The recipe.
+        condition: A condition name, or None to draw one at each reset.
+
+    Returns:
+        The wrapped :class:`~dockbench.env.DeckLandingEnv` (scaled, stacked, affine thrust
+        for PPO) in a ``Monitor``.
+
+    Raises:
+        ConfigError: as :class:`~dockbench.env.DeckLandingEnv` (e.g. an unknown condition).
+    """
     kind = "continuous" if recipe.agent == "ppo" else "discrete"
     env: gym.Env = DeckLandingEnv(suite=suite, condition=condition, action=kind,
                                   observation=recipe.observation, split="train")
@@ -323,6 +368,21 @@ def train(recipe: Recipe, suite: Suite, *, out: Path, seed: int = 0, condition: 
     """Train ``recipe`` on ``suite``'s training split, export and evaluate it; see the module doc.
 
     ``timesteps`` overrides the recipe's budget (and drops its episode cap).
+
+    Args:
+        recipe: What to train (algorithm, hyperparameters, features).
+        suite: The suite whose training split is used.
+        out: Output directory (policy.npz/.json, model.zip, logs, evaluation.json).
+        seed: Seed of the training.
+        condition: Train on one condition only; None: all.
+        timesteps: Environment steps; None: the recipe's budget.
+        eval_episodes: Held-out episodes per condition; None: the recipe's.
+        command: The command line recorded in the policy metadata.
+        progress: Show training progress.
+        threads: torch threads.
+
+    Returns:
+        What was written and the evaluation summary.
     """
     torch.set_num_threads(threads)  # 2 threads were measured several times slower here
     out = Path(out)
