@@ -46,8 +46,8 @@ def linear_rows(x: np.ndarray, wt: np.ndarray, b: np.ndarray) -> np.ndarray:
     same call ``row @ wt`` makes for a 1-D ``row`` -- so a row's output is bit-identical to
     the one-input path's whatever the batch's size or order (tests check both, in
     ``tests/test_agents_batch.py``). A plain 2-D ``x @ wt`` would be one matrix-matrix product
-    whose kernel and blocking depend on the number of rows. ~0.5 us per row for a
-    12-32-32-16-1 MLP at 256 rows, 5x less than in-order elementwise sums over the batch.
+    whose kernel and blocking depend on the number of rows. It is also cheaper than summing
+    elementwise over the batch in a fixed order (``benchmarks/bench_agents.py`` times it).
 
     Args:
         x: Inputs, shape (rows, 1, n_in).
