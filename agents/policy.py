@@ -235,18 +235,7 @@ def load_controller(agent: str, policy_path: str | Path | None = None, *,
 def dqn(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
     """DQN (Mnih et al. 2015) on the paper's three thrust levels.
 
-    Args:
-        policy_path: A policy file (``.npz``/``.json``, or an SB3 ``.zip`` with
-            ``trust_model``); None: the shipped policy.
-        trust_model: Allow a pickled SB3 ``.zip``.
-
-    Returns:
-        The controller.
-
-    Raises:
-        ControllerNotFoundError: no shipped policy, or a file of the pair is missing.
-        UnsafeFileError: a ``.zip`` without ``trust_model``.
-        ConfigError: the policy file is inconsistent, corrupt, or for another agent.
+    ``policy_path`` and ``trust_model``, what it returns and raises: as :func:`load_controller`.
     """
     return load_controller("dqn", policy_path, trust_model=trust_model)
 
@@ -254,18 +243,7 @@ def dqn(policy_path: str | Path | None = None, trust_model: bool = False) -> Age
 def double_dqn(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
     """Double DQN (van Hasselt et al. 2016).
 
-    Args:
-        policy_path: A policy file (``.npz``/``.json``, or an SB3 ``.zip`` with
-            ``trust_model``); None: the shipped policy.
-        trust_model: Allow a pickled SB3 ``.zip``.
-
-    Returns:
-        The controller.
-
-    Raises:
-        ControllerNotFoundError: no shipped policy, or a file of the pair is missing.
-        UnsafeFileError: a ``.zip`` without ``trust_model``.
-        ConfigError: the policy file is inconsistent, corrupt, or for another agent.
+    ``policy_path`` and ``trust_model``, what it returns and raises: as :func:`load_controller`.
     """
     return load_controller("double-dqn", policy_path, trust_model=trust_model)
 
@@ -273,18 +251,7 @@ def double_dqn(policy_path: str | Path | None = None, trust_model: bool = False)
 def dueling_dqn(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
     """Dueling DQN (Wang et al. 2016).
 
-    Args:
-        policy_path: A policy file (``.npz``/``.json``, or an SB3 ``.zip`` with
-            ``trust_model``); None: the shipped policy.
-        trust_model: Allow a pickled SB3 ``.zip``.
-
-    Returns:
-        The controller.
-
-    Raises:
-        ControllerNotFoundError: no shipped policy, or a file of the pair is missing.
-        UnsafeFileError: a ``.zip`` without ``trust_model``.
-        ConfigError: the policy file is inconsistent, corrupt, or for another agent.
+    ``policy_path`` and ``trust_model``, what it returns and raises: as :func:`load_controller`.
     """
     return load_controller("dueling-dqn", policy_path, trust_model=trust_model)
 
@@ -292,18 +259,7 @@ def dueling_dqn(policy_path: str | Path | None = None, trust_model: bool = False
 def ppo(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
     """PPO (Schulman et al. 2017), continuous Gaussian policy; deterministic mean at evaluation.
 
-    Args:
-        policy_path: A policy file (``.npz``/``.json``, or an SB3 ``.zip`` with
-            ``trust_model``); None: the shipped policy.
-        trust_model: Allow a pickled SB3 ``.zip``.
-
-    Returns:
-        The controller.
-
-    Raises:
-        ControllerNotFoundError: no shipped policy, or a file of the pair is missing.
-        UnsafeFileError: a ``.zip`` without ``trust_model``.
-        ConfigError: the policy file is inconsistent, corrupt, or for another agent.
+    ``policy_path`` and ``trust_model``, what it returns and raises: as :func:`load_controller`.
     """
     return load_controller("ppo", policy_path, trust_model=trust_model)
 
@@ -311,18 +267,7 @@ def ppo(policy_path: str | Path | None = None, trust_model: bool = False) -> Age
 def dqn_paper(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
     """DQN, shipped policy trained on the ``paper`` suite.
 
-    Args:
-        policy_path: A policy file (``.npz``/``.json``, or an SB3 ``.zip`` with
-            ``trust_model``); None: the shipped policy.
-        trust_model: Allow a pickled SB3 ``.zip``.
-
-    Returns:
-        The controller.
-
-    Raises:
-        ControllerNotFoundError: no shipped policy, or a file of the pair is missing.
-        UnsafeFileError: a ``.zip`` without ``trust_model``.
-        ConfigError: the policy file is inconsistent, corrupt, or for another agent.
+    ``policy_path`` and ``trust_model``, what it returns and raises: as :func:`load_controller`.
     """
     return load_controller("dqn", policy_path, trust_model=trust_model, variant="paper")
 
@@ -330,18 +275,7 @@ def dqn_paper(policy_path: str | Path | None = None, trust_model: bool = False) 
 def double_dqn_paper(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
     """Double DQN, shipped policy trained on the ``paper`` suite.
 
-    Args:
-        policy_path: A policy file (``.npz``/``.json``, or an SB3 ``.zip`` with
-            ``trust_model``); None: the shipped policy.
-        trust_model: Allow a pickled SB3 ``.zip``.
-
-    Returns:
-        The controller.
-
-    Raises:
-        ControllerNotFoundError: no shipped policy, or a file of the pair is missing.
-        UnsafeFileError: a ``.zip`` without ``trust_model``.
-        ConfigError: the policy file is inconsistent, corrupt, or for another agent.
+    ``policy_path`` and ``trust_model``, what it returns and raises: as :func:`load_controller`.
     """
     return load_controller("double-dqn", policy_path, trust_model=trust_model, variant="paper")
 
@@ -349,18 +283,7 @@ def double_dqn_paper(policy_path: str | Path | None = None, trust_model: bool = 
 def dueling_dqn_paper(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
     """Dueling DQN, shipped policy trained on the ``paper`` suite.
 
-    Args:
-        policy_path: A policy file (``.npz``/``.json``, or an SB3 ``.zip`` with
-            ``trust_model``); None: the shipped policy.
-        trust_model: Allow a pickled SB3 ``.zip``.
-
-    Returns:
-        The controller.
-
-    Raises:
-        ControllerNotFoundError: no shipped policy, or a file of the pair is missing.
-        UnsafeFileError: a ``.zip`` without ``trust_model``.
-        ConfigError: the policy file is inconsistent, corrupt, or for another agent.
+    ``policy_path`` and ``trust_model``, what it returns and raises: as :func:`load_controller`.
     """
     return load_controller("dueling-dqn", policy_path, trust_model=trust_model, variant="paper")
 
@@ -368,17 +291,6 @@ def dueling_dqn_paper(policy_path: str | Path | None = None, trust_model: bool =
 def ppo_paper(policy_path: str | Path | None = None, trust_model: bool = False) -> AgentController:
     """PPO, shipped policy trained on the ``paper`` suite.
 
-    Args:
-        policy_path: A policy file (``.npz``/``.json``, or an SB3 ``.zip`` with
-            ``trust_model``); None: the shipped policy.
-        trust_model: Allow a pickled SB3 ``.zip``.
-
-    Returns:
-        The controller.
-
-    Raises:
-        ControllerNotFoundError: no shipped policy, or a file of the pair is missing.
-        UnsafeFileError: a ``.zip`` without ``trust_model``.
-        ConfigError: the policy file is inconsistent, corrupt, or for another agent.
+    ``policy_path`` and ``trust_model``, what it returns and raises: as :func:`load_controller`.
     """
     return load_controller("ppo", policy_path, trust_model=trust_model, variant="paper")
