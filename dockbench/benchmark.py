@@ -23,6 +23,7 @@ from dockbench.registry import (
     ControllerSpec,
     available_controllers,
     build_controller,
+    controller_items,
     parse_controller_list,
 )
 from dockbench.rundir import (
@@ -306,14 +307,6 @@ def _validate(opts: RunOptions) -> _Plan:
     return plan
 
 
-def _controller_items(text: str | Sequence[str | ControllerSpec] | None) -> list[str | ControllerSpec]:
-    """The items of ``--controllers`` (None or "all": every registered id), or of a list."""
-    if text is None or (isinstance(text, str) and text.strip() == "all"):
-        return list(available_controllers())
-    parts = text.split(",") if isinstance(text, str) else text
-    return [t for t in (p.strip() if isinstance(p, str) else p for p in parts) if t]
-
-
 def _builtin_item(item: str) -> bool:
     """Whether a ``--controllers`` item can only name dockbench's own code: a built-in id,
     or ``ID=PATH`` of one (a built-in id cannot be shadowed by a plugin). Anything else --
@@ -345,7 +338,7 @@ def _controllers(suite: Suite, opts: RunOptions, workers: int, *, manifest: dict
     threads: list[str] = []
     tm = {"trust_model": opts.trust_model}
     if manifest is None:
-        items = _controller_items(opts.controllers)
+        items = controller_items(opts.controllers)
         resolve = (parse_controller_list, (opts.controllers,), tm)
         objects = [t.id for t in items if isinstance(t, ControllerSpec)]
         if objects and (workers != 0 or opts.backend != "local"):

@@ -33,8 +33,8 @@ from dockbench.ids import (
 )
 
 __all__ = ["ControllerEntry", "ControllerSpec", "available_controllers", "resolve_controller",
-           "build_controller", "check_target", "object_spec", "parse_controller_list", "ENTRY_POINT_GROUP",
-           "OBJECT_TARGET"]
+           "build_controller", "check_target", "controller_items", "object_spec", "parse_controller_list",
+           "ENTRY_POINT_GROUP", "OBJECT_TARGET"]
 
 ENTRY_POINT_GROUP = "dockbench.controllers"
 """The entry-point group through which installed packages register controller ids."""
@@ -242,6 +242,22 @@ def _unknown(name: str, registry: dict[str, ControllerEntry], *, usage: str = ""
         "or give module:attr of your own controller")
 
 
+def controller_items(text: str | Sequence[str | ControllerSpec] | None) -> list[str | ControllerSpec]:
+    """The items of ``--controllers``, not yet resolved.
+
+    Args:
+        text: its comma-separated text (None or "all": every registered id), or a list of
+            items (text and :class:`ControllerSpec` objects).
+
+    Returns:
+        The items in order, text stripped, empty ones dropped (possibly none).
+    """
+    if text is None or (isinstance(text, str) and text.strip() == "all"):
+        return list(available_controllers())
+    parts = text.split(",") if isinstance(text, str) else text
+    return [t for t in (p.strip() if isinstance(p, str) else p for p in parts) if t]
+
+
 def parse_controller_list(text: str | Sequence[str | ControllerSpec] | None, *,
                           trust_model: bool = False) -> list[ControllerSpec]:
     """``--controllers`` -> specs (default: every registered controller). Ids must be unique.
@@ -258,13 +274,9 @@ def parse_controller_list(text: str | Sequence[str | ControllerSpec] | None, *,
     Raises:
         ConfigError: an item does not resolve, the list is empty, or an id is named twice.
     """
-    if text is None or (isinstance(text, str) and text.strip() == "all"):
-        items: list[str | ControllerSpec] = list(available_controllers())
-    else:
-        parts = text.split(",") if isinstance(text, str) else text
-        items = [t for t in (p.strip() if isinstance(p, str) else p for p in parts) if t]
-        if not items:
-            raise ConfigError("--controllers is empty; give ids like lqr,mpc or 'all'")
+    items = controller_items(text)
+    if not items:
+        raise ConfigError("--controllers is empty; give ids like lqr,mpc or 'all'")
     specs = [t if isinstance(t, ControllerSpec) else resolve_controller(t, trust_model=trust_model)
              for t in items]
     seen: set[str] = set()
