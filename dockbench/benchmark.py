@@ -291,9 +291,9 @@ def _validate(opts: RunOptions) -> _Plan:
         if opts.trajectories is not None and kept is not None and opts.trajectories != kept:
             raise RunDirectoryError(f"--resume: {out} stores trajectories of {kept} scenarios per sea state; "
                                     "leave out --trajectories to resume it")
-        plan.trajectories = kept if opts.trajectories is None and kept is not None else plan.trajectories
-    if opts.trajectories is not None:
-        plan.trajectories = opts.trajectories
+    else:
+        kept = None
+    plan.trajectories = next(v for v in (opts.trajectories, kept, 3) if v is not None)  # given, the run's, 3
     if suite.initial.reference != "deck":  # a start below a wave crest is bad input: before writing
         plan.scenario_rows = _scenario_rows(suite)  # (kept: the store needs these facts anyway)
     if opts.thresholds is not None:  # a bad gate file is bad input: say so before the run, not after
